@@ -1,0 +1,28 @@
+"""stlopt: Signal Temporal Logic robustness and STL-driven task optimisation.
+
+The public surface is curated here; submodules are implementation detail.
+"""
+
+from .errors import (
+    Error,
+    EvaluationError,
+    HorizonError,
+    SpecError,
+    TraceError,
+    UnknownChannelError,
+    UnknownNameError,
+)
+from .semantics import METRICS, RobustnessSignal, robustness, satisfied
+from .semantics.registry import ParameterError
+from .spec import Formula, horizon, nnf, parse, to_text
+from .trace import Trace, resample
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Error", "EvaluationError", "HorizonError", "ParameterError", "SpecError", "TraceError",
+    "UnknownChannelError", "UnknownNameError",
+    "METRICS", "RobustnessSignal", "robustness", "satisfied",
+    "Formula", "horizon", "nnf", "parse", "to_text",
+    "Trace", "resample",
+]

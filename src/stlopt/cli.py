@@ -1,0 +1,277 @@
+"""The ``stlopt`` command: a table of sub-commands over the public API.
+
+Each command is an ``(add_arguments, run)`` pair in `COMMANDS`; `run` returns a
+result dict that the shared formatter prints as a table or, with ``--json``, as JSON.
+Every `stlopt.Error` becomes a message on stderr and exit code 1, never a traceback.
+Heavy imports (torch, mujoco) belong inside the commands that need them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import METRICS, Error, Trace, parse, robustness, satisfied
+from .spec.transforms import horizon
+
+__all__ = ["main", "COMMANDS"]
+
+
+class UsageError(Error):
+    """A command line that cannot be carried out."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+# ------------------------------------------------------------------- helpers
+def _read_spec(spec: str) -> tuple[str, str]:
+    """SPEC is a file when such a file exists, else the specification text itself."""
+    path = Path(spec)
+    try:
+        if path.is_file():
+            return path.read_text(), str(path)
+    except OSError:
+        pass
+    return spec, "spec"
+
+
+def _parse_params(items: Sequence[str]) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--param takes NAME=VALUE, got {item!r}")
+        try:
+            params[key.strip()] = float(value)
+        except ValueError:
+            params[key.strip()] = value.strip()
+    return params
+
+
+def _parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for item in items:
+        name, sep, rng = item.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        try:
+            if not (sep and sep2):
+                raise ValueError
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise UsageError(f"--bounds takes CHANNEL=LO:HI, got {item!r}") from None
+    return out
+
+
+def _metric_names(metric: str) -> list[str]:
+    if metric == "all":
+        return list(METRICS)
+    METRICS[metric]  # raises with suggestions
+    return [metric]
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, float | np.floating):
+        return f"{float(value):.6g}" if math.isfinite(value) else str(float(value))
+    return str(value)
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    cells = [[_fmt(c) for c in r] for r in rows]
+    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
+    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
+    sep = "  ".join("-" * w for w in widths)
+    body = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
+    return "\n".join([line, sep, *body])
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.floating | float):
+        v = float(value)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# ------------------------------------------------------------------- eval
+def _eval_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", help="a specification file, or the specification text")
+    p.add_argument("trace", help="a CSV file: a time column (t/time/first) and one per channel")
+    p.add_argument("--metric", default="space", help="a metric name or 'all' (default: space)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a metric parameter, e.g. k=20 (repeatable)")
+    p.add_argument("--at", default=None,
+                   help="a time in seconds, or 'all' for the robustness signal (default: t0)")
+    p.add_argument("--out", default=None, help="with --at all: write the signal to this CSV")
+    p.add_argument("--bounds", action="append", default=[], metavar="CH=LO:HI",
+                   help="channel bounds for normalising metrics (repeatable)")
+    p.add_argument("--resample", type=float, default=None, metavar="DT",
+                   help="interpolate non-uniform time stamps onto a grid of step DT")
+    p.add_argument("--time-column", default=None, help="name of the CSV's time column")
+
+
+def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
+    text, source = _read_spec(args.spec)
+    formula = parse(text, source=source)
+    trace = Trace.from_csv(args.trace, time_column=args.time_column, resample=args.resample,
+                           bounds=_parse_bounds(args.bounds))
+    params = _parse_params(args.param)
+    names = _metric_names(args.metric)
+    known = {p.name for n in names for p in METRICS[n].param_specs}
+    stray = sorted(set(params) - known)
+    if len(names) > 1 and stray:
+        raise UsageError(f"no metric takes the parameter(s) {', '.join(stray)}"
+                         f"; parameters: {', '.join(sorted(known)) or 'none'}")
+    single = len(names) == 1
+    at: float | str | None = args.at
+    if at is not None and at != "all":
+        try:
+            at = float(at)
+        except ValueError:
+            raise UsageError(f"--at takes a time in seconds or 'all', got {args.at!r}") from None
+    if args.out and at != "all":
+        raise UsageError("--out writes the robustness signal: use it with --at all")
+    result: dict[str, Any] = {
+        "spec": source if source != "spec" else text,
+        "trace": args.trace,
+        "samples": trace.T,
+        "horizon": horizon(formula),
+        "at": "all" if at == "all" else (trace.t0 if at is None else at),
+        "metrics": {},
+    }
+    if at == "all":
+        sat = satisfied(formula, trace, at="all")
+        columns = {"t": trace.t}
+        for name in names:
+            sig = robustness(formula, trace, name, at="all", **_params_for(name, params, single))
+            columns[name] = np.asarray(sig.values)
+            result["metrics"][name] = {"min": float(np.min(sig.values)),
+                                       "max": float(np.max(sig.values))}
+        columns["satisfied"] = np.asarray(sat.values).astype(int)
+        columns["complete"] = sig.complete.astype(int)
+        csv_text = _csv(columns)
+        if args.out:
+            Path(args.out).write_text(csv_text)
+            result["out"] = args.out
+        else:
+            result["csv"] = csv_text
+        result["complete_samples"] = int(sig.complete.sum())
+        return result
+    result["satisfied"] = bool(satisfied(formula, trace, at=at))
+    for name in names:
+        own = _params_for(name, params, single)
+        value = robustness(formula, trace, name, at=at, **own)
+        result["metrics"][name] = {"robustness": float(value),
+                                   "params": METRICS[name].resolve_params(own)}
+    return result
+
+
+def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, Any]:
+    """A single metric gets every parameter (so a wrong one is an error naming it);
+    with --metric all, each metric takes only the parameters it knows."""
+    if single:
+        return params
+    specs = {p.name for p in METRICS[name].param_specs}
+    return {k: v for k, v in params.items() if k in specs}
+
+
+def _csv(columns: dict[str, np.ndarray]) -> str:
+    names = list(columns)
+    rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    lines = [",".join(names)]
+    lines += [",".join(f"{v:.10g}" for v in row) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _eval_show(result: dict[str, Any]) -> str:
+    if "csv" in result:
+        return result["csv"].rstrip("\n")
+    if "out" in result:
+        rows = [(m, v["min"], v["max"]) for m, v in result["metrics"].items()]
+        return (_table(["metric", "min", "max"], rows) +
+                f"\nwrote {result['samples']} samples to {result['out']} "
+                f"({result['complete_samples']} with the full horizon)")
+    rows = [(m, v["robustness"]) for m, v in result["metrics"].items()]
+    return (_table(["metric", "robustness"], rows) +
+            f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:g} s)")
+
+
+# ------------------------------------------------------------------- demo
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    pass
+
+
+def _demo_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .demo import paper_demo
+
+    return paper_demo()
+
+
+def _demo_show(result: dict[str, Any]) -> str:
+    headers = ["metric", *result["traces"]]
+    rows = [(m, *vals) for m, vals in result["table"].items()]
+    rows.append(("satisfied", *result["satisfied"]))
+    return (f"specification: {result['spec']}\n\n" + _table(headers, rows) +
+            f"\n\n{result['note']}")
+
+
+# ------------------------------------------------------------------- table
+Command = tuple[str, Callable[[argparse.ArgumentParser], None],
+                Callable[[argparse.Namespace], dict[str, Any]],
+                Callable[[dict[str, Any]], str]]
+
+COMMANDS: dict[str, Command] = {
+    "eval": ("evaluate a specification on a trace", _eval_args, _eval_run, _eval_show),
+    "demo": ("the paper's specification on example traces, every metric", _demo_args,
+             _demo_run, _demo_show),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="stlopt", description="STL robustness and task optimisation")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"stlopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, (help_text, add_args, _, _) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add_args(p)
+        p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        _, _, run, show = COMMANDS[args.command]
+        result = run(args)
+    except Error as exc:
+        print(f"stlopt: error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(_jsonable(result), indent=2))
+    else:
+        print(show(result))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,290 @@
+"""The evaluator: the one place that walks a formula.
+
+Demand-driven: every node is computed only on the sample range ``[lo, hi)`` its
+parent needs (``F[13,15]`` evaluated at t0 reads samples 1300..1500 of its operand
+and nothing else), so a value at one time costs what its windows cover, not the trace
+length. The robustness *signal* is the same walk with ``[0, T)``; windows that run
+past the trace end are clipped and filled with the operator's identity, and the
+result says which samples saw their full horizon.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import EvaluationError, HorizonError, UnknownChannelError
+from ..spec.ast import (
+    Abs,
+    Always,
+    And,
+    BinOp,
+    Const,
+    Eventually,
+    Expr,
+    Formula,
+    Interval,
+    Neg,
+    Not,
+    Or,
+    Predicate,
+    Release,
+    Until,
+    Var,
+)
+from ..spec.parser import parse
+from ..spec.printer import to_text
+from ..spec.transforms import channels, children, nnf
+from ..trace import Trace
+from .backend import namespace
+from .base import PredicateContext, Semantics
+from .registry import METRICS
+from .space import Boolean
+
+__all__ = ["robustness", "satisfied", "RobustnessSignal", "evaluate", "sample_offsets"]
+
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class RobustnessSignal:
+    """The value at every sample (``at="all"``).
+
+    ``values`` has layout ``batch_shape x T``; ``complete[k]`` is True where the window
+    of every operator fitted inside the trace, i.e. ``t[k] + horizon <= t_end``. Values
+    at incomplete samples are computed on clipped windows (metrics.md section 1).
+    """
+
+    t: np.ndarray
+    values: Any
+    complete: np.ndarray
+    metric: str
+    horizon: float
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+def sample_offsets(interval: Interval, dt: float) -> tuple[int, int]:
+    """``[a, b]`` seconds to the sample offsets ``a_k..b_k`` it covers (tolerance 1e-9 dt)."""
+    a = math.ceil(interval.a / dt - _TOL)
+    b = math.floor(interval.b / dt + _TOL)
+    return a, b
+
+
+def _horizon_samples(f: Formula, dt: float) -> int:
+    if isinstance(f, Predicate):
+        return 0
+    own = 0
+    if isinstance(f, (Always, Eventually, Until, Release)):
+        own = max(sample_offsets(f.interval, dt)[1], 0)
+    return own + max(_horizon_samples(c, dt) for c in children(f))
+
+
+def _release_as_until(f: Release) -> Formula:
+    return Not(Until(f.interval, Not(f.left), Not(f.right)))
+
+
+class _Walker:
+    __slots__ = ("trace", "sem", "xp", "T", "dt", "shape")
+
+    def __init__(self, trace: Trace, sem: Semantics) -> None:
+        self.trace = trace
+        self.sem = sem
+        self.xp = namespace(*trace.channels.values())
+        self.T = trace.T
+        self.dt = trace.dt
+
+    def read(self, name: str, lo: int, hi: int) -> Any:
+        """The one place channel samples are read (tests spy on it)."""
+        return self.trace.channels[name][..., lo:hi]
+
+    def expr(self, e: Expr, lo: int, hi: int) -> Any:
+        if isinstance(e, Var):
+            return self.read(e.name, lo, hi)
+        if isinstance(e, Const):
+            return e.value
+        if isinstance(e, Neg):
+            return -self.expr(e.operand, lo, hi)
+        if isinstance(e, Abs):
+            v = self.expr(e.operand, lo, hi)
+            return abs(v) if isinstance(v, float) else self.xp.abs(v)
+        assert isinstance(e, BinOp)
+        left, right = self.expr(e.left, lo, hi), self.expr(e.right, lo, hi)
+        if e.op == "+":
+            return left + right
+        if e.op == "-":
+            return left - right
+        if e.op == "*":
+            return left * right
+        return left / right
+
+    def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
+        xp = self.xp
+        lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
+        value = lhs - rhs if p.op in (">", ">=") else rhs - lhs
+        if isinstance(value, float):  # a predicate over constants only
+            value = xp.full((*self.trace.batch_shape, hi - lo), value,
+                            dtype=self._dtype(), device=self._device())
+        elif tuple(value.shape[:-1]) != self.trace.batch_shape:
+            value = xp.broadcast_to(value, (*self.trace.batch_shape, hi - lo))
+        if _has_division(p) and not bool(xp.all(xp.isfinite(value))):
+            raise EvaluationError(
+                f"predicate {to_text(p)!r} is not finite on the trace (division by zero?)"
+            )
+        return self.sem.predicate(xp, value, PredicateContext(p, lhs, rhs, self.trace, lo, hi))
+
+    def _dtype(self) -> Any:
+        return next(iter(self.trace.channels.values())).dtype
+
+    def _device(self) -> Any:
+        import array_api_compat
+
+        return array_api_compat.device(next(iter(self.trace.channels.values())))
+
+    def run(self, f: Formula, lo: int, hi: int) -> Any:
+        """Values of ``f`` on samples ``[lo, hi)``, layout ``batch_shape x (hi - lo)``."""
+        xp, sem, T = self.xp, self.sem, self.T
+        if isinstance(f, Predicate):
+            return self.predicate(f, lo, hi)
+        if isinstance(f, Not):
+            return sem.neg(xp, self.run(f.child, lo, hi))
+        if isinstance(f, And):
+            return sem.and_(xp, [self.run(c, lo, hi) for c in f.children])
+        if isinstance(f, Or):
+            return sem.or_(xp, [self.run(c, lo, hi) for c in f.children])
+        if isinstance(f, (Always, Eventually)):
+            a, b = sample_offsets(f.interval, self.dt)
+            n = hi - lo
+            if a > b:  # the interval holds no sample: every window is empty
+                child = self.run(f.child, lo, lo)
+                return (sem.always if isinstance(f, Always) else sem.eventually)(xp, child, 0, n)
+            child = self.run(f.child, min(lo + a, T), min(hi + b, T))
+            op = sem.always if isinstance(f, Always) else sem.eventually
+            return op(xp, child, b - a + 1, n)
+        if isinstance(f, Until):
+            a, b = sample_offsets(f.interval, self.dt)
+            n = hi - lo
+            left = self.run(f.left, lo, min(hi + b, T))
+            right = self.run(f.right, min(lo + a, T), min(hi + b, T))
+            return sem.until(xp, left, right, a, b, n)
+        if isinstance(f, Release):
+            return self.run(_release_as_until(f), lo, hi)
+        raise TypeError(f"not a formula node: {f!r}")  # pragma: no cover
+
+
+def _has_division(p: Predicate) -> bool:
+    def walk(e: Expr) -> bool:
+        if isinstance(e, BinOp):
+            return e.op == "/" or walk(e.left) or walk(e.right)
+        if isinstance(e, (Neg, Abs)):
+            return walk(e.operand)
+        return False
+
+    return walk(p.lhs) or walk(p.rhs)
+
+
+def _check_channels(f: Formula, trace: Trace) -> None:
+    missing = sorted(channels(f) - set(trace.channels))
+    if missing:
+        name = missing[0]
+        import difflib
+
+        close = difflib.get_close_matches(name, list(trace.channels), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UnknownChannelError(
+            f"unknown channel {name!r}{hint} in the specification; the trace has channels: "
+            f"{', '.join(trace.channels)}"
+        )
+
+
+def _time_index(trace: Trace, at: float) -> int:
+    k = (float(at) - trace.t0) / trace.dt
+    idx = round(k)
+    if abs(k - idx) > 1e-6 or not 0 <= idx < trace.T:
+        raise EvaluationError(
+            f"t = {at:g} s is not a sample time of the trace (samples every {trace.dt:g} s "
+            f"from {trace.t0:g} s to {trace.t_end:g} s)"
+        )
+    return int(idx)
+
+
+def evaluate(
+    formula: Formula,
+    trace: Trace,
+    sem: Semantics,
+    *,
+    at: float | str | None = None,
+    metric_name: str = "?",
+) -> Any:
+    """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls)."""
+    _check_channels(formula, trace)
+    if sem.needs_nnf:
+        formula = nnf(formula)
+    walker = _Walker(trace, sem)
+    H = _horizon_samples(formula, trace.dt)
+    from ..spec.transforms import horizon as horizon_seconds
+
+    hrz = horizon_seconds(formula)
+    if isinstance(at, str):
+        if at != "all":
+            raise EvaluationError(f"at= takes a time in seconds, None or 'all', got {at!r}")
+        values = walker.run(formula, 0, trace.T)
+        _check_nan(walker.xp, values, formula)
+        complete = np.arange(trace.T) + H <= trace.T - 1
+        return RobustnessSignal(trace.t, values, complete, metric_name, hrz)
+    k = 0 if at is None else _time_index(trace, at)
+    if k + H > trace.T - 1:
+        t = trace.t0 + k * trace.dt
+        raise HorizonError(
+            f"the trace ends at {trace.t_end:g} s, but evaluating at t = {t:g} s needs "
+            f"samples up to {t + hrz:g} s (the specification's horizon is {hrz:g} s); "
+            "use a longer trace, or at='all' for the clipped signal"
+        )
+    value = walker.run(formula, k, k + 1)[..., 0]
+    _check_nan(walker.xp, value, formula)
+    return value
+
+
+def _check_nan(xp: Any, values: Any, formula: Formula) -> None:
+    if bool(xp.any(xp.isnan(values))):
+        raise EvaluationError(
+            f"robustness is NaN for {to_text(formula)!r}: a predicate's arithmetic produced "
+            "NaN (0/0 or inf - inf?)"
+        )
+
+
+def _semantics(metric: str, params: Mapping[str, Any]) -> Semantics:
+    return METRICS[metric].build(**params)
+
+
+def robustness(
+    formula: str | Formula,
+    trace: Trace,
+    metric: str = "space",
+    *,
+    at: float | str | None = None,
+    **params: Any,
+) -> Any:
+    """Robustness of ``formula`` on ``trace`` under ``metric`` (see `stlopt.METRICS`).
+
+    ``at=None`` gives the value at the trace's first sample, ``at=t`` the value at time
+    ``t`` (seconds; must be a sample time), both of shape ``batch_shape`` (a NumPy
+    scalar or a torch tensor); ``at="all"`` a `RobustnessSignal` with a value at every
+    sample. Metric parameters are keywords (``k=20``), validated against the metric.
+    """
+    f = parse(formula)
+    return evaluate(f, trace, _semantics(metric, params), at=at, metric_name=metric)
+
+
+def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = None) -> Any:
+    """Boolean satisfaction (strict ``>`` / ``<`` respected), shaped like `robustness`."""
+    f = parse(formula)
+    out = evaluate(f, trace, Boolean(), at=at, metric_name="boolean")
+    if isinstance(out, RobustnessSignal):
+        return RobustnessSignal(out.t, out.values > 0, out.complete, "boolean", out.horizon)
+    return out > 0

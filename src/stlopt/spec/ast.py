@@ -1,0 +1,146 @@
+"""The STL abstract syntax tree: frozen, hashable dataclasses.
+
+Nodes know nothing about metrics; the evaluator is the only code that walks them
+for semantics. Derived syntax (``->``, chained comparisons, named definitions) is
+rewritten into this small core by the parser, so every consumer handles only these
+node types. ``And`` / ``Or`` are n-ary on purpose: AGM, NEW and the Boltzmann mean
+are not associative, so ``a & b & c`` must stay one node with three children.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "Expr",
+    "Var",
+    "Const",
+    "BinOp",
+    "Neg",
+    "Abs",
+    "Formula",
+    "Predicate",
+    "Not",
+    "And",
+    "Or",
+    "Interval",
+    "Always",
+    "Eventually",
+    "Until",
+    "Release",
+    "COMPARISONS",
+    "ARITH_OPS",
+]
+
+COMPARISONS = (">", ">=", "<", "<=")
+ARITH_OPS = ("+", "-", "*", "/")
+
+
+class _Node:
+    """Shared behaviour: every node prints as spec text that parses back to it."""
+
+    __slots__ = ()
+
+    def __str__(self) -> str:
+        from .printer import to_text
+
+        return to_text(self)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- expressions
+@dataclass(frozen=True, slots=True)
+class Var(_Node):
+    """A channel of the trace."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class Const(_Node):
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class BinOp(_Node):
+    op: str  # one of ARITH_OPS
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Neg(_Node):
+    operand: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Abs(_Node):
+    operand: Expr
+
+
+Expr = Var | Const | BinOp | Neg | Abs
+
+
+# ---------------------------------------------------------------- formulas
+@dataclass(frozen=True, slots=True)
+class Predicate(_Node):
+    """``lhs op rhs``; robustness ``lhs - rhs`` for > and >=, ``rhs - lhs`` for < and <=."""
+
+    lhs: Expr
+    op: str  # one of COMPARISONS
+    rhs: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Interval:
+    """A closed time interval ``[a, b]`` in seconds, ``0 <= a <= b``."""
+
+    a: float
+    b: float
+
+
+@dataclass(frozen=True, slots=True)
+class Not(_Node):
+    child: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class And(_Node):
+    children: tuple[Formula, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Or(_Node):
+    children: tuple[Formula, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Always(_Node):
+    interval: Interval
+    child: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Eventually(_Node):
+    interval: Interval
+    child: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Until(_Node):
+    """Strict until: ``psi`` at some k' in the window, ``phi`` on every sample of ``[k, k')``."""
+
+    interval: Interval
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Release(_Node):
+    """The dual of until: ``phi R psi == !(!phi U !psi)``."""
+
+    interval: Interval
+    left: Formula
+    right: Formula
+
+
+Formula = Predicate | Not | And | Or | Always | Eventually | Until | Release

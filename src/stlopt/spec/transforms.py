@@ -1,0 +1,153 @@
+"""Structural rewrites and queries on formulas.
+
+`flatten` merges nested same-kind ``And``/``Or`` into one n-ary node (the parser
+already does this for unparenthesised chains); `nnf` pushes negations onto the
+predicates, which the smooth metric needs for soundness; `horizon` is the span of
+future time a formula reads (metrics.md section 1).
+"""
+
+from __future__ import annotations
+
+from functools import singledispatch
+
+from .ast import (
+    Abs,
+    Always,
+    And,
+    BinOp,
+    Const,
+    Eventually,
+    Expr,
+    Formula,
+    Neg,
+    Not,
+    Or,
+    Predicate,
+    Release,
+    Until,
+    Var,
+)
+
+__all__ = ["flatten", "nnf", "horizon", "channels", "predicates", "negate_predicate",
+           "children", "is_temporal"]
+
+_FLIP = {">": "<=", ">=": "<", "<": ">=", "<=": ">"}
+
+
+def children(f: Formula) -> tuple[Formula, ...]:
+    if isinstance(f, Predicate):
+        return ()
+    if isinstance(f, (Not, Always, Eventually)):
+        return (f.child,)
+    if isinstance(f, (And, Or)):
+        return f.children
+    return (f.left, f.right)
+
+
+def is_temporal(f: Formula) -> bool:
+    return isinstance(f, (Always, Eventually, Until, Release))
+
+
+def flatten(f: Formula) -> Formula:
+    """Merge every nested same-kind ``And``/``Or`` into its parent (the associative view)."""
+    if isinstance(f, (And, Or)):
+        kind = type(f)
+        merged: list[Formula] = []
+        for c in f.children:
+            c = flatten(c)
+            merged.extend(c.children if isinstance(c, kind) else (c,))
+        return kind(tuple(merged))
+    return _rebuild(f, flatten)
+
+
+def _rebuild(f: Formula, fn) -> Formula:  # type: ignore[no-untyped-def]
+    if isinstance(f, Predicate):
+        return f
+    if isinstance(f, Not):
+        return Not(fn(f.child))
+    if isinstance(f, (And, Or)):
+        return type(f)(tuple(fn(c) for c in f.children))
+    if isinstance(f, (Always, Eventually)):
+        return type(f)(f.interval, fn(f.child))
+    return type(f)(f.interval, fn(f.left), fn(f.right))
+
+
+def negate_predicate(p: Predicate) -> Predicate:
+    """``!(e1 > e2)`` is ``e1 <= e2``: same robustness magnitude, flipped sign and strictness."""
+    return Predicate(p.lhs, _FLIP[p.op], p.rhs)
+
+
+def nnf(f: Formula, *, negated: bool = False) -> Formula:
+    """Negation normal form: no ``Not`` left; a negated predicate flips its comparison.
+
+    ``!(a U b)`` becomes ``!a R !b`` and ``!G`` becomes ``F!``, so every formula has one.
+    The robustness of a flipped predicate is the negated robustness of the original
+    under every metric, and its Boolean truth is the negated truth, strictness included.
+    """
+    if isinstance(f, Predicate):
+        return negate_predicate(f) if negated else f
+    if isinstance(f, Not):
+        return nnf(f.child, negated=not negated)
+    if isinstance(f, (And, Or)):
+        kind = type(f)
+        if negated:
+            kind = Or if kind is And else And
+        return kind(tuple(nnf(c, negated=negated) for c in f.children))
+    if isinstance(f, (Always, Eventually)):
+        kind = type(f)
+        if negated:
+            kind = Eventually if kind is Always else Always
+        return kind(f.interval, nnf(f.child, negated=negated))
+    kind = type(f)
+    if negated:
+        kind = Release if kind is Until else Until
+    return kind(f.interval, nnf(f.left, negated=negated), nnf(f.right, negated=negated))
+
+
+def horizon(f: Formula) -> float:
+    """Seconds of future a formula reads beyond the evaluation time (metrics.md section 1)."""
+    if isinstance(f, Predicate):
+        return 0.0
+    if isinstance(f, (Always, Eventually, Until, Release)):
+        return f.interval.b + max(horizon(c) for c in children(f))
+    return max(horizon(c) for c in children(f))
+
+
+@singledispatch
+def _expr_channels(e: Expr) -> set[str]:  # pragma: no cover - dispatch fallback
+    raise TypeError(e)
+
+
+@_expr_channels.register
+def _(e: Var) -> set[str]:
+    return {e.name}
+
+
+@_expr_channels.register
+def _(e: Const) -> set[str]:
+    return set()
+
+
+@_expr_channels.register
+def _(e: BinOp) -> set[str]:
+    return _expr_channels(e.left) | _expr_channels(e.right)
+
+
+@_expr_channels.register(Neg)
+@_expr_channels.register(Abs)
+def _(e: Neg | Abs) -> set[str]:
+    return _expr_channels(e.operand)
+
+
+def predicates(f: Formula) -> list[Predicate]:
+    """Every predicate, left to right (duplicates kept)."""
+    if isinstance(f, Predicate):
+        return [f]
+    return [p for c in children(f) for p in predicates(c)]
+
+
+def channels(f: Formula | Expr) -> set[str]:
+    """The channel names a formula or expression reads."""
+    if isinstance(f, (Var, Const, BinOp, Neg, Abs)):
+        return _expr_channels(f)
+    return set().union(*(_expr_channels(p.lhs) | _expr_channels(p.rhs) for p in predicates(f)))

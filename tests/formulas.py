@@ -1,0 +1,93 @@
+"""Random formulas and traces shared by the property and differential tests.
+
+One seeded generator (driven by a `random.Random`) so the RTAMT differential test,
+the printer round trip and the naive-reference tests all draw from the same space:
+every operator, nested temporal operators, n-ary and/or, arithmetic predicates.
+"""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+
+from stlopt.spec.ast import (
+    Abs,
+    And,
+    Always,
+    BinOp,
+    Const,
+    Eventually,
+    Expr,
+    Formula,
+    Interval,
+    Neg,
+    Not,
+    Or,
+    Predicate,
+    Release,
+    Until,
+    Var,
+)
+
+CHANNELS = ("x", "y", "z")
+
+
+def random_expr(rng: random.Random, depth: int = 2, *, division: bool = False) -> Expr:
+    roll = rng.random()
+    if depth <= 0 or roll < 0.45:
+        return Var(rng.choice(CHANNELS)) if rng.random() < 0.7 else Const(_const(rng))
+    if roll < 0.55:
+        inner = random_expr(rng, depth - 1, division=division)
+        return Abs(inner)
+    if roll < 0.62:
+        inner = Var(rng.choice(CHANNELS))
+        return Neg(inner)
+    ops = "+-*/" if division else "+-*"
+    return BinOp(rng.choice(ops), random_expr(rng, depth - 1, division=division),
+                 random_expr(rng, depth - 1, division=division))
+
+
+def _const(rng: random.Random) -> float:
+    return rng.choice([0.0, 1.0, -1.0, 0.5, 2.0, round(rng.uniform(-3, 3), 3)])
+
+
+def random_predicate(rng: random.Random) -> Predicate:
+    lhs = random_expr(rng, 2)
+    rhs = random_expr(rng, 1) if rng.random() < 0.4 else Const(_const(rng))
+    return Predicate(lhs, rng.choice([">", ">=", "<", "<="]), rhs)
+
+
+def random_interval(rng: random.Random, dt: float = 1.0, max_b: int = 6) -> Interval:
+    a = rng.randint(0, max_b)
+    b = rng.randint(a, max_b)
+    return Interval(a * dt, b * dt)
+
+
+def random_formula(rng: random.Random, depth: int = 3, *, dt: float = 1.0,
+                   temporal: bool = True) -> Formula:
+    if depth <= 0 or rng.random() < 0.2:
+        return random_predicate(rng)
+    kinds = ["not", "and", "or"]
+    if temporal:
+        kinds += ["G", "F", "G", "F", "U", "R"]
+    kind = rng.choice(kinds)
+    sub = lambda: random_formula(rng, depth - 1, dt=dt, temporal=temporal)  # noqa: E731
+    if kind == "not":
+        return Not(sub())
+    if kind in ("and", "or"):
+        kids = tuple(sub() for _ in range(rng.randint(2, 4)))
+        return And(kids) if kind == "and" else Or(kids)
+    if kind in ("G", "F"):
+        return (Always if kind == "G" else Eventually)(random_interval(rng, dt), sub())
+    return (Until if kind == "U" else Release)(random_interval(rng, dt), sub(), sub())
+
+
+def random_trace_arrays(rng: np.random.Generator, T: int, channels=CHANNELS) -> dict:
+    """Smooth-ish random walks with a few exact ties and zeros, to probe edge cases."""
+    out = {}
+    for c in channels:
+        v = np.round(np.cumsum(rng.normal(0, 1, T)) * 0.5, 2)
+        v[rng.integers(0, T, size=max(1, T // 10))] = 0.0
+        out[c] = v
+    return out
