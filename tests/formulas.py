@@ -13,8 +13,8 @@ import numpy as np
 
 from stlopt.spec.ast import (
     Abs,
-    And,
     Always,
+    And,
     BinOp,
     Const,
     Eventually,

@@ -46,7 +46,7 @@ class Trace:
     is known to stay in; metrics that normalise (AGM) read it.
     """
 
-    __slots__ = ("dt", "t0", "channels", "bounds", "T", "batch_shape")
+    __slots__ = ("dt", "t0", "channels", "bounds", "T", "batch_shape", "_t")
 
     def __init__(
         self,
@@ -86,6 +86,7 @@ class Trace:
         for k, a in arrays.items():
             _check_finite(k, a, dt, t0)
         self.dt, self.t0, self.T, self.batch_shape = dt, t0, int(T), tuple(batch)
+        self._t: np.ndarray | None = None
         self.channels: dict[str, Any] = arrays
         self.bounds: dict[str, tuple[float, float]] = {}
         for k, (lo, hi) in (bounds or {}).items():
@@ -253,7 +254,12 @@ class Trace:
     # ------------------------------------------------------------ views
     @property
     def t(self) -> np.ndarray:
-        return self.t0 + self.dt * np.arange(self.T)
+        """Sample times (computed once; read-only)."""
+        if self._t is None:
+            t = self.t0 + self.dt * np.arange(self.T)
+            t.flags.writeable = False
+            self._t = t
+        return self._t
 
     @property
     def t_end(self) -> float:

@@ -17,6 +17,8 @@ import math
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
+import numpy as np
+
 from .windows import pad_to, sliding_max, sliding_min
 
 __all__ = ["Semantics", "MinMaxSemantics", "PredicateContext"]
@@ -71,20 +73,33 @@ class Semantics:
         raise NotImplementedError
 
 
+def _fold(xp: Any, op: Any, np_op: Any, xs: Sequence[Any]) -> Any:
+    """``op`` folded over ``xs``; on NumPy into one fresh buffer (no temporaries).
+
+    Allocation matters here: at T = 1e6 a fresh 8 MB result per pair costs more in
+    page faults than the comparison itself, and the n-ary node's own result buffer is
+    the only one that must be new (tensors stay out-of-place for autograd).
+    """
+    if len(xs) == 1:
+        return xs[0]
+    out = op(xs[0], xs[1])
+    if isinstance(out, np.ndarray):
+        for x in xs[2:]:
+            np_op(out, x, out=out)
+        return out
+    for x in xs[2:]:
+        out = op(out, x)
+    return out
+
+
 class MinMaxSemantics(Semantics):
     """Space robustness's recursion: AND = min, OR = max, windows in O(T)."""
 
     def and_(self, xp: Any, xs: Sequence[Any]) -> Any:
-        out = xs[0]
-        for x in xs[1:]:
-            out = xp.minimum(out, x)
-        return out
+        return _fold(xp, xp.minimum, np.minimum, xs)
 
     def or_(self, xp: Any, xs: Sequence[Any]) -> Any:
-        out = xs[0]
-        for x in xs[1:]:
-            out = xp.maximum(out, x)
-        return out
+        return _fold(xp, xp.maximum, np.maximum, xs)
 
     def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return sliding_min(xp, x, w, n)

@@ -55,15 +55,20 @@ class RobustnessSignal:
     """The value at every sample (``at="all"``).
 
     ``values`` has layout ``batch_shape x T``; ``complete[k]`` is True where the window
-    of every operator fitted inside the trace, i.e. ``t[k] + horizon <= t_end``. Values
-    at incomplete samples are computed on clipped windows (metrics.md section 1).
+    of every operator fitted inside the trace, i.e. ``t[k] + horizon <= t_end``: the
+    first ``n_complete`` samples. Values at incomplete samples are computed on
+    clipped windows (metrics.md section 1).
     """
 
     t: np.ndarray
     values: Any
-    complete: np.ndarray
+    n_complete: int
     metric: str
     horizon: float
+
+    @property
+    def complete(self) -> np.ndarray:
+        return np.arange(len(self)) < self.n_complete
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -125,7 +130,8 @@ class _Walker:
 
     def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
         xp = self.xp
-        lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
+        with np.errstate(all="ignore"):  # non-finite results are reported below, not warned
+            lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
         value = lhs - rhs if p.op in (">", ">=") else rhs - lhs
         if isinstance(value, float):  # a predicate over constants only
             value = xp.full((*self.trace.batch_shape, hi - lo), value,
@@ -235,8 +241,7 @@ def evaluate(
             raise EvaluationError(f"at= takes a time in seconds, None or 'all', got {at!r}")
         values = walker.run(formula, 0, trace.T)
         _check_nan(walker.xp, values, formula)
-        complete = np.arange(trace.T) + H <= trace.T - 1
-        return RobustnessSignal(trace.t, values, complete, metric_name, hrz)
+        return RobustnessSignal(trace.t, values, max(trace.T - H, 0), metric_name, hrz)
     k = 0 if at is None else _time_index(trace, at)
     if k + H > trace.T - 1:
         t = trace.t0 + k * trace.dt
@@ -286,5 +291,5 @@ def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = 
     f = parse(formula)
     out = evaluate(f, trace, Boolean(), at=at, metric_name="boolean")
     if isinstance(out, RobustnessSignal):
-        return RobustnessSignal(out.t, out.values > 0, out.complete, "boolean", out.horizon)
+        return RobustnessSignal(out.t, out.values > 0, out.n_complete, "boolean", out.horizon)
     return out > 0

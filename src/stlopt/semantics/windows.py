@@ -4,9 +4,14 @@
 positions past the end of ``x`` hold the identity (-inf): that is how the robustness
 *signal* clips windows at the trace end (metrics.md section 1).
 
-The van Herk / Gil-Werman scheme costs three passes over the data whatever ``w`` is:
-cut the padded signal into blocks of ``w``, take running maxima forward and backward
-inside each block, and every window is the max of one suffix and one prefix.
+Both kernels use the van Herk / Gil-Werman scheme, three passes over the data
+whatever ``w`` is: cut the padded signal into blocks of ``w``, take running maxima
+forward (prefix) and backward (suffix) inside each block, and every window is the
+max of one block's suffix and the next block's prefix. On NumPy with moderate ``w``
+the running maxima are taken across blocks, one vectorised ufunc call per position
+in the block (``w`` calls over ``T / w`` elements each), which is about twice as
+fast as ``ufunc.accumulate`` along short rows; wide windows and torch use the
+cumulative max along the block.
 """
 
 from __future__ import annotations
@@ -15,10 +20,13 @@ import math
 from typing import Any
 
 import array_api_compat
+import numpy as np
 
 from .backend import cummax, cummin
 
 __all__ = ["sliding_max", "sliding_min", "pad_to"]
+
+_ACROSS_BLOCKS_MAX_W = 1024  # above this, too many small ufunc calls: accumulate instead
 
 
 def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
@@ -31,23 +39,63 @@ def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
     return xp.concat([x, pad], axis=-1)
 
 
-def _sliding(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any) -> Any:
+def _blocks(n: int, w: int) -> tuple[int, int]:
+    blocks = math.ceil((n + w - 1) / w)
+    return blocks, blocks * w
+
+
+def _numpy_across_blocks(x: np.ndarray, w: int, n: int, fill: float, uf: np.ufunc) -> np.ndarray:
+    batch = x.shape[:-1]
+    b, length = _blocks(n, w)
+    m = x.shape[-1]
+    if m >= length:
+        padded = x[..., :length]
+    else:
+        padded = np.empty((*batch, length), dtype=x.dtype)
+        padded[..., :m] = x
+        padded[..., m:] = fill
+    X = padded.reshape(*batch, b, w)  # X[..., j, p] = x[j * w + p]
+    suffix = np.empty((*batch, w, b), dtype=x.dtype)  # suffix[..., p, j]
+    suffix[..., w - 1, :] = X[..., :, w - 1]
+    for p in range(w - 2, -1, -1):
+        uf(suffix[..., p + 1, :], X[..., :, p], out=suffix[..., p, :])
+    out = np.empty((*batch, b, w), dtype=x.dtype)
+    out[..., :, 0] = suffix[..., 0, :]  # a window that starts a block is that block
+    # window j*w+p (p >= 1): suffix of block j from p, prefix of block j+1 up to p-1.
+    # The prefix is carried as one running row; the last block's p >= 1 windows start
+    # at or past n and are never read.
+    run = X[..., 1:, 0].copy()
+    for p in range(1, w):
+        uf(suffix[..., p, : b - 1], run, out=out[..., : b - 1, p])
+        uf(run, X[..., 1:, p], out=run)
+    return out.reshape(*batch, length)[..., :n]
+
+
+def _along_blocks(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any) -> Any:
+    b, length = _blocks(n, w)
+    padded = pad_to(xp, x, length, fill)
+    shaped = (*padded.shape[:-1], b, w)
+    prefix = xp.reshape(cum(xp.reshape(padded, shaped)), padded.shape)
+    # suffix maxima: running maxima of the reversed signal, reversed back
+    rev = xp.flip(padded, axis=-1)
+    suffix = xp.flip(xp.reshape(cum(xp.reshape(rev, shaped)), padded.shape), axis=-1)
+    return pick(suffix[..., :n], prefix[..., w - 1 : w - 1 + n])
+
+
+def _sliding(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any,
+             uf: np.ufunc) -> Any:
     if w <= 1:
         return pad_to(xp, x, n, fill)
-    blocks = math.ceil((n + w - 1) / w)
-    length = blocks * w
-    padded = pad_to(xp, x, length, fill)
-    shaped = xp.reshape(padded, (*padded.shape[:-1], blocks, w))
-    prefix = xp.reshape(cum(shaped), padded.shape)
-    suffix = xp.reshape(xp.flip(cum(xp.flip(shaped, axis=-1)), axis=-1), padded.shape)
-    return pick(suffix[..., :n], prefix[..., w - 1 : w - 1 + n])
+    if isinstance(x, np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W:
+        return _numpy_across_blocks(x, w, n, fill, uf)
+    return _along_blocks(xp, x, w, n, fill, cum, pick)
 
 
 def sliding_max(xp: Any, x: Any, w: int, n: int) -> Any:
     """Max over each window of ``w`` samples, ``n`` windows, -inf past the end."""
-    return _sliding(xp, x, w, n, -math.inf, cummax, xp.maximum)
+    return _sliding(xp, x, w, n, -math.inf, cummax, xp.maximum, np.maximum)
 
 
 def sliding_min(xp: Any, x: Any, w: int, n: int) -> Any:
     """Min over each window of ``w`` samples, ``n`` windows, +inf past the end."""
-    return _sliding(xp, x, w, n, math.inf, cummin, xp.minimum)
+    return _sliding(xp, x, w, n, math.inf, cummin, xp.minimum, np.minimum)

@@ -1,0 +1,80 @@
+import json
+
+import numpy as np
+import pytest
+
+from stlopt.cli import main
+
+SPEC = "A := 0.6 < x < 0.7;\nF[1,2] A & G[0,1] y < 1"
+
+
+@pytest.fixture
+def csv(tmp_path):
+    t = np.arange(0, 3.01, 0.5)
+    x = np.array([0.5, 0.55, 0.6, 0.65, 0.62, 0.5, 0.4])
+    y = np.zeros_like(t)
+    path = tmp_path / "trace.csv"
+    path.write_text("t,x,y\n" + "\n".join(f"{a},{b},{c}" for a, b, c in zip(t, x, y,
+                                                                            strict=True)))
+    return path
+
+
+def test_eval_table_and_json(tmp_path, csv, capsys):
+    spec = tmp_path / "task.stl"
+    spec.write_text(SPEC)
+    assert main(["eval", str(spec), str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[2].split() == ["space", "0.05"]
+    assert "satisfied: yes" in out
+    assert main(["eval", SPEC, str(csv), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["metrics"]["space"]["robustness"] == pytest.approx(0.05)
+    assert data["satisfied"] is True and data["horizon"] == 2.0 and data["samples"] == 7
+
+
+def test_eval_signal_to_file(tmp_path, csv, capsys):
+    out = tmp_path / "sig.csv"
+    assert main(["eval", "F[0,0.5] x > 0.6", str(csv), "--at", "all", "--out", str(out)]) == 0
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,space,satisfied,complete"
+    assert len(rows) == 8
+    assert rows[1].split(",") == ["0", "-0.05", "0", "1"]
+    assert rows[-1].split(",")[-1] == "0"  # the last sample lacks the full horizon
+    assert "wrote 7 samples" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["eval", "F[0,1) x > 0", "{csv}"],
+         "stlopt: error: spec:1:6: unexpected ')'; expected one of ']', ',', ':'\n"
+         "  F[0,1) x > 0\n       ^\n"),
+        (["eval", "F[0,1] z > 0", "{csv}"],
+         "stlopt: error: unknown channel 'z' in the specification; the trace has channels: x, y\n"),
+        (["eval", "x > 0", "{csv}", "--metric", "lsee"],
+         "stlopt: error: unknown metric 'lsee'"),
+        (["eval", "x > 0", "{csv}", "--param", "k"],
+         "stlopt: error: --param takes NAME=VALUE, got 'k'\n"),
+        (["eval", "x > 0", "{csv}", "--out", "f.csv"],
+         "stlopt: error: --out writes the robustness signal: use it with --at all\n"),
+        (["eval", "x > 0"], "stlopt: error: stlopt eval: the following arguments are required: "
+                            "trace\n"),
+        (["eval", "F[0,9] x > 0", "{csv}"], "stlopt: error: the trace ends at 3 s"),
+    ],
+)
+def test_eval_errors_exit_1_with_one_message(csv, capsys, argv, message):
+    argv = [a.format(csv=csv) for a in argv]
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    assert captured.err.startswith(message)
+    assert "Traceback" not in captured.err and captured.out == ""
+
+
+def test_demo_prints_the_paper_table(capsys):
+    assert main(["demo"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    space = next(line for line in lines if line.startswith("space"))
+    nominal, satisfying = map(float, space.split()[1:])
+    assert nominal < 0 < satisfying
+    assert next(line for line in lines if line.startswith("satisfied")).split()[1:] == ["no",
+                                                                                         "yes"]
