@@ -14,7 +14,7 @@ metrics that differ only at the predicates (Boolean, time robustness) subclass i
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -52,10 +52,12 @@ class Semantics:
     def neg(self, xp: Any, x: Any) -> Any:
         return -x
 
-    def and_(self, xp: Any, xs: Sequence[Any]) -> Any:
+    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+        """n-ary AND; ``xs`` yields the children's values lazily, in order (call
+        ``list(xs)`` when the metric needs them all at once)."""
         raise NotImplementedError
 
-    def or_(self, xp: Any, xs: Sequence[Any]) -> Any:
+    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
         raise NotImplementedError
 
     def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
@@ -73,21 +75,26 @@ class Semantics:
         raise NotImplementedError
 
 
-def _fold(xp: Any, op: Any, np_op: Any, xs: Sequence[Any]) -> Any:
+def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
     """``op`` folded over ``xs``; on NumPy into one fresh buffer (no temporaries).
 
     Allocation matters here: at T = 1e6 a fresh 8 MB result per pair costs more in
-    page faults than the comparison itself, and the n-ary node's own result buffer is
-    the only one that must be new (tensors stay out-of-place for autograd).
+    page faults than the comparison itself. Children arrive lazily, so each is folded
+    and freed before the next is computed; only the node's own result is new
+    (tensors stay out-of-place for autograd).
     """
-    if len(xs) == 1:
-        return xs[0]
-    out = op(xs[0], xs[1])
+    it = iter(xs)
+    out = next(it)
+    second = next(it, None)
+    if second is None:
+        return out
+    out = op(out, second)
+    del second
     if isinstance(out, np.ndarray):
-        for x in xs[2:]:
+        for x in it:
             np_op(out, x, out=out)
         return out
-    for x in xs[2:]:
+    for x in it:
         out = op(out, x)
     return out
 
@@ -95,10 +102,10 @@ def _fold(xp: Any, op: Any, np_op: Any, xs: Sequence[Any]) -> Any:
 class MinMaxSemantics(Semantics):
     """Space robustness's recursion: AND = min, OR = max, windows in O(T)."""
 
-    def and_(self, xp: Any, xs: Sequence[Any]) -> Any:
+    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
         return _fold(xp, xp.minimum, np.minimum, xs)
 
-    def or_(self, xp: Any, xs: Sequence[Any]) -> Any:
+    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
         return _fold(xp, xp.maximum, np.maximum, xs)
 
     def always(self, xp: Any, x: Any, w: int, n: int) -> Any:

@@ -160,9 +160,9 @@ class _Walker:
         if isinstance(f, Not):
             return sem.neg(xp, self.run(f.child, lo, hi))
         if isinstance(f, And):
-            return sem.and_(xp, [self.run(c, lo, hi) for c in f.children])
+            return sem.and_(xp, (self.run(c, lo, hi) for c in f.children))
         if isinstance(f, Or):
-            return sem.or_(xp, [self.run(c, lo, hi) for c in f.children])
+            return sem.or_(xp, (self.run(c, lo, hi) for c in f.children))
         if isinstance(f, (Always, Eventually)):
             a, b = sample_offsets(f.interval, self.dt)
             n = hi - lo
@@ -256,7 +256,8 @@ def evaluate(
 
 
 def _check_nan(xp: Any, values: Any, formula: Formula) -> None:
-    if bool(xp.any(xp.isnan(values))):
+    # NaN propagates through max: one reduction, no T-sized mask
+    if math.prod(values.shape) and bool(xp.isnan(xp.max(values))):
         raise EvaluationError(
             f"robustness is NaN for {to_text(formula)!r}: a predicate's arithmetic produced "
             "NaN (0/0 or inf - inf?)"

@@ -47,27 +47,28 @@ def _blocks(n: int, w: int) -> tuple[int, int]:
 def _numpy_across_blocks(x: np.ndarray, w: int, n: int, fill: float, uf: np.ufunc) -> np.ndarray:
     batch = x.shape[:-1]
     b, length = _blocks(n, w)
-    m = x.shape[-1]
-    if m >= length:
-        padded = x[..., :length]
-    else:
-        padded = np.empty((*batch, length), dtype=x.dtype)
-        padded[..., :m] = x
-        padded[..., m:] = fill
-    X = padded.reshape(*batch, b, w)  # X[..., j, p] = x[j * w + p]
+    m = min(x.shape[-1], length)
+    # The result buffer first holds the padded input (one fresh T-sized array fewer:
+    # at T = 1e6 zeroing new pages costs as much as the arithmetic). Column p of the
+    # input is read before the output overwrites it.
+    out = np.empty((*batch, length), dtype=x.dtype)
+    out[..., :m] = x[..., :m]
+    out[..., m:] = fill
+    X = out.reshape(*batch, b, w)  # X[..., j, p] = x[j * w + p], then the result
     suffix = np.empty((*batch, w, b), dtype=x.dtype)  # suffix[..., p, j]
     suffix[..., w - 1, :] = X[..., :, w - 1]
     for p in range(w - 2, -1, -1):
         uf(suffix[..., p + 1, :], X[..., :, p], out=suffix[..., p, :])
-    out = np.empty((*batch, b, w), dtype=x.dtype)
-    out[..., :, 0] = suffix[..., 0, :]  # a window that starts a block is that block
     # window j*w+p (p >= 1): suffix of block j from p, prefix of block j+1 up to p-1.
     # The prefix is carried as one running row; the last block's p >= 1 windows start
     # at or past n and are never read.
     run = X[..., 1:, 0].copy()
+    nxt = np.empty_like(run)
+    X[..., :, 0] = suffix[..., 0, :]  # a window that starts a block is that block
     for p in range(1, w):
-        uf(suffix[..., p, : b - 1], run, out=out[..., : b - 1, p])
-        uf(run, X[..., 1:, p], out=run)
+        uf(run, X[..., 1:, p], out=nxt)
+        uf(suffix[..., p, : b - 1], run, out=X[..., : b - 1, p])
+        run, nxt = nxt, run
     return out.reshape(*batch, length)[..., :n]
 
 
