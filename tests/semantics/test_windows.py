@@ -16,7 +16,7 @@ def naive(x, w, n, op, fill):
 
 
 @pytest.mark.parametrize("w", [1, 2, 3, 7, 50, 200, 1025, 3000])
-@pytest.mark.parametrize("n", [1, 5, 49, 100])
+@pytest.mark.parametrize("n", [1, 5, 49, 100, 7000])
 def test_sliding_matches_naive(w, n):
     rng = np.random.default_rng(w * 1000 + n)
     for m in {0, 1, n, n + w - 1, n + w + 3}:

@@ -26,7 +26,10 @@ from .backend import cummax, cummin
 
 __all__ = ["sliding_max", "sliding_min", "pad_to"]
 
-_ACROSS_BLOCKS_MAX_W = 1024  # above this, too many small ufunc calls: accumulate instead
+# Across-blocks costs ~3w ufunc calls of T/w elements: worth it only when both the
+# call count is bounded and each call has enough elements to amortise its overhead.
+_ACROSS_BLOCKS_MAX_W = 1024
+_ACROSS_BLOCKS_MIN_B = 64
 
 
 def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
@@ -87,7 +90,7 @@ def _sliding(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any,
              uf: np.ufunc) -> Any:
     if w <= 1:
         return pad_to(xp, x, n, fill)
-    if isinstance(x, np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W:
+    if isinstance(x, np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W and n >= _ACROSS_BLOCKS_MIN_B * w:
         return _numpy_across_blocks(x, w, n, fill, uf)
     return _along_blocks(xp, x, w, n, fill, cum, pick)
 
