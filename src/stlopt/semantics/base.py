@@ -7,31 +7,39 @@ calls these hooks; it hands every hook arrays of layout ``batch_shape x n`` (tim
 last) and the array namespace ``xp`` they belong to, so one implementation serves
 NumPy and torch.
 
-`MinMaxSemantics` is the space-robustness recursion (min / max, O(T) windows);
-metrics that differ only at the predicates (Boolean, time robustness) subclass it.
+Most metrics need only say what their AND and OR are, as an `Aggregator` (a monoid
+over a small state, e.g. (count, sum) for a mean): `AggregatorSemantics` then derives
+the n-ary operators, the O(T) windows (`windows.sliding`) and until from them. NEW,
+whose AND depends on the minimum of its arguments, and avg, whose window is not a
+monoid, override the hooks directly.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .windows import pad_to, sliding_max, sliding_min
+from .windows import MAX, MIN, Monoid, State, pad_to, sliding, sliding_max, sliding_min
 
-__all__ = ["Semantics", "MinMaxSemantics", "PredicateContext"]
+__all__ = ["Semantics", "Aggregator", "AggregatorSemantics", "MinMaxSemantics",
+           "PredicateContext"]
 
 
 class PredicateContext:
-    """What a predicate override may need beyond the raw value ``lhs - rhs``."""
+    """What a predicate override may need beyond its raw value on ``[lo, hi)``:
+    the predicate node, the trace, and ``values(a, b)``, the raw values on any other
+    sample range (time robustness looks past ``hi`` to the end of the current run)."""
 
-    __slots__ = ("predicate", "lhs", "rhs", "trace", "lo", "hi")
+    __slots__ = ("predicate", "trace", "lo", "hi", "values")
 
-    def __init__(self, predicate: Any, lhs: Any, rhs: Any, trace: Any, lo: int, hi: int) -> None:
-        self.predicate, self.lhs, self.rhs = predicate, lhs, rhs
-        self.trace, self.lo, self.hi = trace, lo, hi
+    def __init__(self, predicate: Any, trace: Any, lo: int, hi: int,
+                 values: Callable[[int, int], Any]) -> None:
+        self.predicate, self.trace, self.lo, self.hi = predicate, trace, lo, hi
+        self.values = values
 
 
 class Semantics:
@@ -40,11 +48,15 @@ class Semantics:
     ``needs_nnf``: the evaluator rewrites the formula into negation normal form
     first (no ``Not`` reaches the metric). Window hooks receive the child's values on
     the samples the parent needs, and return ``n`` values where output ``i`` is the
-    operator over child positions ``i .. i + w - 1`` (missing positions: the identity).
+    operator over child positions ``i .. i + w - 1``; positions past the end of the
+    child's values are missing (the window is clipped; an empty one gives the identity).
     """
 
     name: ClassVar[str] = "?"
     needs_nnf: ClassVar[bool] = False
+
+    def check(self, formula: Any, trace: Any) -> None:
+        """Refuse formulas or traces the metric cannot evaluate (before any work)."""
 
     def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
         return value
@@ -70,9 +82,85 @@ class Semantics:
         """``left`` holds child values from sample 0 of the output, ``right`` from sample ``a``.
 
         Output ``i``: OR over ``j in [a, b]`` of AND(right[i + j - a], AND of left[i .. i+j-1]),
-        the inner AND skipped at ``j = 0`` (strict until, metrics.md section 1).
+        the inner AND skipped at ``j = 0`` (strict until, metrics.md section 1); offsets
+        past the end of ``right`` are left out of the OR.
         """
         raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Aggregator:
+    """An n-ary operator as a monoid: ``finish(combine(lift(r_1), ..., lift(r_m)))``.
+
+    ``lift`` turns values into states (tuples of arrays), ``finish`` states into
+    values; the identity state is the empty set, which finishes to the operator's
+    identity (-inf for OR, +inf for AND).
+    """
+
+    monoid: Monoid
+    lift: Callable[[Any, Any], State]
+    finish: Callable[[Any, State], Any]
+
+    def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
+        state: State | None = None
+        for x in xs:
+            s = self.lift(xp, x)
+            state = s if state is None else self.monoid.combine(xp, state, s)
+        assert state is not None, "n-ary operators have at least one child"
+        return self.finish(xp, state)
+
+    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        return self.finish(xp, sliding(xp, self.lift(xp, x), w, n, self.monoid))
+
+    def pad(self, xp: Any, state: State, n: int) -> State:
+        return tuple(pad_to(xp, s, n, f) for s, f in zip(state, self.monoid.identity,
+                                                         strict=True))
+
+
+class AggregatorSemantics(Semantics):
+    """A metric defined by its AND and OR aggregators (``conj``, ``disj``)."""
+
+    conj: Aggregator
+    disj: Aggregator
+
+    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+        return self.conj.reduce(xp, xs)
+
+    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+        return self.disj.reduce(xp, xs)
+
+    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        return self.conj.window(xp, x, w, n)
+
+    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        return self.disj.window(xp, x, w, n)
+
+    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+        # O(n * b): one pass per offset j, the inner AND carried as a monoid state.
+        conj, disj = self.conj, self.disj
+        left = pad_to(xp, left, n + b, math.inf)
+        valid_right = right.shape[-1]
+        inner: State | None = None
+        outer: State | None = None
+        for j in range(b + 1):
+            if j >= a:
+                k = j - a
+                count = max(0, min(n, valid_right - k))  # outputs whose offset j exists
+                if count:
+                    r = right[..., k : k + count]
+                    if inner is None:
+                        term = r
+                    else:  # binary AND(psi, AND(phi...)): not flattened (AGM is not associative)
+                        inner_value = conj.finish(xp, tuple(s[..., :count] for s in inner))
+                        term = conj.reduce(xp, (r, inner_value))
+                    state = disj.pad(xp, disj.lift(xp, term), n)
+                    outer = state if outer is None else disj.monoid.combine(xp, outer, state)
+            step = conj.lift(xp, left[..., j : j + n])
+            inner = step if inner is None else conj.monoid.combine(xp, inner, step)
+        if outer is None:  # no offset of the window lies inside the trace
+            shape = (*right.shape[:-1], n)
+            return xp.full(shape, -math.inf, dtype=right.dtype)
+        return disj.finish(xp, outer)
 
 
 def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
@@ -99,8 +187,23 @@ def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
     return out
 
 
-class MinMaxSemantics(Semantics):
+def _identity_lift(xp: Any, x: Any) -> State:
+    return (x,)
+
+
+def _identity_finish(xp: Any, s: State) -> Any:
+    return s[0]
+
+
+MIN_AGG = Aggregator(Monoid((math.inf,), (MIN,)), _identity_lift, _identity_finish)
+MAX_AGG = Aggregator(Monoid((-math.inf,), (MAX,)), _identity_lift, _identity_finish)
+
+
+class MinMaxSemantics(AggregatorSemantics):
     """Space robustness's recursion: AND = min, OR = max, windows in O(T)."""
+
+    conj = MIN_AGG
+    disj = MAX_AGG
 
     def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
         return _fold(xp, xp.minimum, np.minimum, xs)
@@ -115,7 +218,7 @@ class MinMaxSemantics(Semantics):
         return sliding_max(xp, x, w, n)
 
     def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
-        # O(n * b): one vectorised pass per offset j, carrying min(left[i .. i+j-1]).
+        # the generic loop with min/max inlined (no state tuples): the common case
         left = pad_to(xp, left, n + b, math.inf)
         right = pad_to(xp, right, n + b - a, -math.inf)
         running = None

@@ -128,11 +128,12 @@ class _Walker:
             return left * right
         return left / right
 
-    def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
+    def raw(self, p: Predicate, lo: int, hi: int) -> Any:
+        """The predicate's signed distance ``lhs - rhs`` (or ``rhs - lhs``) on ``[lo, hi)``."""
         xp = self.xp
         with np.errstate(all="ignore"):  # non-finite results are reported below, not warned
             lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
-        value = lhs - rhs if p.op in (">", ">=") else rhs - lhs
+            value = lhs - rhs if p.op in (">", ">=") else rhs - lhs
         if isinstance(value, float):  # a predicate over constants only
             value = xp.full((*self.trace.batch_shape, hi - lo), value,
                             dtype=self._dtype(), device=self._device())
@@ -142,7 +143,12 @@ class _Walker:
             raise EvaluationError(
                 f"predicate {to_text(p)!r} is not finite on the trace (division by zero?)"
             )
-        return self.sem.predicate(xp, value, PredicateContext(p, lhs, rhs, self.trace, lo, hi))
+        return value
+
+    def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
+        value = self.raw(p, lo, hi)
+        ctx = PredicateContext(p, self.trace, lo, hi, lambda a, b: self.raw(p, a, b))
+        return self.sem.predicate(self.xp, value, ctx)
 
     def _dtype(self) -> Any:
         return next(iter(self.trace.channels.values())).dtype
@@ -229,6 +235,7 @@ def evaluate(
 ) -> Any:
     """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls)."""
     _check_channels(formula, trace)
+    sem.check(formula, trace)
     if sem.needs_nnf:
         formula = nnf(formula)
     walker = _Walker(trace, sem)

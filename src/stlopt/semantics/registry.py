@@ -141,18 +141,107 @@ class MetricRegistry(Mapping[str, MetricInfo]):
 
 METRICS = MetricRegistry()
 
+def _optional_positive(name: str, doc: str) -> Param:
+    return Param(name, None, lambda v: v is None or (math.isfinite(v) and v > 0),
+                 "a finite number > 0", doc, lambda v: None if v is None else float(v))
+
+
+def _scales(name: str, doc: str) -> Param:
+    def cast(v: Any) -> dict[str, float]:
+        if not isinstance(v, Mapping):
+            raise TypeError(v)
+        return {str(k): float(x) for k, x in v.items()}
+
+    return Param(name, None, lambda v: v is None or all(math.isfinite(x) and x > 0
+                                                         for x in v.values()),
+                 "a mapping of predicate text to a finite number > 0", doc,
+                 lambda v: None if v is None else cast(v))
+
+
+_TABLE_I = {  # metrics.md section 9: weakly smooth, sound, converges, shadow, scale
+    "space": (False, True, False, False, True),
+    "lse": (True, False, True, False, True),
+    "smooth": (True, True, True, False, True),
+    "agm": (True, True, False, True, False),
+    "avg": (False, True, False, True, True),
+    "new": (True, True, True, True, True),
+}
+
+
+def _claims(name: str) -> dict[str, bool | None]:
+    return dict(zip(CLAIM_NAMES, _TABLE_I[name], strict=True)) if name in _TABLE_I else {}
+
+
 METRICS.register(
     MetricInfo(
         name="space",
         target="stlopt.semantics.space:Space",
         summary="classical space robustness: AND = min, OR = max",
         source="Donzé & Maler 2010; Fainekos & Pappas 2009",
-        claims={
-            "weakly_smooth": False,
-            "sound": True,
-            "converges": False,
-            "shadow_lifting": False,
-            "scale_invariant": True,
-        },
+        claims=_claims("space"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="time",
+        target="stlopt.semantics.time:TimeRobustness",
+        summary="time robustness: how long a predicate's truth value persists (seconds)",
+        source="Donzé & Maler 2010",
+        param_specs=(choice("side", "right", ("right", "left"),
+                            "right: theta+ (looks forward), left: theta- (looks back)"),),
+        claims=_claims("time"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="lse",
+        target="stlopt.semantics.lse:LSE",
+        summary="log-sum-exp soft max / min",
+        source="Pant, Abbas & Mangharam 2017",
+        param_specs=(positive("k", 10.0, "sharpness: LSE tends to space robustness as k grows"),),
+        claims=_claims("lse"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="smooth",
+        target="stlopt.semantics.smooth:Smooth",
+        summary="Boltzmann mean for OR, log-sum-exp for AND, on the negation normal form",
+        source="Gilpin, Kurtz & Lin 2020",
+        param_specs=(positive("k1", 10.0, "sharpness of the max (Boltzmann mean)"),
+                     positive("k2", 10.0, "sharpness of the min (log-sum-exp)")),
+        claims=_claims("smooth"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="agm",
+        target="stlopt.semantics.agm:AGM",
+        summary="arithmetic-geometric mean on predicates normalised to [-1, 1]",
+        source="Mehdipour, Vasile & Belta 2019",
+        param_specs=(
+            _optional_positive("scale", "one scale for every predicate (default: from bounds)"),
+            _scales("scales", "a scale per predicate, keyed by its printed text"),
+        ),
+        claims=_claims("agm"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="avg",
+        target="stlopt.semantics.avg:Avg",
+        summary="averaged eventually / always (no nested temporal operators, no until)",
+        source="Akazaki & Hasuo 2015",
+        claims=_claims("avg"),
+    )
+)
+METRICS.register(
+    MetricInfo(
+        name="new",
+        target="stlopt.semantics.new:NEW",
+        summary="weighted mean relative to the minimum; scale-invariant",
+        source="Varnai & Dimarogonas 2020",
+        param_specs=(positive("nu", 1.0, "sharpness: tends to space robustness as nu grows"),),
+        claims=_claims("new"),
     )
 )

@@ -1,35 +1,108 @@
-"""Sliding-window kernels over the last (time) axis.
+"""Sliding-window kernels over the last (time) axis, for any associative operator.
 
-``sliding_max(xp, x, w, n)[..., i] = max(x[..., i : i + w])`` for ``i < n``, where
-positions past the end of ``x`` hold the identity (-inf): that is how the robustness
-*signal* clips windows at the trace end (metrics.md section 1).
+A window operator of a metric is a monoid: states (tuples of arrays) with an
+associative ``combine`` and an identity state. The windowed value at sample ``i`` is
+the combination of the states at ``i .. i + w - 1``; positions past the end of the
+data hold the identity state, which is exactly how the robustness *signal* clips
+windows at the trace end (metrics.md section 1): an empty window finishes to the
+operator's identity, and a clipped window counts only the samples it has (AGM's mean
+divides by that count, not by ``w``).
 
-Both kernels use the van Herk / Gil-Werman scheme, three passes over the data
-whatever ``w`` is: cut the padded signal into blocks of ``w``, take running maxima
-forward (prefix) and backward (suffix) inside each block, and every window is the
-max of one block's suffix and the next block's prefix. On NumPy with moderate ``w``
-the running maxima are taken across blocks, one vectorised ufunc call per position
-in the block (``w`` calls over ``T / w`` elements each), which is about twice as
-fast as ``ufunc.accumulate`` along short rows; wide windows and torch use the
-cumulative max along the block.
+The van Herk / Gil-Werman scheme gives O(T) whatever ``w`` is: cut the padded
+signal into blocks of ``w``, take running combinations forward (prefix) and backward
+(suffix) inside each block, and every window is one block's suffix combined with the
+next block's prefix. How the running combinations are taken depends on the case:
+
+- one-array monoids with a NumPy ufunc (max, min, logaddexp, add) and enough blocks:
+  across blocks, one ufunc call per position in the block (3w calls over T/w
+  elements each), about twice as fast as ``ufunc.accumulate`` along short rows;
+- the same with a native cumulative op (torch ``cummax``, ``logcumsumexp``,
+  ``cumsum``; NumPy ``ufunc.accumulate``): along the block;
+- any other monoid (smooth's Boltzmann mean, carried as a (log-weight, mean) pair):
+  across blocks on NumPy when ``w <= 1024``, else a Hillis-Steele scan inside each
+  block, O(T log w) in log w vectorised passes (the only path that is not O(T)).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import array_api_compat
 import numpy as np
 
-from .backend import cummax, cummin
+from .backend import is_torch
 
-__all__ = ["sliding_max", "sliding_min", "pad_to"]
+__all__ = ["Op", "MAX", "MIN", "LOGADDEXP", "ADD", "Monoid", "sliding", "sliding_max",
+           "sliding_min", "pad_to"]
 
 # Across-blocks costs ~3w ufunc calls of T/w elements: worth it only when both the
 # call count is bounded and each call has enough elements to amortise its overhead.
 _ACROSS_BLOCKS_MAX_W = 1024
 _ACROSS_BLOCKS_MIN_B = 64
+
+State = tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Op:
+    """A one-array associative operator with identity and its native kernels."""
+
+    name: str
+    identity: float
+    ufunc: np.ufunc
+    torch_cum: Callable[[Any], Any]
+
+    def combine(self, xp: Any, a: Any, b: Any) -> Any:
+        if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+            return self.ufunc(a, b)
+        return _TORCH_COMBINE[self.name](a, b)
+
+
+def _torch(name: str) -> Callable[..., Any]:
+    def call(*args: Any) -> Any:
+        import torch
+
+        return getattr(torch, name)(*args)
+
+    return call
+
+
+def _torch_cum(name: str) -> Callable[[Any], Any]:
+    def call(x: Any) -> Any:
+        import torch
+
+        out = getattr(torch, name)(x, dim=-1)
+        return out.values if name in ("cummax", "cummin") else out
+
+    return call
+
+
+_TORCH_COMBINE = {"max": _torch("maximum"), "min": _torch("minimum"),
+                  "logaddexp": _torch("logaddexp"), "add": _torch("add")}
+
+MAX = Op("max", -math.inf, np.maximum, _torch_cum("cummax"))
+MIN = Op("min", math.inf, np.minimum, _torch_cum("cummin"))
+LOGADDEXP = Op("logaddexp", -math.inf, np.logaddexp, _torch_cum("logcumsumexp"))
+ADD = Op("add", 0.0, np.add, _torch_cum("cumsum"))
+
+
+@dataclass(frozen=True)
+class Monoid:
+    """States are tuples of arrays. ``ops`` set: the combine is component-wise with
+    those operators (fast kernels); else ``combine`` is a function of two states."""
+
+    identity: tuple[float, ...]
+    ops: tuple[Op, ...] | None = None
+    combine_fn: Callable[[Any, State, State], State] | None = None
+
+    def combine(self, xp: Any, a: State, b: State) -> State:
+        if self.ops is not None:
+            return tuple(op.combine(xp, u, v) for op, u, v in zip(self.ops, a, b, strict=True))
+        assert self.combine_fn is not None
+        return self.combine_fn(xp, a, b)
 
 
 def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
@@ -47,7 +120,9 @@ def _blocks(n: int, w: int) -> tuple[int, int]:
     return blocks, blocks * w
 
 
-def _numpy_across_blocks(x: np.ndarray, w: int, n: int, fill: float, uf: np.ufunc) -> np.ndarray:
+# ------------------------------------------------------------ one-array kernels
+def _numpy_across_blocks(x: np.ndarray, w: int, n: int, op: Op) -> np.ndarray:
+    uf = op.ufunc
     batch = x.shape[:-1]
     b, length = _blocks(n, w)
     m = min(x.shape[-1], length)
@@ -56,7 +131,7 @@ def _numpy_across_blocks(x: np.ndarray, w: int, n: int, fill: float, uf: np.ufun
     # input is read before the output overwrites it.
     out = np.empty((*batch, length), dtype=x.dtype)
     out[..., :m] = x[..., :m]
-    out[..., m:] = fill
+    out[..., m:] = op.identity
     X = out.reshape(*batch, b, w)  # X[..., j, p] = x[j * w + p], then the result
     suffix = np.empty((*batch, w, b), dtype=x.dtype)  # suffix[..., p, j]
     suffix[..., w - 1, :] = X[..., :, w - 1]
@@ -75,31 +150,111 @@ def _numpy_across_blocks(x: np.ndarray, w: int, n: int, fill: float, uf: np.ufun
     return out.reshape(*batch, length)[..., :n]
 
 
-def _along_blocks(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any) -> Any:
+def _along_blocks(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     b, length = _blocks(n, w)
-    padded = pad_to(xp, x, length, fill)
+    padded = pad_to(xp, x, length, op.identity)
     shaped = (*padded.shape[:-1], b, w)
+    if is_torch(x):
+        cum = op.torch_cum
+    else:
+        def cum(v: Any) -> Any:
+            return op.ufunc.accumulate(v, axis=-1)
     prefix = xp.reshape(cum(xp.reshape(padded, shaped)), padded.shape)
-    # suffix maxima: running maxima of the reversed signal, reversed back
+    # suffix combinations: running combinations of the reversed signal, reversed back
     rev = xp.flip(padded, axis=-1)
     suffix = xp.flip(xp.reshape(cum(xp.reshape(rev, shaped)), padded.shape), axis=-1)
-    return pick(suffix[..., :n], prefix[..., w - 1 : w - 1 + n])
+    both = op.combine(xp, suffix[..., :n], prefix[..., w - 1 : w - 1 + n])
+    if op.name in ("max", "min"):  # idempotent: the overlap at block starts is harmless
+        return both
+    return xp.where(_block_starts(xp, n, w, x), suffix[..., :n], both)
 
 
-def _sliding(xp: Any, x: Any, w: int, n: int, fill: float, cum: Any, pick: Any,
-             uf: np.ufunc) -> Any:
+def _block_starts(xp: Any, n: int, w: int, like: Any) -> Any:
+    """Windows that start a block are that block: its suffix alone (the prefix at
+    ``i + w - 1`` would be the same block again, counted twice by a sum)."""
+    return (xp.arange(n, device=array_api_compat.device(like)) % w) == 0
+
+
+def sliding_op(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
+    """``op`` over each window of ``w`` samples, ``n`` windows, identity past the end."""
     if w <= 1:
-        return pad_to(xp, x, n, fill)
+        return pad_to(xp, x, n, op.identity)
     if isinstance(x, np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W and n >= _ACROSS_BLOCKS_MIN_B * w:
-        return _numpy_across_blocks(x, w, n, fill, uf)
-    return _along_blocks(xp, x, w, n, fill, cum, pick)
+        return _numpy_across_blocks(x, w, n, op)
+    return _along_blocks(xp, x, w, n, op)
 
 
 def sliding_max(xp: Any, x: Any, w: int, n: int) -> Any:
     """Max over each window of ``w`` samples, ``n`` windows, -inf past the end."""
-    return _sliding(xp, x, w, n, -math.inf, cummax, xp.maximum, np.maximum)
+    return sliding_op(xp, x, w, n, MAX)
 
 
 def sliding_min(xp: Any, x: Any, w: int, n: int) -> Any:
     """Min over each window of ``w`` samples, ``n`` windows, +inf past the end."""
-    return _sliding(xp, x, w, n, math.inf, cummin, xp.minimum, np.minimum)
+    return sliding_op(xp, x, w, n, MIN)
+
+
+# ------------------------------------------------------------ general monoids
+def _generic_numpy_across(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
+    b, length = _blocks(n, w)
+    X = [pad_to(xp, s, length, fill).reshape(*s.shape[:-1], b, w)
+         for s, fill in zip(states, mon.identity, strict=True)]
+
+    def col(p: int, rows: slice = slice(None)) -> State:
+        return tuple(x[..., rows, p] for x in X)
+
+    suffix: list[State] = [()] * w
+    suffix[w - 1] = col(w - 1)
+    for p in range(w - 2, -1, -1):
+        suffix[p] = mon.combine(xp, col(p), suffix[p + 1])
+    outs = [np.empty((*s.shape[:-1], b, w), dtype=np.result_type(s)) for s in states]
+    for o, s in zip(outs, suffix[0], strict=True):
+        o[..., :, 0] = s
+    run = col(0, slice(1, None))
+    for p in range(1, w):
+        term = mon.combine(xp, tuple(s[..., : b - 1] for s in suffix[p]), run)
+        for o, t in zip(outs, term, strict=True):
+            o[..., : b - 1, p] = t
+        run = mon.combine(xp, run, col(p, slice(1, None)))
+    return tuple(o.reshape(*o.shape[:-2], length)[..., :n] for o in outs)
+
+
+def _scan_in_blocks(xp: Any, X: list[Any], w: int, mon: Monoid, reverse: bool) -> list[Any]:
+    """Inclusive Hillis-Steele scan along the last axis of ``... x b x w`` arrays."""
+    shift = 1
+    while shift < w:
+        head = tuple(x[..., :-shift] for x in X)  # positions p
+        tail = tuple(x[..., shift:] for x in X)  # positions p + shift
+        comb = mon.combine(xp, head, tail)
+        if reverse:  # suffix scan: p takes p + shift
+            X = [xp.concat([c, x[..., -shift:]], axis=-1) for c, x in zip(comb, X, strict=True)]
+        else:  # prefix scan: p + shift takes p
+            X = [xp.concat([x[..., :shift], c], axis=-1) for c, x in zip(comb, X, strict=True)]
+        shift *= 2
+    return X
+
+
+def _generic_along(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
+    b, length = _blocks(n, w)
+    padded = [pad_to(xp, s, length, fill) for s, fill in zip(states, mon.identity, strict=True)]
+    shaped = [xp.reshape(p, (*p.shape[:-1], b, w)) for p in padded]
+    prefix = [xp.reshape(p, q.shape) for p, q in
+              zip(_scan_in_blocks(xp, shaped, w, mon, False), padded, strict=True)]
+    suffix = [xp.reshape(s, q.shape) for s, q in
+              zip(_scan_in_blocks(xp, shaped, w, mon, True), padded, strict=True)]
+    both = mon.combine(xp, tuple(s[..., :n] for s in suffix),
+                       tuple(p[..., w - 1 : w - 1 + n] for p in prefix))
+    starts = _block_starts(xp, n, w, states[0])
+    return tuple(xp.where(starts, s[..., :n], c) for s, c in zip(suffix, both, strict=True))
+
+
+def sliding(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
+    """The monoid over each window of ``w`` states, ``n`` windows, identity past the end."""
+    if mon.ops is not None:
+        return tuple(sliding_op(xp, s, w, n, op) for s, op in zip(states, mon.ops, strict=True))
+    if w <= 1:
+        return tuple(pad_to(xp, s, n, f) for s, f in zip(states, mon.identity, strict=True))
+    if (isinstance(states[0], np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W
+            and n >= _ACROSS_BLOCKS_MIN_B * w):
+        return _generic_numpy_across(xp, states, w, n, mon)
+    return _generic_along(xp, states, w, n, mon)

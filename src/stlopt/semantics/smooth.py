@@ -1,0 +1,64 @@
+"""Smooth robustness (Gilpin, Kurtz & Lin 2020): Boltzmann mean for OR, LSE for AND.
+
+``OR(r) = sum r_i exp(k1 r_i) / sum exp(k1 r_i)`` (a weighted mean, <= max),
+``AND(r) = -(1/k2) log sum exp(-k2 r_i)`` (<= min) (metrics.md section 5). Both
+under-approximate, so the value is sound only when negations sit on predicates: the
+evaluator works on the negation normal form (``needs_nnf``).
+
+The Boltzmann mean is carried as a monoid state ``(L, m)`` = (log of the total
+weight ``k1 r``, weighted mean), combined by ``L = logaddexp(L1, L2)`` and the convex
+combination of the means: stable for any |k1 r|, exact for the n-ary mean, and
+associative, so windows take the O(T) block scheme.
+Claims (seed paper Table I): weakly smooth, sound, converges, scale-invariant; not
+shadow-lifting.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .base import Aggregator, AggregatorSemantics
+from .lse import soft_min
+from .windows import Monoid, State
+
+__all__ = ["Smooth", "boltzmann"]
+
+
+def _weighted(xp: Any, m: Any, w: Any) -> Any:
+    # a zero weight contributes nothing, even for an infinite mean (inf * 0 is nan)
+    return xp.where(w == 0, 0.0, m * w)
+
+
+def _combine(xp: Any, a: State, b: State) -> State:
+    (l1, m1), (l2, m2) = a, b
+    with np.errstate(invalid="ignore"):
+        L = xp.logaddexp(l1, l2)
+        w1 = xp.exp(l1 - L)
+        w2 = xp.exp(l2 - L)
+        m = _weighted(xp, m1, w1) + _weighted(xp, m2, w2)
+    # L = +inf: some member is +inf and dominates; L = -inf: every member is -inf (or none)
+    m = xp.where(L == math.inf, math.inf, xp.where(L == -math.inf, -math.inf, m))
+    return L, m
+
+
+_BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine)
+
+
+def boltzmann(k: float) -> Aggregator:
+    return Aggregator(_BOLTZMANN, lambda xp, r: (k * r, r), lambda xp, s: s[1])
+
+
+class Smooth(AggregatorSemantics):
+    name = "smooth"
+    needs_nnf = True
+
+    def __init__(self, k1: float = 10.0, k2: float = 10.0) -> None:
+        self.k1, self.k2 = k1, k2
+        self.conj = soft_min(k2)
+        self.disj = boltzmann(k1)
+
+    def __repr__(self) -> str:
+        return f"Smooth(k1={self.k1}, k2={self.k2})"
