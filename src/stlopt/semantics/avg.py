@@ -23,7 +23,7 @@ import math
 from typing import Any
 
 from ..errors import EvaluationError
-from ..spec.ast import Always, Eventually, Formula, Release, Until
+from ..spec.ast import Formula, Release, Until
 from ..spec.printer import to_text
 from ..spec.transforms import children, is_temporal
 from .base import MinMaxSemantics
@@ -91,10 +91,7 @@ class Avg(MinMaxSemantics):
             ones = xp.astype(xp.arange(count) < c, x.dtype)
             counts = ones if counts is None else counts + ones
         mean = acc / counts
-        if is_max:
-            value = xp.where(run > 0, mean, run)
-        else:
-            value = xp.where(run > 0, run, mean)
+        value = xp.where(run > 0, mean, run) if is_max else xp.where(run > 0, run, mean)
         return pad_to(xp, value, n, -math.inf if is_max else math.inf)
 
     def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:

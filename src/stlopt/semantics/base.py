@@ -87,6 +87,12 @@ class Semantics:
         """
         raise NotImplementedError
 
+    def release(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+        """``phi R psi``, by its definition ``!(!phi U !psi)``. Metrics evaluated on the
+        negation normal form override this with the direct dual, so that no negation
+        reappears above a temporal operator."""
+        return self.neg(xp, self.until(xp, self.neg(xp, left), self.neg(xp, right), a, b, n))
+
 
 @dataclass(frozen=True)
 class Aggregator:
@@ -136,31 +142,46 @@ class AggregatorSemantics(Semantics):
         return self.disj.window(xp, x, w, n)
 
     def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
-        # O(n * b): one pass per offset j, the inner AND carried as a monoid state.
-        conj, disj = self.conj, self.disj
-        left = pad_to(xp, left, n + b, math.inf)
-        valid_right = right.shape[-1]
-        inner: State | None = None
-        outer: State | None = None
-        for j in range(b + 1):
-            if j >= a:
-                k = j - a
-                count = max(0, min(n, valid_right - k))  # outputs whose offset j exists
-                if count:
-                    r = right[..., k : k + count]
-                    if inner is None:
-                        term = r
-                    else:  # binary AND(psi, AND(phi...)): not flattened (AGM is not associative)
-                        inner_value = conj.finish(xp, tuple(s[..., :count] for s in inner))
-                        term = conj.reduce(xp, (r, inner_value))
-                    state = disj.pad(xp, disj.lift(xp, term), n)
-                    outer = state if outer is None else disj.monoid.combine(xp, outer, state)
-            step = conj.lift(xp, left[..., j : j + n])
-            inner = step if inner is None else conj.monoid.combine(xp, inner, step)
-        if outer is None:  # no offset of the window lies inside the trace
-            shape = (*right.shape[:-1], n)
-            return xp.full(shape, -math.inf, dtype=right.dtype)
-        return disj.finish(xp, outer)
+        return _until_loop(xp, self.conj, self.disj, left, right, a, b, n, math.inf)
+
+    def release(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+        if not self.needs_nnf:
+            return super().release(xp, left, right, a, b, n)
+        # the direct dual: AND over the window of OR(psi, OR of phi over [k, k'))
+        return _until_loop(xp, self.disj, self.conj, left, right, a, b, n, -math.inf)
+
+
+def _until_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any, right: Any,
+                a: int, b: int, n: int, left_fill: float) -> Any:
+    """Until (inner AND, outer OR) or the release dual (inner OR, outer AND).
+
+    O(n * b): one pass per offset j, the inner operator carried as a monoid state.
+    Offsets past the end of ``right`` are left out of the outer operator.
+    """
+    left = pad_to(xp, left, n + b, left_fill)
+    valid_right = right.shape[-1]
+    inner: State | None = None
+    outer: State | None = None
+    for j in range(b + 1):
+        if j >= a:
+            k = j - a
+            count = max(0, min(n, valid_right - k))  # outputs whose offset j exists
+            if count:
+                r = right[..., k : k + count]
+                if inner is None:
+                    term = r
+                else:  # binary AND(psi, AND(phi...)): not flattened (AGM is not associative)
+                    inner_value = inner_op.finish(xp, tuple(s[..., :count] for s in inner))
+                    term = inner_op.reduce(xp, (r, inner_value))
+                state = outer_op.pad(xp, outer_op.lift(xp, term), n)
+                outer = state if outer is None else outer_op.monoid.combine(xp, outer, state)
+        step = inner_op.lift(xp, left[..., j : j + n])
+        inner = step if inner is None else inner_op.monoid.combine(xp, inner, step)
+    if outer is None:  # no offset of the window lies inside the trace: the identity
+        shape = (*right.shape[:-1], n)
+        return outer_op.finish(xp, outer_op.pad(xp, outer_op.lift(
+            xp, xp.zeros((*shape[:-1], 0), dtype=right.dtype)), n))
+    return outer_op.finish(xp, outer)
 
 
 def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:

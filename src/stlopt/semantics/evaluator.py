@@ -90,10 +90,6 @@ def _horizon_samples(f: Formula, dt: float) -> int:
     return own + max(_horizon_samples(c, dt) for c in children(f))
 
 
-def _release_as_until(f: Release) -> Formula:
-    return Not(Until(f.interval, Not(f.left), Not(f.right)))
-
-
 class _Walker:
     __slots__ = ("trace", "sem", "xp", "T", "dt", "shape")
 
@@ -178,14 +174,13 @@ class _Walker:
             child = self.run(f.child, min(lo + a, T), min(hi + b, T))
             op = sem.always if isinstance(f, Always) else sem.eventually
             return op(xp, child, b - a + 1, n)
-        if isinstance(f, Until):
+        if isinstance(f, (Until, Release)):
             a, b = sample_offsets(f.interval, self.dt)
             n = hi - lo
             left = self.run(f.left, lo, min(hi + b, T))
             right = self.run(f.right, min(lo + a, T), min(hi + b, T))
-            return sem.until(xp, left, right, a, b, n)
-        if isinstance(f, Release):
-            return self.run(_release_as_until(f), lo, hi)
+            op = sem.until if isinstance(f, Until) else sem.release
+            return op(xp, left, right, a, b, n)
         raise TypeError(f"not a formula node: {f!r}")  # pragma: no cover
 
 

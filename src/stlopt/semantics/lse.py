@@ -12,6 +12,7 @@ not shadow-lifting.
 from __future__ import annotations
 
 import math
+
 from .base import Aggregator, AggregatorSemantics
 from .windows import LOGADDEXP, Monoid
 

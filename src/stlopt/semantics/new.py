@@ -65,7 +65,8 @@ class _Sums:
     def result(self) -> Any:
         xp, rmin = self.xp, self.rmin
         ratio = self.num / xp.where(self.den == 0, 1.0, self.den)
-        value = xp.where(self.neg, rmin * ratio, ratio)
+        with np.errstate(invalid="ignore"):  # inf * 0 where r_min is infinite: replaced below
+            value = xp.where(self.neg, rmin * ratio, ratio)
         value = xp.where(rmin == 0, 0.0, value)
         return xp.where(xp.isfinite(rmin), value, rmin)  # +-inf minimum: the value itself
 
@@ -114,7 +115,9 @@ class NEW(Semantics):
                     break
                 sums.add(x[..., start + j : start + j + c])
             pieces.append(sums.result() if sums.num is not None else rmin)
-        return pieces[0] if len(pieces) == 1 else xp.concat(pieces, axis=-1)
+        if len(pieces) <= 1:
+            return pieces[0] if pieces else rmin_all  # n == 0: nothing to compute
+        return xp.concat(pieces, axis=-1)
 
     def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return self._window_and(xp, x, w, n)

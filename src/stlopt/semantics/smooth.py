@@ -40,7 +40,7 @@ def _combine(xp: Any, a: State, b: State) -> State:
         w2 = xp.exp(l2 - L)
         m = _weighted(xp, m1, w1) + _weighted(xp, m2, w2)
     # L = +inf: some member is +inf and dominates; L = -inf: every member is -inf (or none)
-    m = xp.where(L == math.inf, math.inf, xp.where(L == -math.inf, -math.inf, m))
+    m = xp.where(math.inf == L, math.inf, xp.where(-math.inf == L, -math.inf, m))
     return L, m
 
 

@@ -37,7 +37,7 @@ class TimeRobustness(MinMaxSemantics):
         else:
             v = value if ctx.lo == 0 else ctx.values(0, ctx.hi)
         holds = v > 0 if strict else v >= 0
-        chi = xp.where(holds, 1.0, -1.0)
+        chi = 2.0 * xp.astype(holds, v.dtype) - 1.0
         m = v.shape[-1]
         idx = xp.arange(m)
         if m == 0:
