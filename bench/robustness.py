@@ -1,12 +1,18 @@
-"""Robustness speed: the paper task's specification, full signal, stlopt vs RTAMT.
+"""Robustness speed: the paper task's specification, full signal, every metric.
 
-    python bench/robustness.py [--sizes 1e3,1e4,1e5,1e6] [--rtamt-max 1e6] [--repeat 5]
+    python bench/robustness.py [--sizes 1e3,1e4,1e5,1e6] [--rtamt-max 1e6] [--repeat 3]
+                               [--metrics space,time,...] [--no-torch] [--no-stljax]
 
-A 2-D trace at 100 Hz (a smooth random path through the workspace) of T samples;
-the full robustness signal (a value at every sample). stlopt's time is the best of
-``--repeat`` runs; RTAMT's discrete-time offline monitor runs once per size (it is
-slow) up to ``--rtamt-max`` samples, and both results are checked equal.
-Prints one table; run by hand, not by CI.
+Part 1: a 2-D trace at 100 Hz (a smooth random path through the workspace) of T
+samples, the full robustness signal (a value at every sample) under every metric,
+best of ``--repeat`` runs. Space robustness is compared with RTAMT's discrete-time
+offline monitor in the same run (once per size, up to ``--rtamt-max``), values
+checked equal.
+
+Part 2: value plus gradient on torch for a batch of 256 traces of 1600 samples, per
+differentiable metric, and the same with stljax (its logsumexp and softmax
+approximations, on JAX CPU) where stljax can be imported.
+Prints tables; run by hand, not by CI.
 """
 
 from __future__ import annotations
@@ -22,15 +28,18 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 import stlopt
-from stlopt.demo import paper_spec_text
+from stlopt.demo import BOUNDS, paper_spec_text
+
+METRIC_KW = {"agm": {}}
 
 
-def trace_arrays(T: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def trace_arrays(T: int, seed: int = 0, batch: tuple[int, ...] = ()) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng(seed)
     t = np.arange(T) * 0.01
-    x = 0.5 + 0.15 * np.sin(0.31 * t + rng.uniform(0, 6)) + 0.01 * rng.normal(size=T)
-    y = 0.2 * np.sin(0.53 * t + rng.uniform(0, 6)) + 0.01 * rng.normal(size=T)
-    return x, y
+    ph = rng.uniform(0, 6, size=(*batch, 2, 1))
+    x = 0.5 + 0.15 * np.sin(0.31 * t + ph[..., 0, :]) + 0.01 * rng.normal(size=(*batch, T))
+    y = 0.2 * np.sin(0.53 * t + ph[..., 1, :]) + 0.01 * rng.normal(size=(*batch, T))
+    return np.clip(x, *BOUNDS["x"]), np.clip(y, *BOUNDS["y"])
 
 
 def rtamt_spec_text() -> str:
@@ -44,14 +53,13 @@ def rtamt_spec_text() -> str:
             f"(eventually[1300:1500] {c})")
 
 
-def time_stlopt(formula, trace, repeat: int) -> tuple[float, np.ndarray]:
-    best = float("inf")
-    values = None
+def best_of(fn, repeat: int) -> tuple[float, object]:
+    best, out = float("inf"), None
     for _ in range(repeat):
         start = time.perf_counter()
-        values = stlopt.robustness(formula, trace, at="all").values
+        out = fn()
         best = min(best, time.perf_counter() - start)
-    return best, values
+    return best, out
 
 
 def time_rtamt(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
@@ -68,30 +76,112 @@ def time_rtamt(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
     return time.perf_counter() - start, np.array([v for _, v in out])
 
 
+def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
+    metrics = args.metrics.split(",")
+    sizes = [int(float(s)) for s in args.sizes.split(",")]
+    table: dict[str, dict[int, float]] = {m: {} for m in metrics}
+    rtamt_row: dict[int, tuple[float, str]] = {}
+    for size in sizes:
+        x, y = trace_arrays(size)
+        trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y, bounds=BOUNDS)
+        for m in metrics:
+            secs, sig = best_of(lambda m=m: stlopt.robustness(formula, trace, m, at="all"),
+                                args.repeat)
+            table[m][size] = secs
+            if m == "space" and size <= args.rtamt_max:
+                theirs, ref = time_rtamt(x, y)
+                same = np.allclose(sig.values, ref, rtol=0, atol=1e-12)
+                rtamt_row[size] = (theirs, "yes" if same else "NO")
+            print(f"  done {m} T={size}", file=sys.stderr, flush=True)
+    print("\nFull robustness signal, paper specification, seconds (best of "
+          f"{args.repeat}); RTAMT once")
+    print(f"{'metric':<12}" + "".join(f"{'T=' + f'{s:.0e}':>12}" for s in sizes))
+    for m in metrics:
+        print(f"{m:<12}" + "".join(f"{table[m][s]:>12.4f}" for s in sizes))
+    if rtamt_row:
+        print(f"{'RTAMT':<12}" + "".join(
+            f"{rtamt_row[s][0]:>12.3f}" if s in rtamt_row else f"{'skipped':>12}" for s in sizes))
+        print(f"{'speed-up':<12}" + "".join(
+            f"{rtamt_row[s][0] / table['space'][s]:>11.0f}x" if s in rtamt_row and "space" in
+            table else f"{'-':>12}" for s in sizes))
+        print(f"{'equal':<12}" + "".join(f"{rtamt_row[s][1] if s in rtamt_row else '-':>12}"
+                                           for s in sizes))
+
+
+def part2(args: argparse.Namespace, formula: stlopt.Formula) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    x, y = trace_arrays(1600, batch=(256,))
+    print("\nTorch value + gradient, batch of 256 traces x 1600 samples, seconds (best of "
+          f"{args.repeat})")
+    print(f"{'metric':<12}{'stlopt':>12}")
+    for m in ("space", "lse", "smooth", "agm", "new"):
+        def run(m=m):
+            xt = torch.tensor(x, requires_grad=True)
+            yt = torch.tensor(y, requires_grad=True)
+            tr = stlopt.Trace.from_arrays(dt=0.01, x=xt, y=yt, bounds=BOUNDS)
+            v = stlopt.robustness(formula, tr, m)
+            v.sum().backward()
+            return xt.grad
+
+        secs, grad = best_of(run, args.repeat)
+        finite = bool(torch.isfinite(grad).all())
+        print(f"{m:<12}{secs:>12.4f}" + ("" if finite else "  (non-finite gradient!)"))
+    if args.no_stljax:
+        return
+    try:
+        stljax_rows = stljax_bench(x, y, args.repeat)
+    except Exception as exc:  # a peer that cannot run is recorded, not fatal
+        print(f"stljax: could not run ({type(exc).__name__}: {exc})")
+        return
+    for name, secs in stljax_rows:
+        print(f"{name:<24}{secs:>12.4f}")
+
+
+def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, float]]:
+    import jax
+    import jax.numpy as jnp
+    from stljax.formula import And, Eventually, GreaterThan, LessThan, Predicate
+
+    jax.config.update("jax_enable_x64", True)
+    px = Predicate("x", lambda s: s[..., 0])
+    py = Predicate("y", lambda s: s[..., 1])
+
+    def region(xl, xh, yl, yh):
+        return And(And(GreaterThan(px, xl), LessThan(px, xh)),
+                   And(GreaterThan(py, yl), LessThan(py, yh)))
+
+    phi = And(And(Eventually(region(0.60, 0.70, 0.15, 0.25), interval=[300, 400]),
+                  Eventually(region(0.35, 0.45, -0.05, 0.05), interval=[800, 1000])),
+              Eventually(region(0.55, 0.65, -0.25, -0.15), interval=[1300, 1500]))
+    sig = jnp.stack([jnp.asarray(x), jnp.asarray(y)], axis=-1)  # batch x time x 2
+    rows = []
+    for approx in ("logsumexp", "softmax"):
+        def value(s, approx=approx):
+            return jax.vmap(lambda one: phi.robustness(one, approx_method=approx,
+                                                       temperature=10.0))(s).sum()
+
+        grad = jax.jit(jax.value_and_grad(value))
+        grad(sig)[1].block_until_ready()  # compile
+        secs, _ = best_of(lambda: grad(sig)[1].block_until_ready(), repeat)
+        rows.append((f"stljax {approx}", secs))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1e3,1e4,1e5,1e6")
     ap.add_argument("--rtamt-max", type=float, default=1e6)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--metrics", default=",".join(stlopt.METRICS))
+    ap.add_argument("--no-torch", action="store_true")
+    ap.add_argument("--no-stljax", action="store_true")
     args = ap.parse_args()
     formula = stlopt.parse(paper_spec_text())
-    rows = []
-    for size in (int(float(s)) for s in args.sizes.split(",")):
-        x, y = trace_arrays(size)
-        trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y)
-        ours, values = time_stlopt(formula, trace, args.repeat)
-        if size <= args.rtamt_max:
-            theirs, ref = time_rtamt(x, y)
-            agree = "yes" if np.allclose(values, ref, rtol=0, atol=1e-12) else "NO"
-            rows.append((size, ours, theirs, theirs / ours, agree))
-        else:
-            rows.append((size, ours, None, None, "-"))
-        print(f"  done T={size}", file=sys.stderr, flush=True)
-    print(f"{'T':>9}  {'stlopt s':>10}  {'RTAMT s':>10}  {'speed-up':>9}  equal")
-    for size, ours, theirs, ratio, agree in rows:
-        t_str = f"{theirs:10.3f}" if theirs is not None else f"{'skipped':>10}"
-        r_str = f"{ratio:8.0f}x" if ratio is not None else f"{'-':>9}"
-        print(f"{size:>9}  {ours:10.5f}  {t_str}  {r_str}  {agree}")
+    part1(args, formula)
+    if not args.no_torch:
+        part2(args, formula)
 
 
 if __name__ == "__main__":

@@ -9,9 +9,10 @@ and predicates as in space robustness.
 
 Fragment: F and G whose operand has no temporal operator, boolean operators above
 them; until, release and nested temporal operators are refused by `check` with the
-operator's position. Cost: a window of w samples takes w vectorised passes, O(T w):
-the running-extremum sum is not a monoid, so the O(T) block scheme does not apply
-(an O(T) algorithm needs a sequential next-greater-element pass; see the README).
+operator's position. Cost: O(T w), each window reduced on its own as a strided view
+in chunks of at most 2^21 elements: the running-extremum sum is not a monoid, so the
+O(T) block scheme does not apply (an O(T) algorithm needs the nearest larger value
+of every sample, a sequential pass; see the README).
 A clipped window averages over the N samples it has.
 Claims (seed paper Table I): sound, shadow-lifting, scale-invariant; not weakly
 smooth, not convergent.
@@ -26,8 +27,11 @@ from ..errors import EvaluationError
 from ..spec.ast import Formula, Release, Until
 from ..spec.printer import to_text
 from ..spec.transforms import children, is_temporal
+from .backend import cummax, cummin
 from .base import MinMaxSemantics
-from .windows import pad_to
+from .windows import window_view
+
+_BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x w)
 
 __all__ = ["Avg"]
 
@@ -67,32 +71,27 @@ class Avg(MinMaxSemantics):
         walk(formula, None)
 
     def _running(self, xp: Any, x: Any, w: int, n: int, *, is_max: bool) -> Any:
-        m = x.shape[-1]
-        pick = xp.maximum if is_max else xp.minimum
-        run = None
-        acc = None
-        count = max(0, min(n, m))  # outputs with at least one sample in their window
-        if count == 0:
-            shape = (*x.shape[:-1], n)
-            return xp.full(shape, -math.inf if is_max else math.inf, dtype=x.dtype)
-        counts = None
-        for j in range(w):
-            c = max(0, min(count, m - j))  # outputs whose window has offset j
-            if c == 0:
-                break
-            cur = x[..., j : j + c]
-            if run is None:
-                run = cur
+        fill = -math.inf if is_max else math.inf
+        view = window_view(xp, x, w, n, fill)  # ... x n x w; padding never changes the run
+        counts = xp.clip(x.shape[-1] - xp.arange(n, dtype=x.dtype), 0, w)  # samples per window
+        batch = max(1, math.prod(x.shape[:-1]))
+        chunk = max(1, _BUDGET // (w * batch))
+        pieces = []
+        for i in range(0, n, chunk):
+            block = view[..., i : i + chunk, :]
+            run = (cummax if is_max else cummin)(block)
+            N = counts[i : i + chunk]
+            valid = xp.arange(w) < N[:, None]
+            part = xp.maximum(run, 0.0) if is_max else xp.minimum(run, 0.0)
+            mean = xp.sum(xp.where(valid, part, 0.0), axis=-1) / xp.maximum(N, 1.0)
+            last = run[..., -1]
+            if is_max:
+                pieces.append(xp.where(last > 0, mean, last))
             else:
-                run = xp.concat([pick(run[..., :c], cur), run[..., c:]], axis=-1)
-            part = xp.maximum(run[..., :c], 0.0) if is_max else xp.minimum(run[..., :c], 0.0)
-            part = pad_to(xp, part, count, 0.0)
-            acc = part if acc is None else acc + part
-            ones = xp.astype(xp.arange(count) < c, x.dtype)
-            counts = ones if counts is None else counts + ones
-        mean = acc / counts
-        value = xp.where(run > 0, mean, run) if is_max else xp.where(run > 0, run, mean)
-        return pad_to(xp, value, n, -math.inf if is_max else math.inf)
+                pieces.append(xp.where(last > 0, last, mean))
+        if not pieces:
+            return xp.full((*x.shape[:-1], 0), fill, dtype=x.dtype)
+        return pieces[0] if len(pieces) == 1 else xp.concat(pieces, axis=-1)
 
     def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return self._running(xp, x, w, n, is_max=True)

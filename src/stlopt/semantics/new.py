@@ -10,10 +10,10 @@ second), so nothing overflows; tends to space robustness as nu grows; exactly
 scale-invariant.
 
 Cost: the weights depend on the minimum of the whole window, so windows are not a
-monoid: a window of w samples takes one pass per offset after an O(T) sliding
-minimum, O(T w) time, with memory bounded to a few arrays of ``chunk`` outputs (the
-outputs are processed in chunks, which also keeps them in cache). Until is
-O(T b^2): each inner conjunction over [k, k+j) is its own windowed AND.
+monoid: every window is reduced on its own, O(T w) time, as a strided view of the
+signal processed in chunks of at most 2^21 elements (batch x outputs x w), which
+bounds the memory whatever T. Until is O(T b^2): each inner conjunction over
+[k, k+j) is its own windowed AND.
 Claims (seed paper Table I): every property (weakly smooth, sound, converges,
 shadow-lifting, scale-invariant).
 """
@@ -27,48 +27,55 @@ from typing import Any
 import numpy as np
 
 from .base import Semantics
-from .windows import pad_to, sliding_min
+from .windows import pad_to, window_view
 
 __all__ = ["NEW"]
 
-_CHUNK = 1 << 16
+_BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x w)
 
 
-class _Sums:
-    """Running numerator and denominator of NEW's AND for a fixed ``r_min``."""
+def _and_axis(xp: Any, X: Any, nu: float) -> Any:
+    """NEW's AND over the last axis of ``X`` (``... x m``); +inf entries are neutral."""
+    if isinstance(X, np.ndarray):
+        fast = _and_axis_numpy(X, nu)
+        if fast is not None:
+            return fast
+    rmin = xp.min(X, axis=-1)
+    r = rmin[..., None]
+    neg = r < 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        safe = xp.where((r == 0) | ~xp.isfinite(r), 1.0, r)
+        rt = (X - r) / safe  # <= 0 where r_min < 0, >= 0 where r_min > 0
+        e = xp.exp(xp.where(neg, nu, -nu) * rt)  # every weight <= 1
+        # the clamp only keeps the unselected branch finite (for autograd)
+        term = xp.where(neg, xp.exp(xp.minimum(rt, 0.0)) * e, xp.where(e == 0, 0.0, X * e))
+        num, den = xp.sum(term, axis=-1), xp.sum(e, axis=-1)
+        ratio = num / xp.where(den == 0, 1.0, den)
+        value = xp.where(rmin < 0, rmin * ratio, ratio)
+    value = xp.where(rmin == 0, 0.0, value)
+    return xp.where(xp.isfinite(rmin), value, rmin)  # +-inf minimum: the value itself
 
-    def __init__(self, xp: Any, rmin: Any, nu: float) -> None:
-        self.xp, self.rmin, self.nu = xp, rmin, nu
-        self.neg = rmin < 0
-        safe = xp.where((rmin == 0) | ~xp.isfinite(rmin), 1.0, rmin)
-        self.safe = safe
-        self.q = xp.where(self.neg, nu, -nu)
-        self.num: Any = None
-        self.den: Any = None
 
-    def add(self, r: Any, upto: int | None = None) -> None:
-        """Add arguments ``r`` for the first ``upto`` outputs (all when None)."""
-        xp = self.xp
-        c = r.shape[-1]
-        rmin, safe, q, neg = (a[..., :c] for a in (self.rmin, self.safe, self.q, self.neg))
-        with np.errstate(invalid="ignore", over="ignore"):
-            rt = (r - rmin) / safe
-            e = xp.exp(q * rt)
-            # rt <= 0 where r_min < 0: the clamp only keeps the other branch finite (autograd)
-            term = xp.where(neg, xp.exp(xp.minimum(rt, 0.0)) * e, xp.where(e == 0, 0.0, r * e))
-        n = self.rmin.shape[-1]
-        if c < n:
-            e, term = pad_to(xp, e, n, 0.0), pad_to(xp, term, n, 0.0)
-        self.num = term if self.num is None else self.num + term
-        self.den = e if self.den is None else self.den + e
-
-    def result(self) -> Any:
-        xp, rmin = self.xp, self.rmin
-        ratio = self.num / xp.where(self.den == 0, 1.0, self.den)
-        with np.errstate(invalid="ignore"):  # inf * 0 where r_min is infinite: replaced below
-            value = xp.where(self.neg, rmin * ratio, ratio)
-        value = xp.where(rmin == 0, 0.0, value)
-        return xp.where(xp.isfinite(rmin), value, rmin)  # +-inf minimum: the value itself
+def _and_axis_numpy(X: np.ndarray, nu: float) -> np.ndarray | None:
+    """The same AND with the sign branch taken per row, not per element, and the
+    exponents folded into one multiply-add: about half the work of the guarded form
+    (no autograd to protect). Rows with an infinite entry return None (use the
+    guarded form)."""
+    rmin = X.min(axis=-1)
+    if not np.isfinite(rmin).all() or not np.isfinite(X).all():
+        return None
+    out = np.zeros(rmin.shape)
+    neg, pos = rmin < 0, rmin > 0
+    if neg.any():
+        Xn, rn = X[neg], rmin[neg][:, None]
+        e = np.exp(Xn * (nu / rn) - nu)  # exp(nu rt), rt = X / r_min - 1 <= 0
+        t = e * e if nu == 1.0 else np.exp(Xn * ((1.0 + nu) / rn) - (1.0 + nu))
+        out[neg] = rn[:, 0] * t.sum(axis=-1) / e.sum(axis=-1)
+    if pos.any():
+        Xp, rp = X[pos], rmin[pos][:, None]
+        e = np.exp(nu - Xp * (nu / rp))  # exp(-nu rt) <= 1
+        out[pos] = (Xp * e).sum(axis=-1) / e.sum(axis=-1)
+    return out
 
 
 class NEW(Semantics):
@@ -84,13 +91,7 @@ class NEW(Semantics):
     def _and(self, xp: Any, xs: Sequence[Any]) -> Any:
         if len(xs) == 1:
             return xs[0]
-        rmin = xs[0]
-        for x in xs[1:]:
-            rmin = xp.minimum(rmin, x)
-        sums = _Sums(xp, rmin, self.nu)
-        for x in xs:
-            sums.add(x)
-        return sums.result()
+        return _and_axis(xp, xp.stack(list(xp.broadcast_arrays(*xs)), axis=-1), self.nu)
 
     def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
         return self._and(xp, list(xs))
@@ -100,23 +101,15 @@ class NEW(Semantics):
 
     # ------------------------------------------------------------- windows
     def _window_and(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        """Windowed AND: positions past the end are +inf, which NEW's AND ignores."""
         if w <= 1:
             return pad_to(xp, x, n, math.inf)
-        rmin_all = sliding_min(xp, x, w, n)
-        m = x.shape[-1]
-        pieces = []
-        for start in range(0, n, _CHUNK):
-            stop = min(n, start + _CHUNK)
-            rmin = rmin_all[..., start:stop]
-            sums = _Sums(xp, rmin, self.nu)
-            for j in range(w):
-                c = max(0, min(stop, m - j) - start)  # outputs whose window has offset j
-                if c == 0:
-                    break
-                sums.add(x[..., start + j : start + j + c])
-            pieces.append(sums.result() if sums.num is not None else rmin)
-        if len(pieces) <= 1:
-            return pieces[0] if pieces else rmin_all  # n == 0: nothing to compute
+        view = window_view(xp, x, w, n, math.inf)  # ... x n x w
+        batch = max(1, math.prod(x.shape[:-1]))
+        chunk = max(1, _BUDGET // (w * batch))
+        if n <= chunk:
+            return _and_axis(xp, view, self.nu)
+        pieces = [_and_axis(xp, view[..., i : i + chunk, :], self.nu) for i in range(0, n, chunk)]
         return xp.concat(pieces, axis=-1)
 
     def always(self, xp: Any, x: Any, w: int, n: int) -> Any:

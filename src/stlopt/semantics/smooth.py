@@ -22,7 +22,7 @@ import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
 from .lse import soft_min
-from .windows import Monoid, State
+from .windows import Monoid, State, logsumexp
 
 __all__ = ["Smooth", "boltzmann"]
 
@@ -44,7 +44,17 @@ def _combine(xp: Any, a: State, b: State) -> State:
     return L, m
 
 
-_BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine)
+def _reduce(xp: Any, s: State) -> State:
+    Ls, ms = s
+    L = logsumexp(xp, Ls)
+    with np.errstate(invalid="ignore"):
+        w = xp.exp(Ls - L[..., None])
+        m = xp.sum(_weighted(xp, ms, w), axis=-1)
+    m = xp.where(math.inf == L, math.inf, xp.where(-math.inf == L, -math.inf, m))
+    return L, m
+
+
+_BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine, reduce_fn=_reduce)
 
 
 def boltzmann(k: float) -> Aggregator:

@@ -36,7 +36,7 @@ import numpy as np
 from .backend import is_torch
 
 __all__ = ["Op", "MAX", "MIN", "LOGADDEXP", "ADD", "Monoid", "sliding", "sliding_max",
-           "sliding_min", "pad_to"]
+           "sliding_min", "pad_to", "window_view", "logsumexp"]
 
 # Across-blocks costs ~3w ufunc calls of T/w elements: worth it only when both the
 # call count is bounded and each call has enough elements to amortise its overhead.
@@ -59,6 +59,28 @@ class Op:
         if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
             return self.ufunc(a, b)
         return _TORCH_COMBINE[self.name](a, b)
+
+    def reduce(self, xp: Any, x: Any) -> Any:
+        """The operator over the last axis (the identity for an empty axis)."""
+        if self.name == "logaddexp":
+            return logsumexp(xp, x)
+        if x.shape[-1] == 0:
+            return xp.full(x.shape[:-1], self.identity, dtype=x.dtype)
+        return {"max": xp.max, "min": xp.min, "add": xp.sum}[self.name](x, axis=-1)
+
+
+def logsumexp(xp: Any, x: Any) -> Any:
+    """``log(sum(exp(x)))`` over the last axis, stable, exact for infinite entries."""
+    if is_torch(x):
+        import torch
+
+        return torch.logsumexp(x, dim=-1)
+    if x.shape[-1] == 0:
+        return np.full(x.shape[:-1], -math.inf)
+    m = np.max(x, axis=-1, keepdims=True)
+    shift = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.log(np.sum(np.exp(x - shift), axis=-1)) + shift[..., 0]
 
 
 def _torch(name: str) -> Callable[..., Any]:
@@ -97,12 +119,20 @@ class Monoid:
     identity: tuple[float, ...]
     ops: tuple[Op, ...] | None = None
     combine_fn: Callable[[Any, State, State], State] | None = None
+    reduce_fn: Callable[[Any, State], State] | None = None  # over the last axis
 
     def combine(self, xp: Any, a: State, b: State) -> State:
         if self.ops is not None:
             return tuple(op.combine(xp, u, v) for op, u, v in zip(self.ops, a, b, strict=True))
         assert self.combine_fn is not None
         return self.combine_fn(xp, a, b)
+
+    def reduce(self, xp: Any, states: State) -> State:
+        """The monoid over the last axis of every component."""
+        if self.ops is not None:
+            return tuple(op.reduce(xp, s) for op, s in zip(self.ops, states, strict=True))
+        assert self.reduce_fn is not None
+        return self.reduce_fn(xp, states)
 
 
 def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
@@ -113,6 +143,22 @@ def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
     device = array_api_compat.device(x)
     pad = xp.full((*x.shape[:-1], length - m), fill, dtype=x.dtype, device=device)
     return xp.concat([x, pad], axis=-1)
+
+
+def window_view(xp: Any, x: Any, w: int, n: int, fill: float) -> Any:
+    """``... x n x w`` windows of ``x`` (a view where the backend allows), padded with
+    ``fill`` past the end: row i is ``x[i : i + w]``."""
+    padded = pad_to(xp, x, n + w - 1, fill)
+    if n == 0:
+        return xp.reshape(padded[..., :0], (*padded.shape[:-1], 0, w))
+    if is_torch(padded):
+        return padded.unfold(-1, w, 1)[..., :n, :]
+    return np.lib.stride_tricks.sliding_window_view(padded, w, axis=-1)[..., :n, :]
+
+
+# Few windows (a value at one time, the optimiser's case): reduce each window
+# directly, O(n w), instead of scanning blocks that mostly lie outside the windows.
+_DIRECT_MAX_N = 16
 
 
 def _blocks(n: int, w: int) -> tuple[int, int]:
@@ -179,6 +225,8 @@ def sliding_op(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     """``op`` over each window of ``w`` samples, ``n`` windows, identity past the end."""
     if w <= 1:
         return pad_to(xp, x, n, op.identity)
+    if n <= _DIRECT_MAX_N:
+        return op.reduce(xp, window_view(xp, x, w, n, op.identity))
     if isinstance(x, np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W and n >= _ACROSS_BLOCKS_MIN_B * w:
         return _numpy_across_blocks(x, w, n, op)
     return _along_blocks(xp, x, w, n, op)
@@ -254,6 +302,9 @@ def sliding(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
         return tuple(sliding_op(xp, s, w, n, op) for s, op in zip(states, mon.ops, strict=True))
     if w <= 1:
         return tuple(pad_to(xp, s, n, f) for s, f in zip(states, mon.identity, strict=True))
+    if n <= _DIRECT_MAX_N:
+        return mon.reduce(xp, tuple(window_view(xp, s, w, n, f)
+                                    for s, f in zip(states, mon.identity, strict=True)))
     if (isinstance(states[0], np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W
             and n >= _ACROSS_BLOCKS_MIN_B * w):
         return _generic_numpy_across(xp, states, w, n, mon)
