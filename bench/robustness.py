@@ -85,8 +85,9 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
         x, y = trace_arrays(size)
         trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y, bounds=BOUNDS)
         for m in metrics:
-            secs, sig = best_of(lambda m=m: stlopt.robustness(formula, trace, m, at="all"),
-                                args.repeat)
+            secs, sig = best_of(
+                lambda m=m, trace=trace: stlopt.robustness(formula, trace, m, at="all"),
+                args.repeat)
             table[m][size] = secs
             if m == "space" and size <= args.rtamt_max:
                 theirs, ref = time_rtamt(x, y)
@@ -130,13 +131,16 @@ def part2(args: argparse.Namespace, formula: stlopt.Formula) -> None:
         print(f"{m:<12}{secs:>12.4f}" + ("" if finite else "  (non-finite gradient!)"))
     if args.no_stljax:
         return
-    try:
-        stljax_rows = stljax_bench(x, y, args.repeat)
-    except Exception as exc:  # a peer that cannot run is recorded, not fatal
-        print(f"stljax: could not run ({type(exc).__name__}: {exc})")
-        return
-    for name, secs in stljax_rows:
-        print(f"{name:<24}{secs:>12.4f}")
+    for batch in (256, 16, 1):  # stljax materialises large intermediates: shrink until it runs
+        try:
+            rows = stljax_bench(x[:batch], y[:batch], args.repeat)
+        except Exception as exc:  # a peer that cannot run is recorded, not fatal
+            print(f"stljax, batch {batch}: could not run ({type(exc).__name__}: "
+                  f"{str(exc).splitlines()[0][:120]})")
+            continue
+        for name, secs in rows:
+            print(f"{name + f' (batch {batch})':<30}{secs:>12.4f}")
+        break
 
 
 def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, float]]:
@@ -164,7 +168,7 @@ def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, f
 
         grad = jax.jit(jax.value_and_grad(value))
         grad(sig)[1].block_until_ready()  # compile
-        secs, _ = best_of(lambda: grad(sig)[1].block_until_ready(), repeat)
+        secs, _ = best_of(lambda grad=grad: grad(sig)[1].block_until_ready(), repeat)
         rows.append((f"stljax {approx}", secs))
     return rows
 
