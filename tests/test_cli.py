@@ -78,3 +78,26 @@ def test_demo_prints_the_paper_table(capsys):
     assert nominal < 0 < satisfying
     assert next(line for line in lines if line.startswith("satisfied")).split()[1:] == ["no",
                                                                                          "yes"]
+
+
+def test_simulate_planar_with_plot(tmp_path, capsys):
+    png = tmp_path / "ep.png"
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--params",
+                 "d1=3.5,d2=5.5,x1=0.65,y1=0.2,x2=0.4,y2=0,x3=0.6,y3=-0.2",
+                 "--plot", str(png), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["satisfied"] is True and data["environment"] == "planar"
+    assert list(data["metrics"]) == ["space", "time", "lse", "smooth", "agm", "avg", "new"]
+    assert data["metrics"]["space"] == pytest.approx(0.05, abs=1e-3)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--nominal"]) == 0
+    assert "satisfied: no" in capsys.readouterr().out
+
+
+def test_simulate_errors(capsys):
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--params", "d1=99"]) == 1
+    assert "parameter d1 = 99 is outside its bounds [1, 8]" in capsys.readouterr().err
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--params", "d1"]) == 1
+    assert "--params takes NAME=VALUE" in capsys.readouterr().err
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--render", "x.png"]) == 1
+    assert "--render needs an environment that renders (panda)" in capsys.readouterr().err

@@ -214,6 +214,89 @@ def _eval_show(result: dict[str, Any]) -> str:
             f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:g} s)")
 
 
+# ------------------------------------------------------------------- simulate
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("task", help="a task file (TOML), e.g. src/stlopt/tasks/paper.toml")
+    p.add_argument("--env", default=None, help="planar or panda (default: the task's)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--nominal", action="store_true", help="the task's nominal parameters "
+                       "(the default)")
+    which.add_argument("--params", default=None, metavar="d1=5,d2=5,...",
+                       help="parameter values; unnamed ones keep their nominal value")
+    p.add_argument("--seed", type=int, default=None, help="seed of the execution noise")
+    p.add_argument("--plot", default=None, metavar="PNG", help="draw the path and x(t), y(t)")
+    p.add_argument("--render", default=None, metavar="PNG",
+                   help="a picture of the arm with the regions and the path (panda only)")
+    p.add_argument("--out", default=None, metavar="CSV", help="write the trace")
+
+
+def _parse_assignments(text: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--params takes NAME=VALUE,NAME=VALUE,..., got {item!r}") from None
+    return out
+
+
+def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
+    import time as _time
+
+    from .tasks import load_task
+
+    task = load_task(args.task)
+    params = task.params_from(_parse_assignments(args.params) if args.params else {})
+    env = task.make_env(args.env)
+    start = _time.perf_counter()
+    trace = env.run(params, seed=args.seed)
+    sim_seconds = _time.perf_counter() - start
+    result: dict[str, Any] = {
+        "task": task.name, "environment": env.name,
+        "params": dict(zip(task.param_names, map(float, params), strict=True)),
+        "seed": args.seed, "samples": trace.T, "duration": trace.t_end,
+        "sim_seconds": sim_seconds,
+        "satisfied": bool(satisfied(task.formula, trace)),
+        "metrics": {},
+    }
+    for name in METRICS:
+        try:
+            value = robustness(task.formula, trace, name, **task.metric_params.get(name, {}))
+            result["metrics"][name] = float(value)
+        except Error as exc:  # a metric that cannot score this task says why
+            result["metrics"][name] = f"n/a: {exc}"
+    if args.plot:
+        from .report.episode import plot_episode
+
+        result["plot"] = str(plot_episode(trace, task.formula, args.plot,
+                                          title=f"{task.name} on {env.name}"))
+    if args.render:
+        if not hasattr(env, "render"):
+            raise UsageError(f"--render needs an environment that renders (panda), not "
+                             f"{env.name!r}")
+        result["render"] = str(env.render(params, args.render, formula=task.formula,
+                                          trace=trace))
+    if args.out:
+        Path(args.out).write_text(_csv({"t": trace.t, **{k: np.asarray(v) for k, v in
+                                                         trace.channels.items()}}))
+        result["out"] = args.out
+    return result
+
+
+def _simulate_show(result: dict[str, Any]) -> str:
+    params = ", ".join(f"{k}={v:g}" for k, v in result["params"].items())
+    rows = [(m, v) for m, v in result["metrics"].items()]
+    lines = [f"{result['task']} on {result['environment']}: {params}",
+             f"{result['samples']} samples over {result['duration']:g} s, simulated in "
+             f"{result['sim_seconds']:.3f} s", "", _table(["metric", "robustness"], rows),
+             f"satisfied: {_fmt(result['satisfied'])}"]
+    lines += [f"wrote {result[k]}" for k in ("plot", "render", "out") if k in result]
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------------- demo
 def _demo_args(p: argparse.ArgumentParser) -> None:
     pass
@@ -240,6 +323,8 @@ Command = tuple[str, Callable[[argparse.ArgumentParser], None],
 
 COMMANDS: dict[str, Command] = {
     "eval": ("evaluate a specification on a trace", _eval_args, _eval_run, _eval_show),
+    "simulate": ("run one episode of a task and score it under every metric",
+                 _simulate_args, _simulate_run, _simulate_show),
     "demo": ("the paper's specification on example traces, every metric", _demo_args,
              _demo_run, _demo_show),
 }

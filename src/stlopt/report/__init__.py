@@ -1,0 +1,1 @@
+"""Figures and reports (matplotlib, imported only by the commands that draw)."""

@@ -1,0 +1,252 @@
+"""`Task`: a specification, its parameter space, environments and channel bounds.
+
+Loaded from TOML (`load_task`), every key checked: a broken task file is a
+`TaskError` that names the file, the key and what was expected, and an unknown key
+gets a "did you mean". The task owns the map between an optimiser's unit box and the
+physical parameters, and builds the environments it names.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import Error, SpecError
+from ..spec import Formula, parse
+from ..spec.transforms import channels as formula_channels
+
+__all__ = ["Task", "TaskError", "load_task", "paper_task", "ENVIRONMENTS"]
+
+ENVIRONMENTS = ("planar", "panda")
+_TOP_KEYS = ("task", "parameter", "channels", "environments", "metrics")
+_TASK_KEYS = ("name", "description", "environment", "spec")
+_PARAM_KEYS = ("name", "lower", "upper", "nominal")
+
+
+class TaskError(Error, ValueError):
+    """A task file that cannot be used: names the file, the key and what was expected."""
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    spec: str
+    formula: Formula
+    param_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    nominal: np.ndarray
+    environment: str = "planar"
+    env_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    channel_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    metric_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    description: str = ""
+    source: str = "<task>"
+
+    @property
+    def dim(self) -> int:
+        return len(self.param_names)
+
+    def from_unit(self, u: Any) -> np.ndarray:
+        """Unit-box points (``... x P``) to physical parameters."""
+        return self.lower + np.asarray(u, dtype=float) * (self.upper - self.lower)
+
+    def to_unit(self, params: Any) -> np.ndarray:
+        return (np.asarray(params, dtype=float) - self.lower) / (self.upper - self.lower)
+
+    def params_from(self, values: Mapping[str, float]) -> np.ndarray:
+        """A parameter vector: the nominal with the named entries replaced (checked)."""
+        out = self.nominal.copy()
+        for key, value in values.items():
+            if key not in self.param_names:
+                hint = _hint(key, self.param_names)
+                raise TaskError(f"{self.source}: unknown parameter {key!r}{hint}"
+                                f"; parameters: {', '.join(self.param_names)}")
+            i = self.param_names.index(key)
+            v = float(value)
+            if not self.lower[i] <= v <= self.upper[i]:
+                raise TaskError(f"{self.source}: parameter {key} = {v:g} is outside its bounds "
+                                f"[{self.lower[i]:g}, {self.upper[i]:g}]")
+            out[i] = v
+        return out
+
+    def make_env(self, name: str | None = None) -> Any:
+        """The environment ``name`` (default: the task's) with the task's settings."""
+        name = name or self.environment
+        if name not in ENVIRONMENTS:
+            raise TaskError(f"unknown environment {name!r}{_hint(name, ENVIRONMENTS)}; "
+                            f"environments: {', '.join(ENVIRONMENTS)}")
+        settings = dict(self.env_settings.get(name, {}))
+        if "home" in settings:
+            settings["home"] = tuple(settings["home"])
+        if name == "planar":
+            from ..envs.planar import PlanarEnv
+
+            cls: Any = PlanarEnv
+        else:
+            from ..envs.panda import PandaEnv
+
+            cls = PandaEnv
+        try:
+            return cls(bounds=dict(self.channel_bounds), **settings)
+        except TypeError as exc:
+            raise TaskError(f"{self.source}: environments.{name}: {exc}") from None
+
+
+def _hint(key: str, options: Any) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+class _Reader:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, message: str) -> TaskError:
+        return TaskError(f"{self.source}: {key}: {message}")
+
+    def keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                raise self.fail(f"{where}.{key}" if where else key,
+                                f"unknown key{_hint(key, allowed)}; expected one of "
+                                f"{', '.join(allowed)}")
+
+    def table(self, data: Mapping[str, Any], key: str, where: str = "") -> Mapping[str, Any]:
+        value = data.get(key, {})
+        if not isinstance(value, Mapping):
+            raise self.fail(f"{where}{key}", f"expected a table, got {type(value).__name__}")
+        return value
+
+    def number(self, data: Mapping[str, Any], key: str, where: str) -> float:
+        if key not in data:
+            raise self.fail(where, f"missing key {key!r} (a number)")
+        value = data[key]
+        numeric = isinstance(value, int | float) and not isinstance(value, bool)
+        if not numeric or not math.isfinite(value):
+            raise self.fail(f"{where}.{key}", f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def string(self, data: Mapping[str, Any], key: str, where: str, default: str | None = None
+               ) -> str:
+        if key not in data:
+            if default is not None:
+                return default
+            raise self.fail(where, f"missing key {key!r} (a string)")
+        value = data[key]
+        if not isinstance(value, str):
+            raise self.fail(f"{where}.{key}", f"expected a string, got {value!r}")
+        return value
+
+
+def load_task(path: str | Path) -> Task:
+    """Read and check a task file (see ``src/stlopt/tasks/paper.toml`` for the format)."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise TaskError(f"cannot read task file {source!r}: {exc.strerror}") from None
+    return task_from_toml(text, source=source)
+
+
+def task_from_toml(text: str, *, source: str = "<task>") -> Task:
+    r = _Reader(source)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TaskError(f"{source}: invalid TOML: {exc}") from None
+    r.keys(data, _TOP_KEYS, "")
+    head = r.table(data, "task")
+    if not head:
+        raise r.fail("task", "missing table [task] (name, spec, environment)")
+    r.keys(head, _TASK_KEYS, "task")
+    name = r.string(head, "name", "task")
+    spec = r.string(head, "spec", "task")
+    env = r.string(head, "environment", "task", default="planar")
+    if env not in ENVIRONMENTS:
+        raise r.fail("task.environment", f"unknown environment {env!r}{_hint(env, ENVIRONMENTS)};"
+                                         f" expected one of {', '.join(ENVIRONMENTS)}")
+    try:
+        formula = parse(spec, source=f"{source}: task.spec")
+    except SpecError as exc:
+        raise TaskError(str(exc)) from None
+
+    params = data.get("parameter")
+    if not isinstance(params, list) or not params:
+        raise r.fail("parameter", "expected one or more [[parameter]] tables "
+                                  "(name, lower, upper, nominal)")
+    names, lower, upper, nominal = [], [], [], []
+    for i, p in enumerate(params):
+        where = f"parameter[{i}]"
+        if not isinstance(p, Mapping):
+            raise r.fail(where, "expected a table")
+        r.keys(p, _PARAM_KEYS, where)
+        n = r.string(p, "name", where)
+        if n in names:
+            raise r.fail(f"{where}.name", f"duplicate parameter name {n!r}")
+        lo, hi = r.number(p, "lower", where), r.number(p, "upper", where)
+        if not lo < hi:
+            raise r.fail(where, f"lower ({lo:g}) must be below upper ({hi:g})")
+        nom = r.number(p, "nominal", where)
+        if not lo <= nom <= hi:
+            raise r.fail(f"{where}.nominal", f"{nom:g} is outside [{lo:g}, {hi:g}]")
+        names.append(n)
+        lower.append(lo)
+        upper.append(hi)
+        nominal.append(nom)
+
+    bounds = {}
+    for ch, rng in r.table(data, "channels").items():
+        if (not isinstance(rng, list) or len(rng) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in rng)):
+            raise r.fail(f"channels.{ch}", f"expected [lo, hi], got {rng!r}")
+        if not rng[0] < rng[1]:
+            raise r.fail(f"channels.{ch}", f"expected lo < hi, got {rng!r}")
+        bounds[ch] = (float(rng[0]), float(rng[1]))
+
+    envs = r.table(data, "environments")
+    r.keys(envs, ENVIRONMENTS, "environments")
+    settings = {k: dict(r.table(envs, k, "environments.")) for k in envs}
+
+    from ..semantics.registry import METRICS
+
+    metric_params: dict[str, dict[str, Any]] = {}
+    for m, table in r.table(data, "metrics").items():
+        if m not in METRICS:
+            raise r.fail(f"metrics.{m}", f"unknown metric{_hint(m, METRICS)}; metrics: "
+                                         f"{', '.join(METRICS)}")
+        if not isinstance(table, Mapping):
+            raise r.fail(f"metrics.{m}", "expected a table of parameters")
+        try:
+            METRICS[m].resolve_params(table)
+        except Error as exc:
+            raise r.fail(f"metrics.{m}", str(exc)) from None
+        metric_params[m] = dict(table)
+
+    env_channels = {"planar": {"x", "y"}, "panda": {"x", "y", "z"}}[env]
+    missing = sorted(formula_channels(formula) - env_channels)
+    if missing:
+        raise r.fail("task.spec", f"the specification reads channel(s) {', '.join(missing)}, "
+                                  f"which environment {env!r} does not produce "
+                                  f"({', '.join(sorted(env_channels))})")
+    return Task(name=name, spec=spec, formula=formula, param_names=tuple(names),
+                lower=np.array(lower), upper=np.array(upper), nominal=np.array(nominal),
+                environment=env, env_settings=settings, channel_bounds=bounds,
+                metric_params=metric_params, description=r.string(head, "description", "task",
+                                                                   default=""),
+                source=source)
+
+
+def paper_task() -> Task:
+    """The seed paper's task, shipped with the package."""
+    ref = resources.files("stlopt.tasks").joinpath("paper.toml")
+    return task_from_toml(ref.read_text(), source="paper.toml")

@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from stlopt.tasks import TaskError, load_task, paper_task
+from stlopt.tasks.regions import regions
+from stlopt.tasks.task import task_from_toml
+
+GOOD = """
+[task]
+name = "t"
+spec = "F[0, 1] x > 0.5"
+[[parameter]]
+name = "d1"
+lower = 1
+upper = 8
+nominal = 5
+[channels]
+x = [0, 1]
+"""
+
+
+def test_paper_task():
+    t = paper_task()
+    assert t.param_names == ("d1", "d2", "d3", "x1", "y1", "x2", "y2", "x3", "y3")
+    np.testing.assert_allclose(t.nominal, [5, 5, 5, 0.55, 0.12, 0.45, 0.10, 0.50, -0.15])
+    np.testing.assert_allclose(t.lower, [1, 1, 1, 0.3, -0.35, 0.3, -0.35, 0.3, -0.35])
+    np.testing.assert_allclose(t.from_unit(t.to_unit(t.nominal)), t.nominal)
+    assert [(r.label, r.window) for r in regions(t.formula)] == [
+        ("A", (3.0, 4.0)), ("B", (8.0, 10.0)), ("C", (13.0, 15.0))]
+    assert regions(t.formula)[1].box == {"x": (0.35, 0.45), "y": (-0.05, 0.05)}
+
+
+def test_load_from_file(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text(GOOD)
+    t = load_task(path)
+    assert t.name == "t" and t.channel_bounds == {"x": (0.0, 1.0)}
+    with pytest.raises(TaskError, match=r"cannot read task file"):
+        load_task(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda s: s.replace('name = "t"', 'nmae = "t"'),
+         "t.toml: task.nmae: unknown key (did you mean 'name'?); expected one of name, "
+         "description, environment, spec"),
+        (lambda s: s.replace("upper = 8", "upper = 0"),
+         "t.toml: parameter[0]: lower (1) must be below upper (0)"),
+        (lambda s: s.replace("nominal = 5", "nominal = 9"),
+         "t.toml: parameter[0].nominal: 9 is outside [1, 8]"),
+        (lambda s: s.replace("nominal = 5", 'nominal = "five"'),
+         "t.toml: parameter[0].nominal: expected a finite number, got 'five'"),
+        (lambda s: s.replace("x = [0, 1]", "x = [1, 0]"),
+         "t.toml: channels.x: expected lo < hi, got [1, 0]"),
+        (lambda s: s.replace('spec = "F[0, 1] x > 0.5"', 'spec = "F[0, 1] z > 0.5"'),
+         "t.toml: task.spec: the specification reads channel(s) z, which environment 'planar' "
+         "does not produce (x, y)"),
+        (lambda s: s + "\n[metrics.lse]\nk = -1\n",
+         "t.toml: metrics.lse: parameter 'k' of metric 'lse' must be a finite number > 0, got -1"),
+        (lambda s: s + "\n[environments.plannar]\nnoise = 1\n",
+         "t.toml: environments.plannar: unknown key (did you mean 'planar'?); expected one of "
+         "planar, panda"),
+        (lambda s: s.replace("[channels]", "[channels"), "t.toml: invalid TOML: "),
+    ],
+)
+def test_broken_task_files_name_file_key_and_expectation(edit, message):
+    with pytest.raises(TaskError) as info:
+        task_from_toml(edit(GOOD), source="t.toml")
+    assert str(info.value).startswith(message)
+
+
+def test_bad_spec_in_task_points_into_it():
+    with pytest.raises(TaskError) as info:
+        task_from_toml(GOOD.replace("F[0, 1] x > 0.5", "F[1, 0] x > 0.5"), source="t.toml")
+    assert str(info.value).startswith("t.toml: task.spec:1:2: reversed interval [1, 0]")
+
+
+def test_params_from_checks_names_and_bounds():
+    t = paper_task()
+    assert t.params_from({"d1": 2.0})[0] == 2.0
+    with pytest.raises(TaskError, match=r"unknown parameter 'd4'.*parameters: d1, d2"):
+        t.params_from({"d4": 1.0})
+    with pytest.raises(TaskError, match=r"parameter x1 = 0.9 is outside its bounds \[0.3, 0.75\]"):
+        t.params_from({"x1": 0.9})
+    with pytest.raises(TaskError, match="unknown environment 'pnda'"):
+        t.make_env("pnda")
