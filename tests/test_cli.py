@@ -101,3 +101,12 @@ def test_simulate_errors(capsys):
     assert "--params takes NAME=VALUE" in capsys.readouterr().err
     assert main(["simulate", "src/stlopt/tasks/paper.toml", "--render", "x.png"]) == 1
     assert "--render needs an environment that renders (panda)" in capsys.readouterr().err
+
+
+def test_simulate_panda_render(tmp_path, capsys):
+    png = tmp_path / "arm.png"
+    assert main(["simulate", "src/stlopt/tasks/paper.toml", "--env", "panda", "--nominal",
+                 "--render", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("paper on panda: d1=5") and "satisfied: no" in out
+    assert png.stat().st_size > 20_000

@@ -1,0 +1,76 @@
+"""The Panda in MuJoCo (the 'sim' extra, installed by the test extras)."""
+
+import numpy as np
+import pytest
+
+import stlopt
+from stlopt.tasks import paper_task
+
+SATISFYING = {"d1": 3.5, "d2": 5.5, "x1": 0.65, "y1": 0.2, "x2": 0.4, "y2": 0.0,
+              "x3": 0.6, "y3": -0.2}
+
+
+@pytest.fixture(scope="module")
+def task():
+    return paper_task()
+
+
+@pytest.fixture(scope="module")
+def env(task):
+    return task.make_env("panda")
+
+
+def test_home_posture_points_down_at_the_task_height(env):
+    from stlopt.envs.panda import _IK, _R_DOWN
+
+    pos, R = _IK(env.model).fk(env.q_home)
+    np.testing.assert_allclose(pos, [0.5, 0.0, 0.4], atol=1e-4)
+    np.testing.assert_allclose(R, _R_DOWN, atol=1e-3)
+
+
+def test_nominal_violates_satisfying_satisfies_and_tracking(task, env):
+    nominal = env.run(task.nominal)
+    assert nominal.names == ("x", "y", "z") and nominal.T == 1601
+    assert not stlopt.satisfied(task.formula, nominal)
+    good_params = task.params_from(SATISFYING)
+    good = env.run(good_params)
+    assert stlopt.satisfied(task.formula, good)
+    assert stlopt.robustness(task.formula, good) == pytest.approx(0.05, abs=2e-3)
+    # within 1 cm of the reference, height held
+    assert env.tracking_error(task.nominal) < 0.01
+    assert env.tracking_error(good_params) < 0.01
+    assert np.abs(good["z"] - 0.4).max() < 0.01
+
+
+def test_same_parameters_same_trace_and_batch(task, env):
+    a = env.run(task.nominal, seed=1)
+    b = env.run(task.nominal, seed=1)
+    np.testing.assert_array_equal(a["x"], b["x"])
+    batch = env.run_batch(np.stack([task.nominal, task.nominal]))
+    np.testing.assert_array_equal(batch["y"][1], a["y"])
+
+
+def test_panda_agrees_with_planar_within_tracking(task, env):
+    """Both environments follow the same reference: the paths stay close."""
+    p = task.params_from(SATISFYING)
+    arm, planar = env.run(p), task.make_env("planar").run(p)
+    assert np.abs(arm["x"] - planar["x"]).max() < 0.03
+
+
+def test_render_shows_arm_regions_and_path(task, env, tmp_path):
+    path = env.render(task.params_from(SATISFYING), tmp_path / "arm.png", formula=task.formula,
+                      width=320, height=240)
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    import struct
+    import zlib
+
+    # decode our own PNG (one IDAT, filter 0 rows) and look for the region colours
+    idat = data[data.index(b"IDAT") + 4 : data.index(b"IEND") - 8]
+    raw = zlib.decompress(idat)
+    w, h = struct.unpack(">II", data[16:24])
+    img = np.frombuffer(raw, dtype=np.uint8).reshape(h, 3 * w + 1)[:, 1:].reshape(h, w, 3)
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    assert img.std() > 20  # not a blank frame
+    assert ((g > r + 40) & (g > b + 40)).sum() > 50  # region A (green)
+    assert ((b > r + 60) & (b > g + 60)).sum() > 20  # the path (blue)
