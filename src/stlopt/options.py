@@ -1,0 +1,120 @@
+"""Declared, validated options: the parameters of metrics and optimisers.
+
+A component declares its options as `Param` values (default, check, requirement
+text); `resolve` fills in defaults and turns an unknown name or a bad value into a
+`ParameterError` that lists the valid options, so the CLI, study files and the
+Python API report a mistake the same way.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import Error
+
+__all__ = ["Param", "ParameterError", "positive", "choice", "integer", "resolve", "describe"]
+
+
+class ParameterError(Error, ValueError):
+    """An option (a metric parameter, an optimiser setting) that is unknown or out of range."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One option: default, a validity check and how to state it."""
+
+    name: str
+    default: Any
+    check: Callable[[Any], bool]
+    requirement: str  # e.g. "a finite number > 0", shown in errors
+    doc: str = ""
+    cast: Callable[[Any], Any] = float
+
+
+def positive(name: str, default: float | None, doc: str = "") -> Param:
+    return Param(name, default, lambda v: math.isfinite(v) and v > 0, "a finite number > 0", doc)
+
+
+def choice(name: str, default: str, options: tuple[str, ...], doc: str = "") -> Param:
+    return Param(name, default, lambda v: v in options, "one of " + ", ".join(options), doc, str)
+
+
+def _int(v: Any) -> int:
+    if isinstance(v, float) and not v.is_integer():
+        raise ValueError(v)
+    return int(v)
+
+
+def integer(name: str, default: int | None, minimum: int, doc: str = "") -> Param:
+    return Param(name, default, lambda v: v is None or v >= minimum,
+                 f"an integer >= {minimum}", doc, lambda v: None if v is None else _int(v))
+
+
+def describe(specs: tuple[Param, ...]) -> str:
+    return ", ".join(f"{p.name} (default {p.default!r}, {p.requirement})" for p in specs)
+
+
+def resolve(owner: str, specs: tuple[Param, ...], given: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults overlaid with ``given``, each checked; ``owner`` names the component
+    in messages (``"metric 'lse'"``)."""
+    by_name = {p.name: p for p in specs}
+    out = {p.name: p.default for p in specs}
+    for key, raw in given.items():
+        if key not in by_name:
+            if not by_name:
+                raise ParameterError(f"{owner} takes no parameters, got {key}={raw!r}")
+            close = difflib.get_close_matches(key, list(by_name), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ParameterError(f"unknown parameter {key!r} for {owner}{hint}; "
+                                 f"valid parameters: {describe(specs)}")
+        spec = by_name[key]
+        try:
+            value = spec.cast(raw)
+            ok = spec.check(value)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ParameterError(f"parameter {key!r} of {owner} must be {spec.requirement}, "
+                                 f"got {raw!r}")
+        out[key] = value
+    return out
+
+
+class Registry(Mapping[str, Any]):
+    """Name to entry; refuses duplicates, suggests on a misspelt name (Gymnasium-style)."""
+
+    kind = "entry"
+
+    def __init__(self) -> None:
+        self._entries: dict[str, Any] = {}
+
+    def register(self, entry: Any) -> None:
+        if entry.name in self._entries:
+            raise ValueError(f"{self.kind} {entry.name!r} is already registered")
+        self._entries[entry.name] = entry
+
+    def __getitem__(self, name: str) -> Any:
+        try:
+            return self._entries[name]
+        except KeyError:
+            from .errors import UnknownNameError
+
+            close = difflib.get_close_matches(str(name), list(self._entries), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise UnknownNameError(
+                f"unknown {self.kind} {name!r}{hint}; available {self.kind}s: "
+                f"{', '.join(self._entries)}"
+            ) from None
+
+    def __iter__(self) -> Any:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({list(self._entries)})"
