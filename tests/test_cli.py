@@ -110,3 +110,22 @@ def test_simulate_panda_render(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith("paper on panda: d1=5") and "satisfied: no" in out
     assert png.stat().st_size > 20_000
+
+
+def test_optimize_with_db_and_resume(tmp_path, capsys):
+    db = tmp_path / "o.db"
+    argv = ["optimize", "src/stlopt/tasks/paper.toml", "--metric", "smooth", "--optimizer",
+            "cma", "--seed", "0", "--db", str(db), "--no-progress"]
+    assert main([*argv, "--budget", "8"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("cma on paper (planar), metric smooth, seed 0: 8 evaluations")
+    assert "SR = " in out and "TS = " in out
+    assert main([*argv, "--budget", "20", "--json"]) == 0  # resumes the same run
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["values"]) == 20
+    assert main(["optimize", "src/stlopt/tasks/paper.toml", "--metric", "smooth", "--optimizer",
+                 "cma", "--seed", "0", "--budget", "20", "--json"]) == 0
+    fresh = json.loads(capsys.readouterr().out)
+    assert fresh["values"] == data["values"]  # resumed = uninterrupted
+    assert main([*argv, "--option", "sigma=1"]) == 1
+    assert "unknown parameter 'sigma' for optimizer 'cma'" in capsys.readouterr().err

@@ -297,6 +297,100 @@ def _simulate_show(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------- optimize
+def _optimize_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("task", help="a task file (TOML)")
+    p.add_argument("--metric", default="smooth", help="the metric to maximise (default smooth)")
+    p.add_argument("--optimizer", default="bo", help="bo, cma, random or gradient (default bo)")
+    p.add_argument("--budget", type=int, default=60, help="evaluations (default 60)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--env", default=None, help="planar or panda (default: the task's)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of the metric, e.g. k1=20 (repeatable)")
+    p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                   help="an optimiser option, e.g. sigma0=0.3 (repeatable)")
+    p.add_argument("--db", default=None, help="store the run's evaluations in this SQLite file")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .study.run import RunSpec, run_optimization
+    from .tasks import load_task
+
+    task = load_task(args.task)
+    spec = RunSpec(task=task, metric=args.metric, optimizer=args.optimizer, seed=args.seed,
+                   budget=args.budget, env=args.env, metric_params=_parse_params(args.param),
+                   options=_parse_params(args.option))
+    store = run_id = None
+    if args.db:
+        from .study.store import Store
+
+        store = Store(args.db)
+        study = store.study("optimize", {"command": "optimize"})
+        key = (f"{task.name}/{spec.env_name}/{spec.metric}{sorted(spec.metric_params.items())}"
+               f"/{spec.optimizer}{sorted(spec.options.items())}/seed={spec.seed}")
+        run_id = store.run(study, key, task=task.name, env=spec.env_name, metric=spec.metric,
+                           metric_params=dict(spec.metric_params), optimizer=spec.optimizer,
+                           options=dict(spec.options), seed=spec.seed, budget=spec.budget,
+                           task_toml=Path(args.task).read_text())
+    done = store.evaluations(run_id) if store is not None else []
+    bar = _progress(args.budget, initial=len(done), disable=args.no_progress or args.json)
+    state = {"best": max((e.value for e in done), default=-math.inf),
+             "sat": any(e.satisfied for e in done)}
+
+    def seen(ev: Any) -> None:
+        if store is not None:
+            store.add(run_id, ev)
+        state["best"] = max(state["best"], ev.value)
+        state["sat"] = state["sat"] or ev.satisfied
+        sat = "yes" if state["sat"] else "no"
+        bar.set_postfix_str(f"best {state['best']:.4g}, satisfied {sat}")
+        bar.update(1)
+
+    try:
+        result = run_optimization(spec, on_evaluation=seen, done=done)
+    except BaseException as exc:
+        if store is not None and not isinstance(exc, KeyboardInterrupt):
+            store.finish(run_id, error=str(exc))
+        raise
+    finally:
+        bar.close()
+    if store is not None:
+        store.finish(run_id)
+    best = result.best
+    return {
+        "task": task.name, "environment": spec.env_name, "metric": spec.metric,
+        "optimizer": spec.optimizer, "seed": spec.seed, "budget": spec.budget,
+        "best_value": best.value, "best_index": best.index + 1,
+        "best_params": dict(zip(task.param_names, map(float, best.params), strict=True)),
+        "best_satisfied": best.satisfied,
+        "SR": result.success_rate, "TS": result.first_success,
+        "wall_time": result.wall_time, "db": args.db,
+        "values": [e.value for e in result.evaluations],
+        "satisfied": [e.satisfied for e in result.evaluations],
+    }
+
+
+def _progress(total: int, *, initial: int, disable: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, disable=disable, unit="eval", file=sys.stderr,
+                dynamic_ncols=True, desc="optimize")
+
+
+def _optimize_show(r: dict[str, Any]) -> str:
+    params = ", ".join(f"{k}={v:.4g}" for k, v in r["best_params"].items())
+    ts = r["TS"] if r["TS"] is not None else "fail"
+    return "\n".join([
+        f"{r['optimizer']} on {r['task']} ({r['environment']}), metric {r['metric']}, "
+        f"seed {r['seed']}: {r['budget']} evaluations in {r['wall_time']:.1f} s",
+        f"best {r['metric']} = {r['best_value']:.6g} at evaluation {r['best_index']} "
+        f"(satisfied: {_fmt(r['best_satisfied'])})",
+        f"best parameters: {params}",
+        f"SR = {100 * r['SR']:.1f}% ({sum(r['satisfied'])} of {r['budget']} satisfy), TS = {ts}",
+    ] + ([f"stored in {r['db']}"] if r["db"] else []))
+
+
 # ------------------------------------------------------------------- demo
 def _demo_args(p: argparse.ArgumentParser) -> None:
     pass
@@ -325,6 +419,8 @@ COMMANDS: dict[str, Command] = {
     "eval": ("evaluate a specification on a trace", _eval_args, _eval_run, _eval_show),
     "simulate": ("run one episode of a task and score it under every metric",
                  _simulate_args, _simulate_run, _simulate_show),
+    "optimize": ("maximise a metric over a task's parameters with one optimiser",
+                 _optimize_args, _optimize_run, _optimize_show),
     "demo": ("the paper's specification on example traces, every metric", _demo_args,
              _demo_run, _demo_show),
 }

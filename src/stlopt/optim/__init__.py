@@ -1,0 +1,24 @@
+"""Optimisers on the unit box (ask / tell) and their registry."""
+
+from ..options import choice, integer, positive
+from .base import OPTIMIZERS, Optimizer, OptimizerInfo, make_optimizer
+
+OPTIMIZERS.register(OptimizerInfo(
+    "random", "stlopt.optim.random_search:RandomSearch",
+    "scrambled Sobol points (the nominal first): the baseline"))
+OPTIMIZERS.register(OptimizerInfo(
+    "cma", "stlopt.optim.cmaes:CMAES", "CMA-ES (pycma) from the nominal parameters",
+    (positive("sigma0", 0.2, "initial step size, in unit-box units"),
+     integer("popsize", None, 2, "population (default: pycma's, 10 for 9 parameters)"))))
+OPTIMIZERS.register(OptimizerInfo(
+    "bo", "stlopt.optim.bo:BayesOpt", "Bayesian optimisation (BoTorch GP + log EI)",
+    (integer("n_init", 9, 1, "initial design: the nominal plus Sobol points"),
+     choice("acquisition", "logei", ("logei", "qlognei"), "acquisition function"),
+     integer("num_restarts", 8, 1, "restarts of the acquisition optimisation"),
+     integer("raw_samples", 256, 1, "raw samples for the restarts' initialisation"))))
+OPTIMIZERS.register(OptimizerInfo(
+    "gradient", "stlopt.optim.gradient:Adam",
+    "Adam through the differentiable planar environment (torch)",
+    (positive("lr", 0.02, "learning rate, in unit-box units"),)))
+
+__all__ = ["OPTIMIZERS", "Optimizer", "OptimizerInfo", "make_optimizer"]

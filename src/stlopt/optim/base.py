@@ -1,0 +1,86 @@
+"""The `Optimizer` protocol: ask / tell on the unit box, seeded (pycma's shape).
+
+An optimiser maximises. ``ask()`` returns one point of ``[0, 1]^d``, ``tell(x, y)``
+reports its value; ``ask_batch()`` returns the points the algorithm would like
+evaluated together (a CMA-ES generation; one point elsewhere). ``stop()`` says why
+it would stop (an empty dict while it wants to go on). Gradient-based optimisers set
+``needs_gradient`` and receive ``grad`` (d/dx of the value on the unit box) in ``tell``.
+The run loop, the study runner and the CLI use only these methods.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..options import Param, Registry, resolve
+
+__all__ = ["Optimizer", "OptimizerInfo", "OPTIMIZERS", "make_optimizer"]
+
+
+@runtime_checkable
+class Optimizer(Protocol):
+    name: ClassVar[str]
+    needs_gradient: ClassVar[bool]
+
+    def ask(self) -> np.ndarray: ...
+
+    def ask_batch(self) -> np.ndarray: ...
+
+    def tell(self, x: np.ndarray, y: float, grad: np.ndarray | None = None) -> None: ...
+
+    def stop(self) -> dict[str, Any]: ...
+
+
+class OptimizerBase:
+    """Shared plumbing: dimension, seed, the start point, ``ask_batch`` of one."""
+
+    name: ClassVar[str] = "?"
+    needs_gradient: ClassVar[bool] = False
+
+    def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None) -> None:
+        self.dim = int(dim)
+        self.seed = int(seed)
+        self.x0 = None if x0 is None else np.clip(np.asarray(x0, dtype=float), 0.0, 1.0)
+
+    def ask_batch(self) -> np.ndarray:
+        return self.ask()[None, :]
+
+    def stop(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class OptimizerInfo:
+    name: str
+    target: str  # "module:Class"
+    summary: str
+    option_specs: tuple[Param, ...] = ()
+
+    @property
+    def options(self) -> dict[str, Any]:
+        return {p.name: p.default for p in self.option_specs}
+
+    def resolve_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
+        return resolve(f"optimizer {self.name!r}", self.option_specs, given)
+
+
+class OptimizerRegistry(Registry):
+    kind = "optimizer"
+
+
+OPTIMIZERS = OptimizerRegistry()
+
+
+def make_optimizer(name: str, dim: int, *, seed: int, x0: np.ndarray | None = None,
+                   **options: Any) -> Any:
+    """A fresh optimiser ``name`` on ``[0, 1]^dim`` with validated options."""
+    info = OPTIMIZERS[name]
+    resolved = info.resolve_options(options)
+    module, _, attr = info.target.partition(":")
+    cls = getattr(importlib.import_module(module), attr)
+    return cls(dim, seed=seed, x0=x0, **resolved)

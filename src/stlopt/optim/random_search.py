@@ -1,0 +1,36 @@
+"""Random search on a scrambled Sobol sequence: the baseline every table includes.
+
+The first point is the start point (the task's nominal parameters) when one is
+given, so that every optimiser's first evaluation is the same existing task.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.stats import qmc
+
+from .base import OptimizerBase
+
+__all__ = ["RandomSearch"]
+
+
+class RandomSearch(OptimizerBase):
+    name = "random"
+
+    def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None,
+                 include_start: bool = True) -> None:
+        super().__init__(dim, seed=seed, x0=x0)
+        self.sobol = qmc.Sobol(dim, scramble=True, seed=seed)
+        self.pending_start = include_start and self.x0 is not None
+
+    def ask(self) -> np.ndarray:
+        if self.pending_start:
+            self.pending_start = False
+            assert self.x0 is not None
+            return self.x0.copy()
+        return self.sobol.random(1)[0]
+
+    def tell(self, x: np.ndarray, y: float, grad: Any = None) -> None:
+        pass

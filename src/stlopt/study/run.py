@@ -1,0 +1,219 @@
+"""A run: one optimiser on one task, environment and metric, with a seed and a budget.
+
+The optimiser maximises the chosen metric; satisfaction is judged by the Boolean
+semantics, never by the metric's sign. Every evaluation records the unit-box point,
+the physical parameters, the optimised value, the value under every metric, whether
+the specification holds, the trace (compressed) and its wall time. The same seed
+gives the same evaluations: the optimiser is seeded, and execution noise for
+evaluation i is drawn from a seed derived from (run seed, i).
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import Error
+from ..optim import OPTIMIZERS, make_optimizer
+from ..semantics import METRICS, robustness, satisfied
+from ..tasks import Task
+from ..trace import Trace
+
+__all__ = ["RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
+           "decode_trace", "success_rate", "first_success", "RunError"]
+
+
+class RunError(Error, ValueError):
+    """A run that cannot be carried out as specified (say, gradients on the Panda)."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    task: Task
+    metric: str
+    optimizer: str
+    seed: int
+    budget: int
+    env: str | None = None
+    metric_params: Mapping[str, Any] = field(default_factory=dict)
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def env_name(self) -> str:
+        return self.env or self.task.environment
+
+    def params_for(self, metric: str) -> dict[str, Any]:
+        """Task defaults overlaid with the run's own (for the optimised metric)."""
+        out = dict(self.task.metric_params.get(metric, {}))
+        if metric == self.metric:
+            out.update(self.metric_params)
+        return out
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    index: int  # 0-based
+    x: np.ndarray  # unit box
+    params: np.ndarray  # physical
+    value: float  # the optimised metric
+    values: dict[str, float | None]  # every metric (None where it cannot score)
+    satisfied: bool
+    wall_time: float
+    trace: bytes  # encode_trace
+
+
+@dataclass
+class RunResult:
+    spec: RunSpec
+    evaluations: list[Evaluation]
+    wall_time: float = 0.0
+    stop: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def best(self) -> Evaluation:
+        return max(self.evaluations, key=lambda e: e.value)
+
+    @property
+    def success_rate(self) -> float:
+        return success_rate([e.satisfied for e in self.evaluations])
+
+    @property
+    def first_success(self) -> int | None:
+        return first_success([e.satisfied for e in self.evaluations])
+
+
+def success_rate(flags: list[bool]) -> float:
+    """SR: satisfying evaluations / evaluations of the run (design.md)."""
+    return float(np.mean(flags)) if flags else 0.0
+
+
+def first_success(flags: list[bool]) -> int | None:
+    """TS: the 1-based index of the first satisfying evaluation, None if none."""
+    return next((i + 1 for i, f in enumerate(flags) if f), None)
+
+
+def encode_trace(trace: Trace) -> bytes:
+    """Channels as float32 first differences, zlib-compressed (smooth paths shrink ~5x)."""
+    names = ",".join(trace.channels).encode()
+    arrays = [np.asarray(trace[c], dtype=np.float32) for c in trace.channels]
+    body = b"".join(np.concatenate([a[:1], np.diff(a)]).astype(np.float32).tobytes()
+                    for a in arrays)
+    head = np.array([trace.T, len(arrays)], dtype=np.int64).tobytes()
+    meta = np.array([trace.dt, trace.t0], dtype=np.float64).tobytes()
+    return zlib.compress(len(names).to_bytes(4, "little") + names + head + meta + body, 6)
+
+
+def decode_trace(blob: bytes) -> Trace:
+    raw = zlib.decompress(blob)
+    n = int.from_bytes(raw[:4], "little")
+    names = raw[4 : 4 + n].decode().split(",")
+    T, k = np.frombuffer(raw[4 + n : 20 + n], dtype=np.int64)
+    dt, t0 = np.frombuffer(raw[20 + n : 36 + n], dtype=np.float64)
+    body = np.frombuffer(raw[36 + n :], dtype=np.float32).reshape(int(k), int(T))
+    chans = {name: np.cumsum(row.astype(np.float64)) for name, row in zip(names, body,
+                                                                          strict=True)}
+    return Trace.from_arrays(dt=float(dt), t0=float(t0), **chans)
+
+
+def _noise_seed(seed: int, index: int) -> int:
+    return (seed * 1_000_003 + index) % (2**32)
+
+
+def _check(spec: RunSpec) -> None:
+    METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
+    info = OPTIMIZERS[spec.optimizer]
+    info.resolve_options(spec.options)
+    if spec.budget < 1:
+        raise RunError(f"the budget must be at least 1 evaluation, got {spec.budget}")
+    if spec.optimizer == "gradient":
+        from ..optim.gradient import GRADIENT_METRICS
+
+        if spec.metric not in GRADIENT_METRICS:
+            raise RunError(f"the gradient optimiser needs a metric with gradients "
+                           f"({', '.join(GRADIENT_METRICS)}); {spec.metric!r} has none")
+        if spec.env_name != "planar":
+            raise RunError(f"the gradient optimiser needs a differentiable environment "
+                           f"(planar); {spec.env_name!r} runs in MuJoCo, without gradients")
+
+
+def _score(spec: RunSpec, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
+    values: dict[str, float | None] = {}
+    for m in METRICS:
+        try:
+            values[m] = float(robustness(spec.task.formula, trace, m, **spec.params_for(m)))
+        except Error:
+            values[m] = None
+    value = values[spec.metric]
+    if value is None:  # the optimised metric must score: raise its own error
+        robustness(spec.task.formula, trace, spec.metric, **spec.params_for(spec.metric))
+    return float(value), values, bool(satisfied(spec.task.formula, trace))
+
+
+def run_optimization(
+    spec: RunSpec,
+    *,
+    on_evaluation: Callable[[Evaluation], None] | None = None,
+    done: list[Evaluation] | None = None,
+) -> RunResult:
+    """Carry out ``spec``; ``on_evaluation`` sees each evaluation as it completes (the
+    store commits it there). ``done`` replays evaluations already made (a resumed run):
+    they are told to the optimiser again instead of being recomputed, so the run
+    continues exactly where it stopped."""
+    _check(spec)
+    task = spec.task
+    env = task.make_env(spec.env_name)
+    opt = make_optimizer(spec.optimizer, task.dim, seed=spec.seed, x0=task.to_unit(task.nominal),
+                         **spec.options)
+    evaluations: list[Evaluation] = []
+    replay = list(done or [])
+    start = time.perf_counter()
+    while len(evaluations) < spec.budget:
+        X = opt.ask_batch()[: spec.budget - len(evaluations)]
+        for x in X:
+            i = len(evaluations)
+            if i < len(replay):
+                ev = replay[i]
+                if not np.allclose(ev.x, x, rtol=0, atol=1e-12):
+                    raise RunError(f"resume: evaluation {i + 1} of the stored run does not "
+                                   "match what the optimiser asks now (different code or "
+                                   "settings?); start a fresh run")
+                grad = _gradient(spec, env, x)[1] if opt.needs_gradient else None
+                opt.tell(x, ev.value, grad=grad)
+                evaluations.append(ev)
+                continue
+            t0 = time.perf_counter()
+            params = task.from_unit(x)
+            grad = None
+            if opt.needs_gradient:
+                trace, grad = _gradient(spec, env, x)
+            else:
+                trace = env.run(params, seed=_noise_seed(spec.seed, i))
+            value, values, sat = _score(spec, trace)
+            ev = Evaluation(i, np.asarray(x, dtype=float), params, value, values, sat,
+                            time.perf_counter() - t0, encode_trace(trace))
+            opt.tell(x, value, grad=grad)
+            evaluations.append(ev)
+            if on_evaluation is not None:
+                on_evaluation(ev)
+    return RunResult(spec, evaluations, time.perf_counter() - start, opt.stop())
+
+
+def _gradient(spec: RunSpec, env: Any, x: np.ndarray) -> tuple[Trace, np.ndarray]:
+    import torch
+
+    task = spec.task
+    xt = torch.tensor(x, dtype=torch.float64, requires_grad=True)
+    lower = torch.tensor(task.lower)
+    upper = torch.tensor(task.upper)
+    trace = env.run(lower + xt * (upper - lower), seed=None)
+    value = robustness(task.formula, trace, spec.metric, **spec.params_for(spec.metric))
+    value.backward()
+    grad = xt.grad.detach().numpy().copy()
+    detached = Trace.from_arrays(dt=trace.dt, bounds=trace.bounds,
+                                 **{k: v.detach().numpy() for k, v in trace.channels.items()})
+    return detached, grad

@@ -1,0 +1,117 @@
+"""Contract tests run over every registered optimiser (Optuna-style conformance)."""
+
+import numpy as np
+import pytest
+
+import stlopt
+from stlopt.optim import OPTIMIZERS, make_optimizer
+from stlopt.study import RunSpec, run_optimization
+from stlopt.study.run import RunError, first_success, success_rate
+from stlopt.tasks import paper_task
+
+BLACK_BOX = ["random", "cma", "bo"]
+FAST = {"bo": {"num_restarts": 2, "raw_samples": 64}}
+
+
+def sphere(x):
+    return -float(np.sum((x - 0.7) ** 2))
+
+
+def sphere_grad(x):
+    return -2 * (x - 0.7)
+
+
+def drive(name, f, budget, seed=0, dim=4):
+    opt = make_optimizer(name, dim, seed=seed, x0=np.full(dim, 0.2), **FAST.get(name, {}))
+    xs, ys = [], []
+    while len(xs) < budget:
+        for x in opt.ask_batch()[: budget - len(xs)]:
+            assert x.shape == (dim,) and np.all((x >= 0) & (x <= 1)), "stays in the box"
+            y = f(x)
+            opt.tell(x, y, grad=sphere_grad(x) if opt.needs_gradient else None)
+            xs.append(x)
+            ys.append(y)
+    return np.array(xs), np.array(ys)
+
+
+@pytest.mark.parametrize("name", list(OPTIMIZERS))
+def test_improves_on_a_known_function(name):
+    budget = 30 if name == "bo" else 60
+    _, ys = drive(name, sphere, budget)
+    start = sphere(np.full(4, 0.2))
+    assert ys.max() > start + 0.5  # start is -1.0; the optimum is 0
+    if name != "random":
+        assert ys.max() > -0.05
+
+
+@pytest.mark.parametrize("name", list(OPTIMIZERS))
+def test_seeded_reproducibility(name):
+    budget = 12
+    a, _ = drive(name, sphere, budget, seed=5)
+    b, _ = drive(name, sphere, budget, seed=5)
+    np.testing.assert_array_equal(a, b)
+    if name != "gradient":  # deterministic from the start point
+        c, _ = drive(name, sphere, budget, seed=6)
+        assert not np.array_equal(a, c)
+
+
+def test_bad_options_name_themselves():
+    with pytest.raises(stlopt.ParameterError, match=r"unknown parameter 'sigma' for optimizer "
+                       r"'cma' \(did you mean 'sigma0'\?\); valid parameters: sigma0"):
+        make_optimizer("cma", 3, seed=0, sigma=0.3)
+    with pytest.raises(stlopt.ParameterError, match="parameter 'n_init' of optimizer 'bo' must "
+                       "be an integer >= 1, got 0"):
+        make_optimizer("bo", 3, seed=0, n_init=0)
+    with pytest.raises(stlopt.ParameterError, match="must be one of logei, qlognei"):
+        make_optimizer("bo", 3, seed=0, acquisition="ucb")
+    with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
+                       r"'cma'\?\); available optimizers: random, cma, bo, gradient"):
+        make_optimizer("cmaes", 3, seed=0)
+
+
+@pytest.mark.parametrize("name", list(OPTIMIZERS))
+def test_small_run_on_the_planar_paper_task_beats_nominal(name):
+    task = paper_task()
+    result = run_optimization(RunSpec(task, "new", name, seed=1, budget=20,
+                                      options=FAST.get(name, {})))
+    nominal = stlopt.robustness(task.formula, task.make_env("planar").run(task.nominal), "new")
+    assert result.best.value > nominal
+    evs = result.evaluations
+    assert len(evs) == 20 and [e.index for e in evs] == list(range(20))
+    assert set(evs[0].values) == set(stlopt.METRICS)
+    assert all(e.values["new"] == e.value for e in evs)
+    # satisfaction is the Boolean semantics, not the metric's sign
+    from stlopt.study.run import decode_trace
+
+    for e in evs[:3]:
+        assert e.satisfied == bool(stlopt.satisfied(task.formula, decode_trace(e.trace)))
+    if name in ("random", "bo"):  # both start with the nominal parameters
+        np.testing.assert_allclose(evs[0].params, task.nominal)
+
+
+def test_run_reproducible_and_trace_round_trip():
+    task = paper_task()
+    spec = RunSpec(task, "smooth", "cma", seed=3, budget=12)
+    a, b = run_optimization(spec), run_optimization(spec)
+    assert [e.value for e in a.evaluations] == [e.value for e in b.evaluations]
+    from stlopt.study.run import decode_trace
+
+    tr = decode_trace(a.evaluations[0].trace)
+    direct = task.make_env("planar").run(a.evaluations[0].params)
+    assert tr.T == direct.T and np.abs(tr["x"] - direct["x"]).max() < 1e-5
+
+
+def test_gradient_refusals():
+    task = paper_task()
+    with pytest.raises(RunError, match=r"needs a metric with gradients .*; 'avg' has none"):
+        run_optimization(RunSpec(task, "avg", "gradient", seed=0, budget=2))
+    with pytest.raises(RunError, match="needs a differentiable environment"):
+        run_optimization(RunSpec(task, "smooth", "gradient", seed=0, budget=2, env="panda"))
+    with pytest.raises(RunError, match="budget must be at least 1"):
+        run_optimization(RunSpec(task, "smooth", "cma", seed=0, budget=0))
+
+
+def test_sr_and_ts():
+    assert success_rate([False, True, True, False]) == 0.5
+    assert first_success([False, False, True]) == 3
+    assert first_success([False, False]) is None
