@@ -78,7 +78,7 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
     assert result.best.value > nominal
     evs = result.evaluations
     assert len(evs) == 20 and [e.index for e in evs] == list(range(20))
-    assert set(evs[0].values) == set(stlopt.METRICS)
+    assert set(stlopt.METRICS) <= set(evs[0].values) <= {*stlopt.METRICS, "agm_clipped"}
     assert all(e.values["new"] == e.value for e in evs)
     # satisfaction is the Boolean semantics, not the metric's sign
     from stlopt.study.run import decode_trace

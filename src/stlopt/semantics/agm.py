@@ -39,7 +39,12 @@ _SUMS = Monoid((0.0, 0.0, 0.0, 0.0), (ADD, ADD, ADD, ADD))
 
 
 class NormalizationWarning(UserWarning):
-    """AGM clipped predicate values that fell outside [-1, 1] after scaling."""
+    """AGM clipped predicate values that fell outside [-1, 1] after scaling; ``count``
+    says how many."""
+
+    def __init__(self, message: str, count: int = 0) -> None:
+        super().__init__(message)
+        self.count = count
 
 
 def _and_lift(xp: Any, r: Any) -> tuple[Any, ...]:
@@ -152,11 +157,10 @@ class AGM(AggregatorSemantics):
         outside = int(xp.sum(xp.astype(xp.abs(r) > 1.0, xp.int64)))
         if outside:
             self.clipped += outside
-            warnings.warn(
+            warnings.warn(NormalizationWarning(
                 f"AGM clipped {outside} value(s) of predicate {to_text(ctx.predicate)!r} "
                 "to [-1, 1]: the trace leaves the channel bounds (or the scale is too small)",
-                NormalizationWarning, stacklevel=2,
-            )
+                outside), stacklevel=2)
             r = xp.clip(r, -1.0, 1.0)
         return r
 

@@ -11,6 +11,7 @@ evaluation i is drawn from a seed derived from (run seed, i).
 from __future__ import annotations
 
 import time
+import warnings
 import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -61,7 +62,8 @@ class Evaluation:
     x: np.ndarray  # unit box
     params: np.ndarray  # physical
     value: float  # the optimised metric
-    values: dict[str, float | None]  # every metric (None where it cannot score)
+    values: dict[str, float | None]  # every metric (None where it cannot score), and
+    # "agm_clipped": predicate values AGM clipped to [-1, 1] (when any)
     satisfied: bool
     wall_time: float
     trace: bytes  # encode_trace
@@ -142,12 +144,22 @@ def _check(spec: RunSpec) -> None:
 
 
 def _score(spec: RunSpec, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
+    """The value under every metric. AGM's clipping (the path left the channel bounds)
+    is recorded per evaluation as ``values["agm_clipped"]`` instead of a warning each time."""
+    from ..semantics.agm import NormalizationWarning
+
     values: dict[str, float | None] = {}
     for m in METRICS:
-        try:
-            values[m] = float(robustness(spec.task.formula, trace, m, **spec.params_for(m)))
-        except Error:
-            values[m] = None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", NormalizationWarning)
+            try:
+                values[m] = float(robustness(spec.task.formula, trace, m, **spec.params_for(m)))
+            except Error:
+                values[m] = None
+        clipped = sum(w.message.count for w in caught
+                      if isinstance(w.message, NormalizationWarning))
+        if clipped:
+            values[f"{m}_clipped"] = float(clipped)
     value = values[spec.metric]
     if value is None:  # the optimised metric must score: raise its own error
         robustness(spec.task.formula, trace, spec.metric, **spec.params_for(spec.metric))
