@@ -391,6 +391,68 @@ def _optimize_show(r: dict[str, Any]) -> str:
     ] + ([f"stored in {r['db']}"] if r["db"] else []))
 
 
+# ------------------------------------------------------------------- study
+def _study_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("study", help="a study file (TOML), e.g. examples/paper-study.toml")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    p.add_argument("--executor", default="local", help="local (process pool) or ray")
+    p.add_argument("--address", default=None, help="with --executor ray: the cluster address")
+    p.add_argument("--db", default="results.db", help="the SQLite store (default results.db)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _study_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .study.runner import run_study
+    from .study.spec import load_study
+    from .study.store import Store
+    from .study.summary import format_summary, summarize
+
+    study = load_study(args.study)
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    result = run_study(study, args.db, workers=args.workers, executor=args.executor,
+                       address=args.address, source=args.study,
+                       base=Path(args.study).resolve().parent,
+                       progress=not (args.no_progress or args.json))
+    store = Store(args.db)
+    try:
+        cells = summarize(store, study.name)
+    finally:
+        store.close()
+    result["table"] = format_summary(cells, "table")
+    result["summary"] = json.loads(format_summary(cells, "json"))
+    return result
+
+
+def _study_show(r: dict[str, Any]) -> str:
+    lines = [f"study {r['study']}: {r['runs']} runs ({r['resumed_from']} already done) in "
+             f"{r['wall_time']:.1f} s, stored in {r['db']}", "", r["table"]]
+    if r["failed"]:
+        lines += ["", f"{len(r['failed'])} run(s) failed:"] + [f"  {e}" for e in r["failed"]]
+    return "\n".join(lines)
+
+
+def _summary_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("db", help="a study database (SQLite)")
+    p.add_argument("--format", default="table", choices=("table", "csv", "md", "json"))
+    p.add_argument("--study", default=None, help="the study's name (default: every study)")
+
+
+def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .study.store import Store
+    from .study.summary import format_summary, summarize
+
+    if not Path(args.db).is_file():
+        raise UsageError(f"no database {args.db!r}")
+    store = Store(args.db)
+    try:
+        cells = summarize(store, args.study)
+    finally:
+        store.close()
+    fmt = "json" if args.json else args.format
+    return {"text": format_summary(cells, fmt), "cells": len(cells)}
+
+
 # ------------------------------------------------------------------- demo
 def _demo_args(p: argparse.ArgumentParser) -> None:
     pass
@@ -421,6 +483,10 @@ COMMANDS: dict[str, Command] = {
                  _simulate_args, _simulate_run, _simulate_show),
     "optimize": ("maximise a metric over a task's parameters with one optimiser",
                  _optimize_args, _optimize_run, _optimize_show),
+    "study": ("run (or resume) a grid of runs from a study file", _study_args, _study_run,
+              _study_show),
+    "summary": ("Table II of a study database: SR and TS per metric and optimiser",
+                _summary_args, _summary_run, lambda r: r["text"]),
     "demo": ("the paper's specification on example traces, every metric", _demo_args,
              _demo_run, _demo_show),
 }
@@ -447,7 +513,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Error as exc:
         print(f"stlopt: error: {exc}", file=sys.stderr)
         return 1
-    if args.json:
+    if args.json and args.command == "summary":
+        print(result["text"])
+    elif args.json:
         print(json.dumps(_jsonable(result), indent=2))
     else:
         print(show(result))

@@ -1,0 +1,101 @@
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from stlopt.study.runner import run_study
+from stlopt.study.spec import StudyError, load_study, study_from_toml
+from stlopt.study.store import Store
+from stlopt.study.summary import format_summary, summarize
+
+TINY = """
+[study]
+name = "tiny"
+budget = 10
+seeds = 2
+metrics = ["space", "new"]
+optimizers = ["cma", "random"]
+
+[optimizer.cma]
+sigma0 = 0.25
+"""
+
+
+def dump(db: Path) -> dict:
+    store = Store(db)
+    out = {}
+    for run in store.runs():
+        out[run["key"]] = [(e.index, tuple(e.x.round(12)), round(e.value, 12), e.satisfied)
+                           for e in store.evaluations(run["id"])]
+        assert run["state"] == "done", run
+    store.close()
+    return out
+
+
+def test_study_file_checks(tmp_path):
+    study = study_from_toml(TINY)
+    assert [k for k, _ in study.runs()][:3] == ["space/cma/seed=0", "space/cma/seed=1",
+                                                "space/random/seed=0"]
+    assert len(study.runs()) == 8 and study.options == {"cma": {"sigma0": 0.25}}
+    for bad, msg in [
+        (TINY.replace("budget = 10", "budget = 0"), "study.budget: expected an integer >= 1"),
+        (TINY.replace('"new"]', '"neww"]'), "study.metrics: unknown metric 'neww' (did you "
+                                            "mean 'new'?)"),
+        (TINY.replace("sigma0", "sigma"), "optimizer.cma: unknown parameter 'sigma'"),
+        (TINY.replace("seeds = 2", "seeds = [1, 1]"), "study.seeds: duplicate seeds"),
+        (TINY.replace("[study]", "[studdy]"), "studdy: unknown table (did you mean 'study'?)"),
+    ]:
+        with pytest.raises(StudyError) as info:
+            study_from_toml(bad, source="s.toml")
+        assert str(info.value).startswith("s.toml: " + msg), str(info.value)
+    path = tmp_path / "s.toml"
+    path.write_text(TINY.replace('task = "paper"', ""))
+    assert load_study(path).task.name == "paper"
+
+
+def test_summary_table(tmp_path):
+    study = study_from_toml(TINY)
+    run_study(study, tmp_path / "r.db", workers=2, progress=False)
+    store = Store(tmp_path / "r.db")
+    cells = {(c.metric, c.optimizer): c for c in summarize(store)}
+    assert len(cells) == 4 and all(c.runs == 2 and c.evaluations == 10 for c in cells.values())
+    flags = [e.satisfied for r in store.runs() for e in store.evaluations(r["id"])]
+    assert sum(flags) == sum(round(c.sr_mean * 20) for c in cells.values())
+    data = json.loads(format_summary(list(cells.values()), "json"))
+    assert {d["metric"] for d in data} == {"space", "new"}
+    assert format_summary(list(cells.values()), "md").startswith("| optimizer | metric |")
+    store.close()
+
+
+def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
+    """SIGKILL the whole study (workers included) at random moments, resume, repeat:
+    the result equals an uninterrupted study's, evaluation for evaluation."""
+    text = TINY.replace("budget = 10", "budget = 40")
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(text)
+    clean = tmp_path / "clean.db"
+    run_study(study_from_toml(text), clean, workers=2, progress=False)
+    killed = tmp_path / "killed.db"
+    cmd = [sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db", str(killed),
+           "--workers", "2", "--no-progress"]
+    rng = random.Random(0)
+    kills = 0
+    for _ in range(12):
+        proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(1.0, 2.5))
+        if proc.poll() is not None:
+            break
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills += 1
+    final = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert final.returncode == 0, final.stderr
+    assert kills >= 2, "the study finished before it could be killed twice"
+    assert dump(killed) == dump(clean)
