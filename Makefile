@@ -1,5 +1,7 @@
 # Two entry points, both self-contained on a fresh machine:
-#   make demo   - create .venv, install stlopt, run the demo
+#   make demo   - create .venv, install stlopt with BO / CMA-ES / plotting, run the
+#                 reduced paper study on the planar environment, write report/ and
+#                 print Table II
 #   make test   - create .venv, install the test extras, run ruff and the tests
 PYTHON ?= python3
 VENV   ?= .venv
@@ -13,16 +15,20 @@ $(PY):
 	$(PIP) install --quiet --upgrade pip
 
 # stamp files: reinstall only when the project's own metadata changes
-$(VENV)/.stamp-base: pyproject.toml | $(PY)
-	$(PIP) install --quiet -e .
+$(VENV)/.stamp-demo: pyproject.toml | $(PY)
+	$(PIP) install --quiet -e '.[torch,bo,cma,plot]'
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
 	$(PIP) install --quiet -e '.[test]'
 	touch $@
 
-demo: $(VENV)/.stamp-base
-	$(VENV)/bin/stlopt demo
+DEMO_DB ?= results-demo.db
+
+demo: $(VENV)/.stamp-demo
+	$(VENV)/bin/stlopt study examples/demo-study.toml --db $(DEMO_DB) --workers 2
+	$(VENV)/bin/stlopt report $(DEMO_DB) -o report
+	$(VENV)/bin/stlopt summary $(DEMO_DB)
 
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check src tests bench

@@ -453,6 +453,22 @@ def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
     return {"text": format_summary(cells, fmt), "cells": len(cells)}
 
 
+# ------------------------------------------------------------------- report
+def _report_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("db", help="a study database (SQLite)")
+    p.add_argument("-o", "--out", default="report", help="output folder (default report/)")
+    p.add_argument("--study", default=None, help="the study's name (default: the latest)")
+
+
+def _report_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .report.html import write_report
+
+    if not Path(args.db).is_file():
+        raise UsageError(f"no database {args.db!r}")
+    index = write_report(args.db, args.out, study=args.study)
+    return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir())}
+
+
 # ------------------------------------------------------------------- demo
 def _demo_args(p: argparse.ArgumentParser) -> None:
     pass
@@ -487,6 +503,8 @@ COMMANDS: dict[str, Command] = {
               _study_show),
     "summary": ("Table II of a study database: SR and TS per metric and optimiser",
                 _summary_args, _summary_run, lambda r: r["text"]),
+    "report": ("write the HTML report of a study database", _report_args, _report_run,
+               lambda r: f"wrote {r['index']} ({len(r['files'])} files)"),
     "demo": ("the paper's specification on example traces, every metric", _demo_args,
              _demo_run, _demo_show),
 }

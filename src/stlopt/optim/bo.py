@@ -31,7 +31,10 @@ class BayesOpt(OptimizerBase):
         sobol = qmc.Sobol(dim, scramble=True, seed=seed)
         n_sobol = n_init - (1 if self.x0 is not None else 0)
         design = [self.x0] if self.x0 is not None else []
-        design += list(sobol.random(max(n_sobol, 0))) if n_sobol > 0 else []
+        if n_sobol > 0:
+            with warnings.catch_warnings():  # a design of 8 (not a power of 2) is deliberate
+                warnings.simplefilter("ignore", UserWarning)
+                design += list(sobol.random(n_sobol))
         self.initial = [np.asarray(x, dtype=float) for x in design]
         self.acquisition = acquisition
         self.num_restarts, self.raw_samples = num_restarts, raw_samples

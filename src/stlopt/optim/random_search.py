@@ -6,6 +6,7 @@ given, so that every optimiser's first evaluation is the same existing task.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,9 @@ class RandomSearch(OptimizerBase):
             self.pending_start = False
             assert self.x0 is not None
             return self.x0.copy()
-        return self.sobol.random(1)[0]
+        with warnings.catch_warnings():  # one point at a time is how random search asks
+            warnings.simplefilter("ignore", UserWarning)
+            return self.sobol.random(1)[0]
 
     def tell(self, x: np.ndarray, y: float, grad: Any = None) -> None:
         pass

@@ -1,0 +1,181 @@
+"""The static HTML report of a study: the paper's figures, convergence, Table II and
+the study's settings, written as ``index.html`` plus PNGs into one folder.
+
+The page carries a small script that marks ``<body data-images="loaded">`` once
+every image has decoded (``"broken"`` if one has not), so a headless browser can
+check the report as a person would see it.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import Error
+from ..study.run import decode_trace, first_success
+from ..study.store import Store
+from ..study.summary import format_summary, summarize
+from ..tasks.regions import regions
+from ..tasks.task import task_from_toml
+from . import figures
+
+__all__ = ["write_report", "ReportError"]
+
+_CHECK = """<script>
+window.addEventListener("load", () => {
+  const imgs = [...document.images];
+  const ok = imgs.every(i => i.complete && i.naturalWidth > 0);
+  document.body.dataset.images = ok ? "loaded" : "broken";
+  document.body.dataset.count = imgs.length;
+});
+</script>"""
+
+
+class ReportError(Error, ValueError):
+    """A database that holds nothing to report."""
+
+
+def _pick(runs: list[dict[str, Any]], metric: str, optimizer: str) -> dict[str, Any] | None:
+    same = [r for r in runs if r["metric"] == metric and r["optimizer"] == optimizer]
+    return min(same, key=lambda r: r["seed"]) if same else None
+
+
+def write_report(db: str | Path, out: str | Path, *, study: str | None = None) -> Path:
+    store = Store(db)
+    try:
+        return _write(store, Path(out), study)
+    finally:
+        store.close()
+
+
+def _write(store: Store, out: Path, study_name: str | None) -> Path:
+    studies = store.db.execute("SELECT id, name, config FROM studies ORDER BY id").fetchall()
+    if study_name is not None:
+        studies = [s for s in studies if s[1] == study_name]
+    if not studies:
+        named = f" named {study_name!r}" if study_name else ""
+        raise ReportError(f"{store.path}: no study{named}")
+    sid, name, config_text = studies[-1]
+    runs = [r for r in store.runs(sid) if r["state"] == "done"]
+    if not runs:
+        raise ReportError(f"{store.path}: study {name!r} has no finished run yet")
+    out.mkdir(parents=True, exist_ok=True)
+    task_toml = store.db.execute("SELECT task_toml FROM runs WHERE id=?",
+                                 (runs[0]["id"],)).fetchone()[0]
+    task = task_from_toml(task_toml, source=f"{name}: task")
+    evals = {r["id"]: store.evaluations(r["id"]) for r in runs}
+    figs: list[tuple[str, str, str]] = []  # (file, title, caption)
+
+    main_run = _pick(runs, "new", "bo") or runs[0]
+    evs = evals[main_run["id"]]
+    label = f"{main_run['metric']} + {main_run['optimizer']}, seed {main_run['seed']}"
+    traces = [decode_trace(e.trace) for e in evs]
+    figures.fig_paths(task, traces, [e.value for e in evs], out / "fig1-paths.png",
+                      f"end-effector paths per evaluation ({label})")
+    figs.append(("fig1-paths.png", "Fig. 1: paths per evaluation", f"{label}: darker blue = "
+                 "later evaluation, red = the highest-robustness evaluation; patches = regions"))
+    params = np.array([e.params for e in evs])
+    figures.fig_waypoints(task, params, [e.value for e in evs], out / "fig2-waypoints.png",
+                          f"robustness ({main_run['metric']}) at the waypoints tried ({label})")
+    figs.append(("fig2-waypoints.png", "Fig. 2: robustness against the waypoints",
+                 f"{label}: each dot an evaluation at its waypoint (x, y), coloured by value"))
+
+    gp_run = _pick(runs, "smooth", "bo") or next((r for r in runs if r["optimizer"] == "bo"),
+                                                  None)
+    if gp_run is not None:
+        gevs = evals[gp_run["id"]]
+        figures.fig_surrogate(task, np.array([e.x for e in gevs]),
+                              np.array([e.value for e in gevs]), out / "fig3-surrogate.png",
+                              f"BO surrogate over waypoint 2 after {len(gevs)} evaluations "
+                              f"({gp_run['metric']}, seed {gp_run['seed']})")
+        figs.append(("fig3-surrogate.png", "Fig. 3: the GP surrogate over region B",
+                     "GP mean of the cost and its standard deviation over (x2, y2), the other "
+                     "parameters at the best evaluation; dots = evaluations"))
+    regs = regions(task.formula)
+    if regs:
+        target = regs[-1]
+        opt = "bo" if any(r["optimizer"] == "bo" for r in runs) else runs[0]["optimizer"]
+        series = {}
+        for metric in dict.fromkeys(r["metric"] for r in runs):
+            r = _pick(runs, metric, opt)
+            if r is not None:
+                series[f"{metric} (seed {r['seed']})"] = [
+                    figures.box_distance(decode_trace(e.trace), target) for e in evals[r["id"]]]
+        figures.fig_distance(series, out / "fig4-distance.png",
+                             f"distance to region {target.label} during "
+                             f"[{target.window[0]:g}, {target.window[1]:g}] s, optimiser {opt}")
+        figs.append(("fig4-distance.png", f"Fig. 4: distance to region {target.label}",
+                     f"per evaluation of each metric's {opt} run; 0 = inside the region"))
+
+    curves: dict[tuple[str, str], list[np.ndarray]] = {}
+    ts: dict[tuple[str, str], list[int | None]] = {}
+    budget = max(len(v) for v in evals.values())
+    for r in runs:
+        ev = evals[r["id"]]
+        space = np.array([e.values.get("space", np.nan) for e in ev], dtype=float)
+        best = np.maximum.accumulate(np.nan_to_num(space, nan=-np.inf))
+        if len(best) == budget:
+            curves.setdefault((r["metric"], r["optimizer"]), []).append(best)
+        ts.setdefault((r["metric"], r["optimizer"]), []).append(
+            first_success([e.satisfied for e in ev]))
+    figures.fig_convergence({k: np.array(v) for k, v in curves.items()},
+                            out / "convergence.png")
+    figs.append(("convergence.png", "Best so far", "best space robustness reached so far (a "
+                 "scale common to every optimised metric), mean and 95% CI over seeds"))
+    figures.fig_ts_ecdf(ts, budget, out / "ts-ecdf.png")
+    figs.append(("ts-ecdf.png", "When runs first succeed", "ECDF of TS: the fraction of runs "
+                 "whose first satisfying evaluation came by each evaluation"))
+
+    cells = summarize(store, name)
+    table = format_summary(cells, "md")
+    config = json.loads(config_text)
+    page = _page(name, figs, table, config, len(runs))
+    (out / "table2.md").write_text(table + "\n")
+    index = out / "index.html"
+    index.write_text(page)
+    return index
+
+
+def _md_table_to_html(md: str) -> str:
+    rows = [r.strip().strip("|").split("|") for r in md.splitlines()]
+    head, body = rows[0], rows[2:]
+    th = "".join(f"<th>{html.escape(c.strip())}</th>" for c in head)
+    trs = "".join("<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>" for c in r) + "</tr>"
+                  for r in body)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{trs}</tbody></table>"
+
+
+def _page(name: str, figs: list[tuple[str, str, str]], table: str, config: dict[str, Any],
+          n_runs: int) -> str:
+    settings = {k: v for k, v in config.items() if k != "study_toml"}
+    blocks = "\n".join(
+        f'<figure><img src="{html.escape(f)}" alt="{html.escape(t)}"><figcaption><b>'
+        f"{html.escape(t)}.</b> {html.escape(c)}</figcaption></figure>" for f, t, c in figs)
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>stlopt report: {html.escape(name)}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }}
+figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; border: 1px solid #ddd; }}
+table {{ border-collapse: collapse; font-size: 0.9em; }}
+td, th {{ border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; }}
+pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
+</style>{_CHECK}</head>
+<body>
+<h1>Study {html.escape(name)}</h1>
+<p>{n_runs} finished runs. SR = satisfying evaluations / evaluations of a run (mean and 95%
+CI over seeds); TS = first satisfying evaluation (median and IQR over the runs that succeed);
+satisfaction is the Boolean semantics of the specification.</p>
+<h2>Table II</h2>
+{_md_table_to_html(table)}
+<h2>Figures</h2>
+{blocks}
+<h2>Settings</h2>
+<pre>{html.escape(json.dumps(settings, indent=2))}</pre>
+<h3>Study file</h3>
+<pre>{html.escape(config.get("study_toml", ""))}</pre>
+</body></html>
+"""

@@ -1,0 +1,68 @@
+"""The study report, opened as a person would: in headless Chromium."""
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from stlopt.cli import main
+from stlopt.report.html import ReportError, write_report
+from stlopt.study.runner import run_study
+from stlopt.study.spec import study_from_toml
+
+STUDY = """
+[study]
+name = "report-test"
+budget = 12
+seeds = 2
+metrics = ["smooth", "new"]
+optimizers = ["bo", "random"]
+[optimizer.bo]
+num_restarts = 2
+raw_samples = 32
+"""
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("report")
+    db = root / "r.db"
+    run_study(study_from_toml(STUDY), db, workers=2, progress=False)
+    return db, write_report(db, root / "out")
+
+
+def test_report_files(report):
+    _, index = report
+    names = {p.name for p in index.parent.iterdir()}
+    assert {"index.html", "fig1-paths.png", "fig2-waypoints.png", "fig3-surrogate.png",
+            "fig4-distance.png", "convergence.png", "ts-ecdf.png", "table2.md"} <= names
+    page = index.read_text()
+    assert page.count("<img ") == 6 and "Table II" in page and "report-test" in page
+    for png in index.parent.glob("*.png"):
+        assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5_000
+
+
+def test_report_in_headless_chromium(report):
+    assert CHROMIUM, "Chromium is needed for this test (.ci/run installs Debian's chromium)"
+    _, index = report
+    profile = index.parent / "chromium-profile"
+    out = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+         "--no-first-run", "--disable-background-networking", "--disable-component-update",
+         "--disable-sync", f"--user-data-dir={profile}", "--virtual-time-budget=15000",
+         "--dump-dom", index.as_uri()], capture_output=True, text=True, timeout=120)
+    assert '<body data-images="loaded" data-count="6">' in out.stdout, out.stderr[-2000:]
+
+
+def test_report_errors(tmp_path, capsys):
+    from stlopt.study.store import Store
+
+    Store(tmp_path / "empty.db").close()
+    with pytest.raises(ReportError, match="no study"):
+        write_report(tmp_path / "empty.db", tmp_path / "o")
+    assert main(["report", str(tmp_path / "missing.db")]) == 1
+    assert "no database" in capsys.readouterr().err
+    assert not Path(tmp_path / "o" / "index.html").exists()
