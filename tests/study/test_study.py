@@ -99,3 +99,16 @@ def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
     assert final.returncode == 0, final.stderr
     assert kills >= 2, "the study finished before it could be killed twice"
     assert dump(killed) == dump(clean)
+
+
+def test_ray_executor_gives_the_local_evaluations(tmp_path):
+    ray = pytest.importorskip("ray")
+    text = TINY.replace('metrics = ["space", "new"]', 'metrics = ["new"]')
+    study = study_from_toml(text)
+    run_study(study, tmp_path / "local.db", workers=2, progress=False)
+    try:
+        result = run_study(study, tmp_path / "ray.db", executor="ray", progress=False)
+    finally:
+        ray.shutdown()
+    assert result["failed"] == []
+    assert dump(tmp_path / "ray.db") == dump(tmp_path / "local.db")
