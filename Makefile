@@ -27,7 +27,8 @@ DEMO_DB ?= results-demo.db
 
 demo: $(VENV)/.stamp-demo
 	$(VENV)/bin/stlopt study examples/demo-study.toml --db $(DEMO_DB) --workers 2
-	$(VENV)/bin/stlopt report $(DEMO_DB) -o report
+	$(VENV)/bin/stlopt properties --samples 60 --out report-properties.json > /dev/null
+	$(VENV)/bin/stlopt report $(DEMO_DB) -o report --properties report-properties.json
 	$(VENV)/bin/stlopt summary $(DEMO_DB)
 
 test: $(VENV)/.stamp-test

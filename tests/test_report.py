@@ -31,7 +31,11 @@ def report(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
     db = root / "r.db"
     run_study(study_from_toml(STUDY), db, workers=2, progress=False)
-    return db, write_report(db, root / "out")
+    from stlopt.properties import audit, format_table
+
+    props = root / "props.json"
+    props.write_text(format_table(audit(("space", "lse"), samples=10), "json"))
+    return db, write_report(db, root / "out", properties=props)
 
 
 def test_report_files(report):
@@ -41,6 +45,7 @@ def test_report_files(report):
             "fig4-distance.png", "convergence.png", "ts-ecdf.png", "table2.md"} <= names
     page = index.read_text()
     assert page.count("<img ") == 6 and "Table II" in page and "report-test" in page
+    assert "Table I, measured" in page and "scale-invariant" in page
     for png in index.parent.glob("*.png"):
         assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5_000
 

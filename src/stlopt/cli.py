@@ -458,6 +458,8 @@ def _report_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", help="a study database (SQLite)")
     p.add_argument("-o", "--out", default="report", help="output folder (default report/)")
     p.add_argument("--study", default=None, help="the study's name (default: the latest)")
+    p.add_argument("--properties", default=None, metavar="JSON",
+                   help="the measured Table I (stlopt properties --out FILE)")
 
 
 def _report_run(args: argparse.Namespace) -> dict[str, Any]:
@@ -465,8 +467,48 @@ def _report_run(args: argparse.Namespace) -> dict[str, Any]:
 
     if not Path(args.db).is_file():
         raise UsageError(f"no database {args.db!r}")
-    index = write_report(args.db, args.out, study=args.study)
+    index = write_report(args.db, args.out, study=args.study, properties=args.properties)
     return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir())}
+
+
+# ------------------------------------------------------------------- properties
+def _properties_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--metric", action="append", default=None, metavar="NAME",
+                   help="a metric to audit (repeatable; default: the six of Table I)")
+    p.add_argument("--samples", type=int, default=200, help="random cases per cell "
+                   "(gradient ascent: a tenth as many starts; default 200)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--format", default="table", choices=("table", "md", "json"))
+    p.add_argument("--out", default=None, metavar="JSON", help="also save the cells as JSON "
+                   "(stlopt report --properties reads it)")
+
+
+def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .properties.audit import AUDITED_METRICS, audit
+    from .properties.table import counterexamples, format_table
+
+    metrics = tuple(args.metric) if args.metric else AUDITED_METRICS
+    for m in metrics:
+        METRICS[m]
+    if args.samples < 1:
+        raise UsageError(f"--samples must be at least 1, got {args.samples}")
+    total = len(metrics) * 5
+    bar = _progress(total, initial=0, disable=args.json)
+    bar.set_description("properties")
+
+    def step(metric: str, prop: str) -> None:
+        bar.set_postfix_str(f"{metric}: {prop}")
+        bar.update(1)
+
+    try:
+        cells = audit(metrics, samples=args.samples, seed=args.seed, progress=step)
+    finally:
+        bar.close()
+    if args.out:
+        Path(args.out).write_text(format_table(cells, "json"))
+    fmt = "json" if args.json else args.format
+    return {"text": format_table(cells, fmt),
+            "details": "" if fmt == "json" else counterexamples(cells)}
 
 
 # ------------------------------------------------------------------- demo
@@ -505,6 +547,9 @@ COMMANDS: dict[str, Command] = {
                 _summary_args, _summary_run, lambda r: r["text"]),
     "report": ("write the HTML report of a study database", _report_args, _report_run,
                lambda r: f"wrote {r['index']} ({len(r['files'])} files)"),
+    "properties": ("measure the metric properties of the paper's Table I", _properties_args,
+                   _properties_run,
+                   lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
     "demo": ("the paper's specification on example traces, every metric", _demo_args,
              _demo_run, _demo_show),
 }
@@ -531,7 +576,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Error as exc:
         print(f"stlopt: error: {exc}", file=sys.stderr)
         return 1
-    if args.json and args.command == "summary":
+    if args.json and args.command in ("summary", "properties"):
         print(result["text"])
     elif args.json:
         print(json.dumps(_jsonable(result), indent=2))

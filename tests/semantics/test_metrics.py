@@ -11,12 +11,12 @@ import pytest
 import torch
 
 import stlopt
-from naive import Ops, naive_signal
 from stlopt import Trace, robustness
+from stlopt.properties.generate import random_formula, random_trace_arrays
 from stlopt.semantics.agm import NormalizationWarning
 from stlopt.spec.transforms import is_temporal
 
-from formulas import random_formula, random_trace_arrays
+from naive import Ops, naive_signal
 
 S1 = [1.0, 3.0, -2.0, 4.0, 0.5]
 E = {

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import stlopt
+from stlopt.properties.generate import CHANNELS, random_formula, random_trace_arrays
 from stlopt.spec.ast import (
     Abs,
     Always,
@@ -30,8 +31,6 @@ from stlopt.spec.ast import (
     Until,
     Var,
 )
-
-from formulas import CHANNELS, random_formula, random_trace_arrays
 
 rtamt = pytest.importorskip("rtamt")
 

@@ -5,10 +5,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import stlopt
+from stlopt.properties.generate import random_formula
 from stlopt.spec import And, Const, Eventually, Interval, Not, Or, Predicate, Until, Var, parse
 from stlopt.spec.ast import Abs, BinOp, Neg, Release
-
-from formulas import random_formula
 
 
 def P(name, op, value):

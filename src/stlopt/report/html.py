@@ -44,15 +44,37 @@ def _pick(runs: list[dict[str, Any]], metric: str, optimizer: str) -> dict[str, 
     return min(same, key=lambda r: r["seed"]) if same else None
 
 
-def write_report(db: str | Path, out: str | Path, *, study: str | None = None) -> Path:
+def write_report(db: str | Path, out: str | Path, *, study: str | None = None,
+                 properties: str | Path | None = None) -> Path:
+    """``properties``: the JSON of ``stlopt properties --out``, shown as Table I."""
     store = Store(db)
     try:
-        return _write(store, Path(out), study)
+        return _write(store, Path(out), study, properties)
     finally:
         store.close()
 
 
-def _write(store: Store, out: Path, study_name: str | None) -> Path:
+def _table_one(path: str | Path | None) -> str:
+    if path is None:
+        return ("<p>Not measured for this report: run <code>stlopt properties --out "
+                "props.json</code> and <code>stlopt report ... --properties props.json"
+                "</code>.</p>")
+    from ..properties.audit import Cell
+    from ..properties.table import counterexamples, format_table
+
+    try:
+        raw = json.loads(Path(path).read_text())
+        cells = [Cell(**d) for d in raw]
+    except (OSError, ValueError, TypeError) as exc:
+        raise ReportError(f"cannot read the properties file {str(path)!r}: {exc}") from None
+    md = format_table(cells, "md")
+    table, legend = md.split("\n\n", 1)
+    return (_md_table_to_html(table) + f"<p>{html.escape(legend)}</p><pre>"
+            f"{html.escape(counterexamples(cells))}</pre>")
+
+
+def _write(store: Store, out: Path, study_name: str | None,
+           properties: str | Path | None) -> Path:
     studies = store.db.execute("SELECT id, name, config FROM studies ORDER BY id").fetchall()
     if study_name is not None:
         studies = [s for s in studies if s[1] == study_name]
@@ -133,7 +155,7 @@ def _write(store: Store, out: Path, study_name: str | None) -> Path:
     cells = summarize(store, name)
     table = format_summary(cells, "md")
     config = json.loads(config_text)
-    page = _page(name, figs, table, config, len(runs))
+    page = _page(name, figs, table, config, len(runs), _table_one(properties))
     (out / "table2.md").write_text(table + "\n")
     index = out / "index.html"
     index.write_text(page)
@@ -150,7 +172,7 @@ def _md_table_to_html(md: str) -> str:
 
 
 def _page(name: str, figs: list[tuple[str, str, str]], table: str, config: dict[str, Any],
-          n_runs: int) -> str:
+          n_runs: int, table_one: str) -> str:
     settings = {k: v for k, v in config.items() if k != "study_toml"}
     blocks = "\n".join(
         f'<figure><img src="{html.escape(f)}" alt="{html.escape(t)}"><figcaption><b>'
@@ -173,6 +195,8 @@ satisfaction is the Boolean semantics of the specification.</p>
 {_md_table_to_html(table)}
 <h2>Figures</h2>
 {blocks}
+<h2>Table I, measured</h2>
+{table_one}
 <h2>Settings</h2>
 <pre>{html.escape(json.dumps(settings, indent=2))}</pre>
 <h3>Study file</h3>

@@ -1,8 +1,9 @@
-"""Random formulas and traces shared by the property and differential tests.
+"""Random formulas and traces: the cases of the property audit and of the tests.
 
-One seeded generator (driven by a `random.Random`) so the RTAMT differential test,
-the printer round trip and the naive-reference tests all draw from the same space:
-every operator, nested temporal operators, n-ary and/or, arithmetic predicates.
+One seeded generator (driven by a `random.Random`) so the audit, the RTAMT
+differential test, the printer round trip and the naive-reference tests all draw
+from the same space: every operator, nested temporal operators, n-ary and/or,
+arithmetic predicates.
 """
 
 from __future__ import annotations
@@ -33,28 +34,30 @@ from stlopt.spec.ast import (
 CHANNELS = ("x", "y", "z")
 
 
-def random_expr(rng: random.Random, depth: int = 2, *, division: bool = False) -> Expr:
+def random_expr(rng: random.Random, depth: int = 2, *, division: bool = False,
+                smooth: bool = False) -> Expr:
+    """``smooth``: no ``abs`` (a kink of the predicate is not the metric's)."""
     roll = rng.random()
     if depth <= 0 or roll < 0.45:
         return Var(rng.choice(CHANNELS)) if rng.random() < 0.7 else Const(_const(rng))
-    if roll < 0.55:
+    if roll < 0.55 and not smooth:
         inner = random_expr(rng, depth - 1, division=division)
         return Abs(inner)
     if roll < 0.62:
         inner = Var(rng.choice(CHANNELS))
         return Neg(inner)
     ops = "+-*/" if division else "+-*"
-    return BinOp(rng.choice(ops), random_expr(rng, depth - 1, division=division),
-                 random_expr(rng, depth - 1, division=division))
+    return BinOp(rng.choice(ops), random_expr(rng, depth - 1, division=division, smooth=smooth),
+                 random_expr(rng, depth - 1, division=division, smooth=smooth))
 
 
 def _const(rng: random.Random) -> float:
     return rng.choice([0.0, 1.0, -1.0, 0.5, 2.0, round(rng.uniform(-3, 3), 3)])
 
 
-def random_predicate(rng: random.Random) -> Predicate:
-    lhs = random_expr(rng, 2)
-    rhs = random_expr(rng, 1) if rng.random() < 0.4 else Const(_const(rng))
+def random_predicate(rng: random.Random, *, smooth: bool = False) -> Predicate:
+    lhs = random_expr(rng, 2, smooth=smooth)
+    rhs = random_expr(rng, 1, smooth=smooth) if rng.random() < 0.4 else Const(_const(rng))
     return Predicate(lhs, rng.choice([">", ">=", "<", "<="]), rhs)
 
 
@@ -65,14 +68,17 @@ def random_interval(rng: random.Random, dt: float = 1.0, max_b: int = 6) -> Inte
 
 
 def random_formula(rng: random.Random, depth: int = 3, *, dt: float = 1.0,
-                   temporal: bool = True) -> Formula:
+                   temporal: bool = True, smooth: bool = False) -> Formula:
     if depth <= 0 or rng.random() < 0.2:
-        return random_predicate(rng)
+        return random_predicate(rng, smooth=smooth)
     kinds = ["not", "and", "or"]
     if temporal:
         kinds += ["G", "F", "G", "F", "U", "R"]
     kind = rng.choice(kinds)
-    sub = lambda: random_formula(rng, depth - 1, dt=dt, temporal=temporal)  # noqa: E731
+
+    def sub() -> Formula:
+        return random_formula(rng, depth - 1, dt=dt, temporal=temporal, smooth=smooth)
+
     if kind == "not":
         return Not(sub())
     if kind in ("and", "or"):
@@ -83,7 +89,8 @@ def random_formula(rng: random.Random, depth: int = 3, *, dt: float = 1.0,
     return (Until if kind == "U" else Release)(random_interval(rng, dt), sub(), sub())
 
 
-def random_trace_arrays(rng: np.random.Generator, T: int, channels=CHANNELS) -> dict:
+def random_trace_arrays(rng: np.random.Generator, T: int, channels: tuple[str, ...] = CHANNELS
+                        ) -> dict[str, np.ndarray]:
     """Smooth-ish random walks with a few exact ties and zeros, to probe edge cases."""
     out = {}
     for c in channels:

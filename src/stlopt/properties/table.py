@@ -1,0 +1,58 @@
+"""Table I as measured, beside the paper's claims, as text, Markdown or JSON."""
+
+from __future__ import annotations
+
+import json
+
+from .audit import PROPERTIES, Cell
+
+__all__ = ["format_table"]
+
+_LABEL = {"weakly_smooth": "weakly smooth", "sound": "sound", "converges": "converges",
+          "shadow_lifting": "shadow-lifting", "scale_invariant": "scale-invariant"}
+
+
+def _yn(v: bool | None) -> str:
+    return "?" if v is None else ("yes" if v else "no")
+
+
+def format_table(cells: list[Cell], fmt: str = "table") -> str:
+    if fmt == "json":
+        return json.dumps([c.public() for c in cells], indent=2)
+    metrics = list(dict.fromkeys(c.metric for c in cells))
+    props = [p for p in PROPERTIES if any(c.prop == p for c in cells)]
+    by = {(c.metric, c.prop): c for c in cells}
+
+    def entry(c: Cell | None) -> str:
+        if c is None:
+            return "-"
+        mark = "" if c.claimed is None or c.claimed == c.verdict else " (!)"
+        return f"{_yn(c.verdict)} / {_yn(c.claimed)}{mark} [{c.counterexamples}/{c.tried}]"
+
+    header = ["property", *metrics]
+    rows = [[_LABEL[p], *(entry(by.get((m, p))) for m in metrics)] for p in props]
+    legend = ("cells: measured / claimed by the paper, (!) = disagreement, "
+              "[counter-examples / cases tried]")
+    if fmt == "md":
+        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines) + "\n\n" + legend
+    if fmt != "table":
+        raise ValueError(f"unknown format {fmt!r}; formats: table, md, json")
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
+    return "\n".join(lines) + "\n" + legend
+
+
+def counterexamples(cells: list[Cell]) -> str:
+    """The worst counter-example of every cell that has one, with its note."""
+    out = []
+    for c in cells:
+        if c.worst or c.note:
+            out.append(f"{c.metric} / {_LABEL[c.prop]}: {c.note}" if c.note else
+                       f"{c.metric} / {_LABEL[c.prop]}:")
+            if c.worst:
+                out.append(f"    worst: {c.worst}")
+    return "\n".join(out)
