@@ -14,7 +14,7 @@ import stlopt
 from stlopt import Trace, robustness
 from stlopt.properties.generate import random_formula, random_trace_arrays
 from stlopt.semantics.agm import NormalizationWarning
-from stlopt.spec.transforms import is_temporal
+from stlopt.semantics.avg import in_fragment
 
 from naive import Ops, naive_signal
 
@@ -96,23 +96,6 @@ def test_until_example_every_metric():
 
 
 # ------------------------------------------------------------------ naive reference
-def _fragment(f) -> bool:
-    """avg's fragment: no until/release, no temporal operator under another."""
-    from stlopt.spec.ast import Release, Until
-    from stlopt.spec.transforms import children
-
-    def ok(g, inside):
-        if isinstance(g, (Until, Release)):
-            return False
-        if is_temporal(g):
-            if inside:
-                return False
-            inside = True
-        return all(ok(c, inside) for c in children(g))
-
-    return ok(f, False)
-
-
 METRIC_PARAMS = {
     "time": [{}, {"side": "left"}],
     "lse": [{"k": 0.7}, {"k": 5.0}],
@@ -135,7 +118,7 @@ def test_fast_kernels_match_naive_reference(metric):
     checked = 0
     while checked < 60:
         f = random_formula(rng, depth=3, dt=0.5)
-        if metric == "avg" and not _fragment(f):
+        if metric == "avg" and not in_fragment(f):
             continue
         T = int(nrng.integers(2, 40))
         data = random_trace_arrays(nrng, T)

@@ -34,9 +34,9 @@ import numpy as np
 
 from ..errors import Error
 from ..semantics import METRICS, robustness, satisfied
+from ..semantics.avg import in_fragment
 from ..spec.ast import And, BinOp, Const, Formula, Or, Predicate, Var
 from ..spec.printer import to_text
-from ..spec.transforms import children, is_temporal
 from ..tasks import paper_task
 from ..trace import Trace
 from .generate import random_formula, random_trace_arrays
@@ -77,27 +77,12 @@ def _value(f: Formula, tr: Trace, metric: str, **kw: Any) -> float:
         return float(robustness(f, tr, metric, **{**_PARAMS.get(metric, {}), **kw}))
 
 
-def _fragment(f: Formula) -> bool:
-    from ..spec.ast import Release, Until
-
-    def ok(g: Formula, inside: bool) -> bool:
-        if isinstance(g, (Until, Release)):
-            return False
-        if is_temporal(g):
-            if inside:
-                return False
-            inside = True
-        return all(ok(c, inside) for c in children(g))
-
-    return ok(f, False)
-
-
 def _cases(rng: random.Random, nrng: np.random.Generator, metric: str, n: int, *,
            smooth: bool = False) -> list[tuple[Formula, dict[str, np.ndarray], Trace]]:
     out = []
     while len(out) < n:
         f = random_formula(rng, depth=2, dt=1.0, smooth=smooth)
-        if metric == "avg" and not _fragment(f):
+        if metric == "avg" and not in_fragment(f):
             continue
         data = random_trace_arrays(nrng, 30)
         data = {k: v / (2 * max(1e-9, np.abs(v).max())) for k, v in data.items()}

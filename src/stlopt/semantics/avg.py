@@ -33,7 +33,22 @@ from .windows import window_view
 
 _BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x w)
 
-__all__ = ["Avg"]
+__all__ = ["Avg", "in_fragment"]
+
+
+def in_fragment(f: Formula) -> bool:
+    """Whether avg can evaluate ``f``: no until or release, no temporal operator
+    under another (what `Avg.check` enforces, as a yes / no)."""
+    def ok(g: Formula, inside: bool) -> bool:
+        if isinstance(g, (Until, Release)):
+            return False
+        if is_temporal(g):
+            if inside:
+                return False
+            inside = True
+        return all(ok(c, inside) for c in children(g))
+
+    return ok(f, False)
 
 
 def _path(f: Formula, target: Formula, trail: tuple[str, ...] = ()) -> tuple[str, ...] | None:
