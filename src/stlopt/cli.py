@@ -315,8 +315,10 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.run import RunSpec, run_optimization
+    from .study.runner import single_thread
     from .tasks import load_task
 
+    single_thread()  # one BLAS / torch thread, as in study workers (design.md)
     task = load_task(args.task)
     spec = RunSpec(task=task, metric=args.metric, optimizer=args.optimizer, seed=args.seed,
                    budget=args.budget, env=args.env, metric_params=_parse_params(args.param),

@@ -344,7 +344,7 @@ def check_converges(metric: str, n: int, rng: random.Random, nrng: np.random.Gen
             if not np.any(grad):
                 stalled += 1
                 break
-            opt.tell(x, float(value), grad=grad)
+            opt.tell(x, float(value.detach()), grad=grad)
         cell.tried += 1
         if ok:
             reached += 1

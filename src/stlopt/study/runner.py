@@ -28,7 +28,8 @@ EXECUTORS = ("local", "ray")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _single_thread() -> None:
+def single_thread() -> None:
+    """One BLAS and torch thread in this process: parallelism is across runs."""
     for var in _THREAD_VARS:
         os.environ[var] = "1"
     try:
@@ -41,7 +42,7 @@ def _single_thread() -> None:
 
 def _execute(db: str, study_text: str, source: str, base: str | None, key: str) -> str:
     """One run in a worker: returns "done" or the error text (also stored)."""
-    _single_thread()
+    single_thread()
     from .run import run_optimization
 
     study = study_from_toml(study_text, source=source, base=None if base is None else Path(base))
