@@ -37,7 +37,6 @@ class TimeRobustness(MinMaxSemantics):
         else:
             v = value if ctx.lo == 0 else ctx.values(0, ctx.hi)
         holds = v > 0 if strict else v >= 0
-        chi = 2.0 * xp.astype(holds, v.dtype) - 1.0
         m = v.shape[-1]
         idx = xp.arange(m)
         if m == 0:
@@ -49,10 +48,10 @@ class TimeRobustness(MinMaxSemantics):
                               xp.ones((*holds.shape[:-1], 1), dtype=xp.bool)], axis=-1)
             end = xp.where(last, idx, m)
             end = xp.flip(cummin(xp.flip(end, axis=-1)), axis=-1)
-            out = chi * dt * xp.astype(end - idx, v.dtype)
-            return out[..., : ctx.hi - ctx.lo]
+            span = xp.astype(end - idx, v.dtype) * dt
+            return xp.where(holds, span, -span)[..., : ctx.hi - ctx.lo]
         first = xp.concat([xp.ones((*holds.shape[:-1], 1), dtype=xp.bool),
                            xp.logical_not(same_next)], axis=-1)
         start = cummax(xp.where(first, idx, -1))
-        out = chi * dt * xp.astype(idx - start, v.dtype)
-        return out[..., ctx.lo :]
+        span = xp.astype(idx - start, v.dtype) * dt
+        return xp.where(holds, span, -span)[..., ctx.lo :]
