@@ -4,10 +4,8 @@ import numpy as np
 import pytest
 
 import stlopt
+from stlopt.demo import SATISFYING
 from stlopt.tasks import paper_task
-
-SATISFYING = {"d1": 3.5, "d2": 5.5, "x1": 0.65, "y1": 0.2, "x2": 0.4, "y2": 0.0,
-              "x3": 0.6, "y3": -0.2}
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..trace import Trace
 
-__all__ = ["Environment", "split_params"]
+__all__ = ["Environment", "split_params", "sample_counts"]
 
 
 @runtime_checkable
@@ -45,3 +45,11 @@ def split_params(params: Any, n_segments: int = 3) -> tuple[Any, Any]:
     else:
         waypoints = waypoints.reshape(*waypoints.shape[:-1], S, 2)
     return durations, waypoints
+
+
+def sample_counts(duration: float, rate: float, inner_rate: float, inner: str) -> tuple[int, int]:
+    """(inner steps per trace sample, trace samples) for an episode of ``duration`` s
+    simulated at ``inner_rate`` Hz and traced at ``rate`` Hz."""
+    if inner_rate % rate:
+        raise ValueError(f"{inner} ({inner_rate}) must be a multiple of rate ({rate})")
+    return round(inner_rate / rate), round(duration * rate) + 1

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import Error
 from ..trace import Trace
-from .base import split_params
+from .base import sample_counts, split_params
 from .profile import waypoint_profile
 
 __all__ = ["PandaEnv", "PandaUnavailable", "asset_dir"]
@@ -170,13 +170,10 @@ class PandaEnv:
         if abs(control_rate * timestep - 1.0) > 1e-9:
             raise ValueError(f"control_rate must be {1 / timestep:g} Hz (the model's "
                              f"timestep is {timestep} s)")
-        if control_rate % rate:
-            raise ValueError(f"control_rate ({control_rate}) must be a multiple of rate ({rate})")
         self.home, self.height = (float(home[0]), float(home[1])), float(height)
         self.duration, self.rate, self.control_rate = float(duration), float(rate), control_rate
         self.bounds = dict(bounds or {})
-        self.sub = round(control_rate / rate)
-        self.n_out = round(duration * rate) + 1
+        self.sub, self.n_out = sample_counts(duration, rate, control_rate, "control_rate")
         self.q_home = _home_posture(self.home, self.height)
         kp = self.model.actuator_gainprm[:_ARM, 0]
         self.lead = self.model.dof_damping[:_ARM] / kp  # cancels the damping lag

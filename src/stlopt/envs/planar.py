@@ -23,7 +23,7 @@ import array_api_compat
 import numpy as np
 
 from ..trace import Trace
-from .base import split_params
+from .base import sample_counts, split_params
 from .profile import waypoint_profile
 
 __all__ = ["PlanarEnv"]
@@ -62,14 +62,11 @@ class PlanarEnv:
         noise: float = 0.0,
         bounds: dict[str, tuple[float, float]] | None = None,
     ) -> None:
-        if sim_rate % rate:
-            raise ValueError(f"sim_rate ({sim_rate}) must be a multiple of rate ({rate})")
         self.home = home
         self.duration, self.rate, self.sim_rate = float(duration), float(rate), float(sim_rate)
         self.wn, self.zeta, self.noise = float(wn), float(zeta), float(noise)
         self.bounds = dict(bounds or {})
-        self.sub = round(sim_rate / rate)
-        self.n_out = round(duration * rate) + 1
+        self.sub, self.n_out = sample_counts(duration, rate, sim_rate, "sim_rate")
         self.n_sim = (self.n_out - 1) * self.sub + 1
 
     def __repr__(self) -> str:
