@@ -22,7 +22,7 @@ import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
 from .lse import soft_min
-from .windows import Monoid, State, logsumexp
+from .windows import LOGADDEXP, Monoid, State, logsumexp
 
 __all__ = ["Smooth", "boltzmann"]
 
@@ -35,7 +35,7 @@ def _weighted(xp: Any, m: Any, w: Any) -> Any:
 def _combine(xp: Any, a: State, b: State) -> State:
     (l1, m1), (l2, m2) = a, b
     with np.errstate(invalid="ignore"):
-        L = xp.logaddexp(l1, l2)
+        L = LOGADDEXP.combine(xp, l1, l2)
         w1 = xp.exp(l1 - L)
         w2 = xp.exp(l2 - L)
         m = _weighted(xp, m1, w1) + _weighted(xp, m2, w2)

@@ -46,18 +46,43 @@ _ACROSS_BLOCKS_MIN_B = 64
 State = tuple[Any, ...]
 
 
+def _np_logaddexp(a: Any, b: Any, out: np.ndarray | None = None) -> np.ndarray:
+    """``log(exp(a) + exp(b))`` as max + log1p(exp(-|a - b|)): the same value as
+    ``np.logaddexp`` (within an ulp) at about a third of its cost, whose scalar loop
+    dominated LSE and smooth at T = 1e6. Writes ``out`` last, so it may alias ``a``."""
+    m = np.maximum(a, b)
+    with np.errstate(invalid="ignore"):
+        d = np.subtract(a, b)
+        np.abs(d, out=d)
+        np.negative(d, out=d)
+        np.exp(d, out=d)
+        np.log1p(d, out=d)
+    res = np.add(m, d, out=out)
+    inf = np.isinf(m)  # inf - inf above is nan: an infinite max is the answer
+    if inf.any():
+        res[inf] = m[inf]
+    return res
+
+
 @dataclass(frozen=True)
 class Op:
-    """A one-array associative operator with identity and its native kernels."""
+    """A one-array associative operator with identity and its native kernels.
+
+    ``ufunc`` is NumPy's (its ``accumulate`` scans along a block); ``apply`` is the
+    elementwise combine used everywhere else on NumPy (defaults to the ufunc)."""
 
     name: str
     identity: float
     ufunc: np.ufunc
     torch_cum: Callable[[Any], Any]
+    apply: Callable[..., Any] | None = None
+
+    def np_apply(self, a: Any, b: Any, out: Any = None) -> Any:
+        return (self.apply or self.ufunc)(a, b, out=out)
 
     def combine(self, xp: Any, a: Any, b: Any) -> Any:
         if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-            return self.ufunc(a, b)
+            return self.np_apply(a, b)
         return _TORCH_COMBINE[self.name](a, b)
 
     def reduce(self, xp: Any, x: Any) -> Any:
@@ -107,7 +132,7 @@ _TORCH_COMBINE = {"max": _torch("maximum"), "min": _torch("minimum"),
 
 MAX = Op("max", -math.inf, np.maximum, _torch_cum("cummax"))
 MIN = Op("min", math.inf, np.minimum, _torch_cum("cummin"))
-LOGADDEXP = Op("logaddexp", -math.inf, np.logaddexp, _torch_cum("logcumsumexp"))
+LOGADDEXP = Op("logaddexp", -math.inf, np.logaddexp, _torch_cum("logcumsumexp"), _np_logaddexp)
 ADD = Op("add", 0.0, np.add, _torch_cum("cumsum"))
 
 
@@ -168,7 +193,7 @@ def _blocks(n: int, w: int) -> tuple[int, int]:
 
 # ------------------------------------------------------------ one-array kernels
 def _numpy_across_blocks(x: np.ndarray, w: int, n: int, op: Op) -> np.ndarray:
-    uf = op.ufunc
+    uf = op.np_apply
     batch = x.shape[:-1]
     b, length = _blocks(n, w)
     m = min(x.shape[-1], length)
