@@ -76,7 +76,8 @@ def test_summary_table(tmp_path):
 def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
     """SIGKILL the whole study (workers included) at random moments, resume, repeat:
     the result equals an uninterrupted study's, evaluation for evaluation."""
-    text = TINY.replace("budget = 10", "budget = 40")
+    # about 9 s of work uninterrupted: each attempt is killed after 1-2.5 s
+    text = TINY.replace("budget = 10", "budget = 60").replace("seeds = 2", "seeds = 3")
     spec = tmp_path / "tiny.toml"
     spec.write_text(text)
     clean = tmp_path / "clean.db"
