@@ -552,7 +552,7 @@ COMMANDS: dict[str, Command] = {
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
-    "demo": ("the paper's specification on example traces, every metric", _demo_args,
+    "demo": ("two episodes of the paper task (planar), scored under every metric", _demo_args,
              _demo_run, _demo_show),
 }
 
@@ -578,6 +578,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Error as exc:
         print(f"stlopt: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("stlopt: interrupted; every completed evaluation is stored (with --db), and "
+              "re-running the same command resumes", file=sys.stderr)
+        return 130
     if args.json and args.command in ("summary", "properties"):
         print(result["text"])
     elif args.json:
