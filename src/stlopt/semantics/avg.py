@@ -36,19 +36,26 @@ _BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x
 __all__ = ["Avg", "in_fragment"]
 
 
-def in_fragment(f: Formula) -> bool:
-    """Whether avg can evaluate ``f``: no until or release, no temporal operator
-    under another (what `Avg.check` enforces, as a yes / no)."""
-    def ok(g: Formula, inside: bool) -> bool:
-        if isinstance(g, (Until, Release)):
-            return False
-        if is_temporal(g):
-            if inside:
-                return False
-            inside = True
-        return all(ok(c, inside) for c in children(g))
+def _violation(f: Formula, inside: Formula | None = None
+               ) -> tuple[Formula, Formula | None] | None:
+    """The first node outside avg's fragment (until / release, or a temporal operator
+    under another, returned with the operator it is inside), or None."""
+    if isinstance(f, (Until, Release)):
+        return f, inside
+    if is_temporal(f):
+        if inside is not None:
+            return f, inside
+        inside = f
+    for c in children(f):
+        found = _violation(c, inside)
+        if found is not None:
+            return found
+    return None
 
-    return ok(f, False)
+
+def in_fragment(f: Formula) -> bool:
+    """Whether avg can evaluate ``f`` (what `Avg.check` enforces, as a yes / no)."""
+    return _violation(f) is None
 
 
 def _path(f: Formula, target: Formula, trail: tuple[str, ...] = ()) -> tuple[str, ...] | None:
@@ -65,25 +72,21 @@ class Avg(MinMaxSemantics):
     name = "avg"
 
     def check(self, formula: Formula, trace: Any) -> None:
-        def walk(f: Formula, inside: Formula | None) -> None:
-            if isinstance(f, (Until, Release)):
-                op = "until" if isinstance(f, Until) else "release"
-                raise EvaluationError(
-                    f"metric 'avg' is defined for eventually and always only; the formula uses "
-                    f"{op} at {_where(formula, f)}: {to_text(f)!r}"
-                )
-            if is_temporal(f):
-                if inside is not None:
-                    raise EvaluationError(
-                        "metric 'avg' does not support nested temporal operators: "
-                        f"{to_text(f)!r} at {_where(formula, f)} is inside "
-                        f"{to_text(inside)!r}"
-                    )
-                inside = f
-            for c in children(f):
-                walk(c, inside)
-
-        walk(formula, None)
+        found = _violation(formula)
+        if found is None:
+            return
+        node, inside = found
+        if isinstance(node, (Until, Release)):
+            op = "until" if isinstance(node, Until) else "release"
+            raise EvaluationError(
+                f"metric 'avg' is defined for eventually and always only; the formula uses "
+                f"{op} at {_where(formula, node)}: {to_text(node)!r}"
+            )
+        assert inside is not None
+        raise EvaluationError(
+            "metric 'avg' does not support nested temporal operators: "
+            f"{to_text(node)!r} at {_where(formula, node)} is inside {to_text(inside)!r}"
+        )
 
     def _running(self, xp: Any, x: Any, w: int, n: int, *, is_max: bool) -> Any:
         fill = -math.inf if is_max else math.inf
