@@ -237,18 +237,3 @@ class MinMaxSemantics(AggregatorSemantics):
 
     def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return sliding_max(xp, x, w, n)
-
-    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
-        # the generic loop with min/max inlined (no state tuples): the common case
-        left = pad_to(xp, left, n + b, math.inf)
-        right = pad_to(xp, right, n + b - a, -math.inf)
-        running = None
-        best = None
-        for j in range(b + 1):
-            if j >= a:
-                r = right[..., j - a : j - a + n]
-                term = r if running is None else xp.minimum(r, running)
-                best = term if best is None else xp.maximum(best, term)
-            cur = left[..., j : j + n]
-            running = cur if running is None else xp.minimum(running, cur)
-        return best
