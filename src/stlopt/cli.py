@@ -331,10 +331,7 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
         study = store.study("optimize", {"command": "optimize"})
         key = (f"{task.name}/{spec.env_name}/{spec.metric}{sorted(spec.metric_params.items())}"
                f"/{spec.optimizer}{sorted(spec.options.items())}/seed={spec.seed}")
-        run_id = store.run(study, key, task=task.name, env=spec.env_name, metric=spec.metric,
-                           metric_params=dict(spec.metric_params), optimizer=spec.optimizer,
-                           options=dict(spec.options), seed=spec.seed, budget=spec.budget,
-                           task_toml=Path(args.task).read_text())
+        run_id = store.run(study, key, spec, Path(args.task).read_text())
     done = store.evaluations(run_id) if store is not None else []
     bar = _progress(args.budget, initial=len(done), disable=args.no_progress or args.json)
     state = {"best": max((e.value for e in done), default=-math.inf),

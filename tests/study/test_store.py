@@ -13,8 +13,7 @@ def test_store_round_trip_and_resume(tmp_path):
 
     store = Store(tmp_path / "r.db")
     sid = store.study("s", {"a": 1})
-    rid = store.run(sid, "k", task="paper", env="planar", metric="smooth", metric_params={},
-                    optimizer="cma", options={}, seed=2, budget=15, task_toml="...")
+    rid = store.run(sid, "k", spec, task_toml="...")
     # first part of the run, as if killed after 7 evaluations
     part = RunSpec(task, "smooth", "cma", seed=2, budget=7)
     run_optimization(part, on_evaluation=lambda ev: store.add(rid, ev))

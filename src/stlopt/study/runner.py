@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import Error
+from .run import RunSpec
 from .spec import Study, study_from_toml
 from .store import Store
 
@@ -62,12 +63,8 @@ def _execute(db: str, study_text: str, source: str, base: str | None, key: str) 
         store.close()
 
 
-def _register(store: Store, study: Study, key: str, spec: Any) -> int:
-    sid = store.study(study.name, study.config)
-    return store.run(sid, key, task=study.task.name, env=spec.env_name, metric=spec.metric,
-                     metric_params=dict(spec.metric_params), optimizer=spec.optimizer,
-                     options=dict(spec.options), seed=spec.seed, budget=spec.budget,
-                     task_toml=study.task_toml)
+def _register(store: Store, study: Study, key: str, spec: RunSpec) -> int:
+    return store.run(store.study(study.name, study.config), key, spec, study.task_toml)
 
 
 def run_study(

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import Error
-from .run import Evaluation
+from .run import Evaluation, RunSpec
 
 __all__ = ["Store", "StoreError", "SCHEMA_VERSION"]
 
@@ -100,10 +100,9 @@ class Store:
                              (name, json.dumps(config, sort_keys=True), time.time()))
             return int(cur.lastrowid)
 
-    def run(self, study_id: int, key: str, *, task: str, env: str, metric: str,
-            metric_params: dict[str, Any], optimizer: str, options: dict[str, Any], seed: int,
-            budget: int, task_toml: str) -> int:
-        """The run's id, created if new (its evaluations so far via `evaluations`)."""
+    def run(self, study_id: int, key: str, spec: RunSpec, task_toml: str) -> int:
+        """The id of the run ``key`` of the study, created from ``spec`` if new (its
+        evaluations so far via `evaluations`)."""
         with self.transaction() as db:
             row = db.execute("SELECT id FROM runs WHERE study_id=? AND key=?",
                              (study_id, key)).fetchone()
@@ -113,9 +112,10 @@ class Store:
                 "INSERT INTO runs (study_id, key, task, env, metric, metric_params, optimizer,"
                 " options, seed, budget, state, task_toml, created) VALUES "
                 "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?)",
-                (study_id, key, task, env, metric, json.dumps(metric_params, sort_keys=True),
-                 optimizer, json.dumps(options, sort_keys=True), seed, budget, task_toml,
-                 time.time()))
+                (study_id, key, spec.task.name, spec.env_name, spec.metric,
+                 json.dumps(dict(spec.metric_params), sort_keys=True), spec.optimizer,
+                 json.dumps(dict(spec.options), sort_keys=True), spec.seed, spec.budget,
+                 task_toml, time.time()))
             return int(cur.lastrowid)
 
     def add(self, run_id: int, ev: Evaluation) -> None:
