@@ -9,6 +9,7 @@ Heavy imports (torch, mujoco) belong inside the commands that need them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -419,7 +420,7 @@ def _study_run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         store.close()
     result["table"] = format_summary(cells, "table")
-    result["summary"] = json.loads(format_summary(cells, "json"))
+    result["summary"] = [dataclasses.asdict(c) for c in cells]
     return result
 
 

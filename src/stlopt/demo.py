@@ -12,11 +12,10 @@ from typing import Any
 from .semantics import METRICS, robustness, satisfied
 from .tasks import paper_task
 
-__all__ = ["paper_spec_text", "paper_demo", "SATISFYING", "BOUNDS"]
+__all__ = ["paper_spec_text", "paper_demo", "SATISFYING"]
 
 SATISFYING = {"d1": 3.5, "d2": 5.5, "d3": 5.0, "x1": 0.65, "y1": 0.20, "x2": 0.40,
               "y2": 0.00, "x3": 0.60, "y3": -0.20}
-BOUNDS = {"x": (0.30, 0.75), "y": (-0.35, 0.35)}
 
 
 def paper_spec_text() -> str:

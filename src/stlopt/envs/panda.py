@@ -190,7 +190,8 @@ class PandaEnv:
         xy = waypoint_profile(np.asarray(self.home), waypoints, durations, t)
         return np.vstack([xy, np.full((1, n), self.height)])
 
-    def _simulate(self, params: Any) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    def _simulate(self, params: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(executed site path, reference path, final joint state), both paths 3 x T."""
         import mujoco
 
         ref = self.reference(params)
@@ -204,12 +205,9 @@ class PandaEnv:
         q_des = self.q_home.copy()
         h = 1.0 / self.control_rate
         out = np.empty((3, self.n_out))
-        postures = []
         for k in range(ref.shape[1]):
             if k % self.sub == 0:
                 out[:, k // self.sub] = data.site_xpos[site]
-                if k % (self.sub * 25) == 0:
-                    postures.append(data.qpos.copy())
             nxt = ref[:, min(k + 1, ref.shape[1] - 1)]
             q_new = ik.step(q_des, nxt, _R_DOWN, self.q_home)
             qdot = (q_new - q_des) / h
@@ -217,7 +215,7 @@ class PandaEnv:
             data.ctrl[:_ARM] = q_des + self.lead * qdot
             data.ctrl[_ARM:] = 0.04
             mujoco.mj_step(model, data)
-        return out, ref[:, :: self.sub], postures
+        return out, ref[:, :: self.sub], data.qpos.copy()
 
     def run(self, params: Any, seed: int | None = None) -> Trace:
         """One episode (deterministic: ``seed`` is accepted for the protocol)."""
@@ -247,10 +245,10 @@ class PandaEnv:
 
         from ..tasks.regions import regions
 
-        out, _, postures = self._simulate(params)
+        out, _, final_qpos = self._simulate(params)
         model = self.model
         data = mujoco.MjData(model)
-        data.qpos[:] = postures[-1]
+        data.qpos[:] = final_qpos
         mujoco.mj_forward(model, data)
         try:
             renderer = mujoco.Renderer(model, height, width)

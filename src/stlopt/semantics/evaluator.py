@@ -91,7 +91,7 @@ def _horizon_samples(f: Formula, dt: float) -> int:
 
 
 class _Walker:
-    __slots__ = ("trace", "sem", "xp", "T", "dt", "shape")
+    __slots__ = ("trace", "sem", "xp", "T", "dt")
 
     def __init__(self, trace: Trace, sem: Semantics) -> None:
         self.trace = trace
