@@ -16,7 +16,8 @@ from typing import Any
 
 from .errors import Error
 
-__all__ = ["Param", "ParameterError", "positive", "choice", "integer", "resolve", "describe"]
+__all__ = ["Param", "ParameterError", "positive", "optional_positive", "mapping", "choice",
+           "integer", "resolve", "describe", "Registry"]
 
 
 class ParameterError(Error, ValueError):
@@ -37,6 +38,26 @@ class Param:
 
 def positive(name: str, default: float | None, doc: str = "") -> Param:
     return Param(name, default, lambda v: math.isfinite(v) and v > 0, "a finite number > 0", doc)
+
+
+def optional_positive(name: str, doc: str = "") -> Param:
+    """A number > 0 or None (None: the component derives it, e.g. AGM's scale)."""
+    return Param(name, None, lambda v: v is None or (math.isfinite(v) and v > 0),
+                 "a finite number > 0", doc, lambda v: None if v is None else float(v))
+
+
+def mapping(name: str, doc: str = "") -> Param:
+    """A mapping of names to numbers > 0, or None."""
+    def cast(v: Any) -> dict[str, float] | None:
+        if v is None:
+            return None
+        if not isinstance(v, Mapping):
+            raise TypeError(v)
+        return {str(k): float(x) for k, x in v.items()}
+
+    return Param(name, None, lambda v: v is None or all(math.isfinite(x) and x > 0
+                                                         for x in v.values()),
+                 "a mapping of predicate text to a finite number > 0", doc, cast)
 
 
 def choice(name: str, default: str, options: tuple[str, ...], doc: str = "") -> Param:

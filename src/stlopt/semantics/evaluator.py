@@ -10,11 +10,13 @@ result says which samples saw their full horizon.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import array_api_compat
 import numpy as np
 
 from ..errors import EvaluationError, HorizonError, UnknownChannelError
@@ -38,7 +40,7 @@ from ..spec.ast import (
 )
 from ..spec.parser import parse
 from ..spec.printer import to_text
-from ..spec.transforms import channels, children, nnf
+from ..spec.transforms import channels, children, horizon, nnf
 from ..trace import Trace
 from .backend import namespace
 from .base import PredicateContext, Semantics
@@ -150,8 +152,6 @@ class _Walker:
         return next(iter(self.trace.channels.values())).dtype
 
     def _device(self) -> Any:
-        import array_api_compat
-
         return array_api_compat.device(next(iter(self.trace.channels.values())))
 
     def run(self, f: Formula, lo: int, hi: int) -> Any:
@@ -199,8 +199,6 @@ def _check_channels(f: Formula, trace: Trace) -> None:
     missing = sorted(channels(f) - set(trace.channels))
     if missing:
         name = missing[0]
-        import difflib
-
         close = difflib.get_close_matches(name, list(trace.channels), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise UnknownChannelError(
@@ -235,9 +233,7 @@ def evaluate(
         formula = nnf(formula)
     walker = _Walker(trace, sem)
     H = _horizon_samples(formula, trace.dt)
-    from ..spec.transforms import horizon as horizon_seconds
-
-    hrz = horizon_seconds(formula)
+    hrz = horizon(formula)
     if isinstance(at, str):
         if at != "all":
             raise EvaluationError(f"at= takes a time in seconds, None or 'all', got {at!r}")

@@ -10,12 +10,20 @@ A misspelt name or parameter gets a "did you mean" and the list of valid ones.
 from __future__ import annotations
 
 import importlib
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..options import Param, ParameterError, Registry, choice, positive, resolve
+from ..options import (
+    Param,
+    ParameterError,
+    Registry,
+    choice,
+    mapping,
+    optional_positive,
+    positive,
+    resolve,
+)
 from .base import Semantics
 
 __all__ = ["Param", "MetricInfo", "MetricRegistry", "METRICS", "ParameterError"]
@@ -61,23 +69,6 @@ class MetricRegistry(Registry):
 
 
 METRICS = MetricRegistry()
-
-
-def _optional_positive(name: str, doc: str) -> Param:
-    return Param(name, None, lambda v: v is None or (math.isfinite(v) and v > 0),
-                 "a finite number > 0", doc, lambda v: None if v is None else float(v))
-
-
-def _scales(name: str, doc: str) -> Param:
-    def cast(v: Any) -> dict[str, float]:
-        if not isinstance(v, Mapping):
-            raise TypeError(v)
-        return {str(k): float(x) for k, x in v.items()}
-
-    return Param(name, None, lambda v: v is None or all(math.isfinite(x) and x > 0
-                                                         for x in v.values()),
-                 "a mapping of predicate text to a finite number > 0", doc,
-                 lambda v: None if v is None else cast(v))
 
 
 _TABLE_I = {  # metrics.md section 9: weakly smooth, sound, converges, shadow, scale
@@ -142,8 +133,8 @@ METRICS.register(
         summary="arithmetic-geometric mean on predicates normalised to [-1, 1]",
         source="Mehdipour, Vasile & Belta 2019",
         param_specs=(
-            _optional_positive("scale", "one scale for every predicate (default: from bounds)"),
-            _scales("scales", "a scale per predicate, keyed by its printed text"),
+            optional_positive("scale", "one scale for every predicate (default: from bounds)"),
+            mapping("scales", "a scale per predicate, keyed by its printed text"),
         ),
         claims=_claims("agm"),
     )
