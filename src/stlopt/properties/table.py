@@ -6,7 +6,7 @@ import json
 
 from .audit import PROPERTIES, Cell
 
-__all__ = ["format_table"]
+__all__ = ["format_table", "table_rows", "counterexamples", "LEGEND"]
 
 _LABEL = {"weakly_smooth": "weakly smooth", "sound": "sound", "converges": "converges",
           "shadow_lifting": "shadow-lifting", "scale_invariant": "scale-invariant"}
@@ -16,9 +16,12 @@ def _yn(v: bool | None) -> str:
     return "?" if v is None else ("yes" if v else "no")
 
 
-def format_table(cells: list[Cell], fmt: str = "table") -> str:
-    if fmt == "json":
-        return json.dumps([c.public() for c in cells], indent=2)
+LEGEND = ("cells: measured / claimed by the paper, (!) = disagreement, "
+          "[counter-examples / cases tried]")
+
+
+def table_rows(cells: list[Cell]) -> tuple[list[str], list[list[str]]]:
+    """Table I as header and text rows (what the table, Markdown and HTML show)."""
     metrics = list(dict.fromkeys(c.metric for c in cells))
     props = [p for p in PROPERTIES if any(c.prop == p for c in cells)]
     by = {(c.metric, c.prop): c for c in cells}
@@ -31,8 +34,14 @@ def format_table(cells: list[Cell], fmt: str = "table") -> str:
 
     header = ["property", *metrics]
     rows = [[_LABEL[p], *(entry(by.get((m, p))) for m in metrics)] for p in props]
-    legend = ("cells: measured / claimed by the paper, (!) = disagreement, "
-              "[counter-examples / cases tried]")
+    return header, rows
+
+
+def format_table(cells: list[Cell], fmt: str = "table") -> str:
+    if fmt == "json":
+        return json.dumps([c.public() for c in cells], indent=2)
+    header, rows = table_rows(cells)
+    legend = LEGEND
     if fmt == "md":
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import Error
 from ..study.run import decode_trace, first_success
 from ..study.store import Store
-from ..study.summary import format_summary, summarize
+from ..study.summary import format_summary, summarize, summary_rows
 from ..tasks.regions import regions
 from ..tasks.task import task_from_toml
 from . import figures
@@ -60,16 +60,14 @@ def _table_one(path: str | Path | None) -> str:
                 "props.json</code> and <code>stlopt report ... --properties props.json"
                 "</code>.</p>")
     from ..properties.audit import Cell
-    from ..properties.table import counterexamples, format_table
+    from ..properties.table import LEGEND, counterexamples, table_rows
 
     try:
         raw = json.loads(Path(path).read_text())
         cells = [Cell(**d) for d in raw]
     except (OSError, ValueError, TypeError) as exc:
         raise ReportError(f"cannot read the properties file {str(path)!r}: {exc}") from None
-    md = format_table(cells, "md")
-    table, legend = md.split("\n\n", 1)
-    return (_md_table_to_html(table) + f"<p>{html.escape(legend)}</p><pre>"
+    return (_html_table(*table_rows(cells)) + f"<p>{html.escape(LEGEND)}</p><pre>"
             f"{html.escape(counterexamples(cells))}</pre>")
 
 
@@ -153,25 +151,23 @@ def _write(store: Store, out: Path, study_name: str | None,
                  "whose first satisfying evaluation came by each evaluation"))
 
     cells = summarize(store, name)
-    table = format_summary(cells, "md")
     config = json.loads(config_text)
-    page = _page(name, figs, table, config, len(runs), _table_one(properties))
-    (out / "table2.md").write_text(table + "\n")
+    page = _page(name, figs, _html_table(*summary_rows(cells)), config, len(runs),
+                 _table_one(properties))
+    (out / "table2.md").write_text(format_summary(cells, "md") + "\n")
     index = out / "index.html"
     index.write_text(page)
     return index
 
 
-def _md_table_to_html(md: str) -> str:
-    rows = [r.strip().strip("|").split("|") for r in md.splitlines()]
-    head, body = rows[0], rows[2:]
-    th = "".join(f"<th>{html.escape(c.strip())}</th>" for c in head)
-    trs = "".join("<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>" for c in r) + "</tr>"
-                  for r in body)
+def _html_table(header: list[str], rows: list[list[str]]) -> str:
+    th = "".join(f"<th>{html.escape(c)}</th>" for c in header)
+    trs = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                  for r in rows)
     return f"<table><thead><tr>{th}</tr></thead><tbody>{trs}</tbody></table>"
 
 
-def _page(name: str, figs: list[tuple[str, str, str]], table: str, config: dict[str, Any],
+def _page(name: str, figs: list[tuple[str, str, str]], table_html: str, config: dict[str, Any],
           n_runs: int, table_one: str) -> str:
     settings = {k: v for k, v in config.items() if k != "study_toml"}
     blocks = "\n".join(
@@ -192,7 +188,7 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 CI over seeds); TS = first satisfying evaluation (median and IQR over the runs that succeed);
 satisfaction is the Boolean semantics of the specification.</p>
 <h2>Table II</h2>
-{_md_table_to_html(table)}
+{table_html}
 <h2>Figures</h2>
 {blocks}
 <h2>Table I, measured</h2>

@@ -21,7 +21,7 @@ import numpy as np
 from .run import first_success, success_rate
 from .store import Store
 
-__all__ = ["Cell", "summarize", "format_summary", "study_flags"]
+__all__ = ["Cell", "summarize", "format_summary", "summary_rows", "study_flags"]
 
 
 @dataclass(frozen=True)
@@ -84,12 +84,18 @@ def _ts(c: Cell) -> str:
     return f"{c.ts_median:g} ({c.ts_q1:g}-{c.ts_q3:g})"
 
 
-def format_summary(cells: list[Cell], fmt: str = "table") -> str:
+def summary_rows(cells: list[Cell]) -> tuple[list[str], list[list[str]]]:
+    """Table II as header and text rows (what the table, Markdown and HTML show)."""
     header = ["optimizer", "metric", "SR mean", "SR 95% CI", "TS median (IQR)", "failed runs",
               "runs"]
     rows = [[c.optimizer, c.metric, f"{100 * c.sr_mean:.1f}%",
              f"{100 * c.sr_lo:.1f}-{100 * c.sr_hi:.1f}%", _ts(c), str(c.failed), str(c.runs)]
             for c in sorted(cells, key=lambda c: (c.optimizer, c.metric))]
+    return header, rows
+
+
+def format_summary(cells: list[Cell], fmt: str = "table") -> str:
+    header, rows = summary_rows(cells)
     if fmt == "json":
         return json.dumps([asdict(c) for c in cells], indent=2)
     if fmt == "csv":
