@@ -141,6 +141,38 @@ def test_fast_kernels_match_naive_reference(metric):
         checked += 1
 
 
+LONG_SPECS = ["F[0,40] (x >= 0 & y <= 0.5)", "G[2,60] x > 0", "F[5,30] x > y",
+              "G[0,20] (x > -0.25 | y < -0.1)", "x > 0 & F[0,70] y >= 0"]
+
+
+@pytest.mark.parametrize("metric", list(METRIC_PARAMS))
+def test_long_windows_match_naive_reference(metric):
+    """Windows of tens of samples over hundreds of outputs (the kernels' fast routes
+    start there), on a signal with runs of each sign, exact zeros and ties."""
+    nrng = np.random.default_rng(7)
+    T = 400
+    steps = nrng.choice([-1, 0, 1], size=T) * 0.01
+    runs = np.repeat(nrng.choice([-0.3, 0.0, 0.2, 0.45], size=T // 50 + 1), 50)[:T]
+    x = np.round(runs + np.cumsum(steps) * 0.1, 3)
+    y = np.round(0.4 * np.sin(np.arange(T) / 17.0), 3)
+    x[100:140] = 0.0  # the predicate x >= 0 is exactly 0 over whole windows
+    data = {"x": x, "y": y}
+    if metric == "agm":
+        data = _bounded(data)
+    for spec in LONG_SPECS[:2] if metric == "time" else LONG_SPECS:  # naive time is O(T^2)
+        f = stlopt.parse(spec)
+        if metric == "agm":
+            f = _agm_friendly(f)
+        for params in METRIC_PARAMS[metric]:
+            kw = dict(params, **({"scale": 4.0} if metric == "agm" else {}))
+            fast = robustness(f, Trace.from_arrays(dt=0.5, **data), metric, at="all", **kw).values
+            ref = np.array(naive_signal(f, data, 0.5, metric, **kw))
+            text = f"{metric} {params} {spec}"
+            np.testing.assert_array_equal(np.isinf(fast), np.isinf(ref), err_msg=text)
+            fin = np.isfinite(ref)
+            np.testing.assert_allclose(fast[fin], ref[fin], rtol=1e-9, atol=1e-12, err_msg=text)
+
+
 def _agm_friendly(f):
     """AGM's branches switch at exactly 0, where rounding decides: keep predicates'
     constants off the trace's grid of values (they are multiples of 0.005)."""

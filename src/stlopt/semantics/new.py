@@ -10,9 +10,13 @@ second), so nothing overflows; tends to space robustness as nu grows; exactly
 scale-invariant.
 
 Cost: the weights depend on the minimum of the whole window, so windows are not a
-monoid: every window is reduced on its own, O(T w) time, as a strided view of the
-signal processed in chunks of at most 2^21 elements (batch x outputs x w), which
-bounds the memory whatever T. Until is O(T b^2): each inner conjunction over
+monoid: every window is reduced on its own, O(T w) time, in chunks of at most 2^17
+elements (outputs x w), which bounds the memory whatever T. On NumPy a finite signal
+takes the fast route: the window minimum from the O(T) sliding minimum, one
+exponential per element (the softmax shift cancels in the ratio, `_and_finite`), and
+n-ary conjunctions reduced along the first axis of an ``m x N`` stack; windows
+clipped at the trace end, infinities and torch take the guarded form (`_and_axis`),
+which autograd can differentiate. Until is O(T b^2): each inner conjunction over
 [k, k+j) is its own windowed AND.
 Claims (seed paper Table I): every property (weakly smooth, sound, converges,
 shadow-lifting, scale-invariant).
@@ -20,6 +24,7 @@ shadow-lifting, scale-invariant).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -27,19 +32,21 @@ from typing import Any
 import numpy as np
 
 from .base import Semantics
-from .windows import pad_to, window_view
+from .windows import pad_to, sliding_min, window_view
 
 __all__ = ["NEW"]
 
 _BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x w)
+_WINDOW_BUDGET = 1 << 17  # the same for `_full_windows_numpy` (fewer, larger calls)
+# Without the softmax shift the largest weight is exp(1 + nu): safe while w of them
+# (w <= 2^31) still sum to a finite double.
+_UNSHIFTED_MAX_NU = 600.0
 
 
 def _and_axis(xp: Any, X: Any, nu: float) -> Any:
-    """NEW's AND over the last axis of ``X`` (``... x m``); +inf entries are neutral."""
-    if isinstance(X, np.ndarray):
-        fast = _and_axis_numpy(X, nu)
-        if fast is not None:
-            return fast
+    """NEW's AND over the last axis of ``X`` (``... x m``); +inf entries are neutral.
+    The guarded form, written for autograd and infinities (torch, and NumPy windows
+    clipped at the trace end)."""
     rmin = xp.min(X, axis=-1)
     r = rmin[..., None]
     neg = r < 0
@@ -56,26 +63,70 @@ def _and_axis(xp: Any, X: Any, nu: float) -> Any:
     return xp.where(xp.isfinite(rmin), value, rmin)  # +-inf minimum: the value itself
 
 
-def _and_axis_numpy(X: np.ndarray, nu: float) -> np.ndarray | None:
-    """The same AND with the sign branch taken per row, not per element, and the
-    exponents folded into one multiply-add: about half the work of the guarded form
-    (no autograd to protect). Rows with an infinite entry return None (use the
-    guarded form)."""
-    rmin = X.min(axis=-1)
-    if not np.isfinite(rmin).all() or not np.isfinite(X).all():
-        return None
-    out = np.zeros(rmin.shape)
-    neg, pos = rmin < 0, rmin > 0
-    if neg.any():
-        Xn, rn = X[neg], rmin[neg][:, None]
-        e = np.exp(Xn * (nu / rn) - nu)  # exp(nu rt), rt = X / r_min - 1 <= 0
-        t = e * e if nu == 1.0 else np.exp(Xn * ((1.0 + nu) / rn) - (1.0 + nu))
-        out[neg] = rn[:, 0] * t.sum(axis=-1) / e.sum(axis=-1)
-    if pos.any():
-        Xp, rp = X[pos], rmin[pos][:, None]
-        e = np.exp(nu - Xp * (nu / rp))  # exp(-nu rt) <= 1
-        out[pos] = (Xp * e).sum(axis=-1) / e.sum(axis=-1)
+def _and_finite(X: np.ndarray, r: np.ndarray, nu: float, axis: int) -> np.ndarray:
+    """The same AND of a finite 2-D ``X`` along ``axis`` (0 or 1), given its minimum
+    ``r`` (keepdims shape), for ``nu <= _UNSHIFTED_MAX_NU``, on NumPy only.
+
+    The weights ``exp(nu (x / r - 1))`` (r < 0) and ``exp(-nu (x / r - 1))`` (r > 0)
+    share the factor ``exp(-+nu)`` within a reduction, which cancels in the ratio:
+    one multiply and one exponential per element, and no guard for autograd. About
+    three times fewer passes than the guarded form."""
+    neg = r < 0
+    all_neg, no_neg = bool(neg.all()), not neg.any()
+    safe = np.where(r == 0, 1.0, r)
+    E = X * (np.where(neg, nu, -nu) / safe)
+    np.exp(E, out=E)  # <= exp(nu) (r < 0), <= exp(-nu) (r > 0)
+    dot = "ij,ij->i" if axis == 1 else "ij,ij->j"
+    den = E.sum(axis=axis)
+    if nu == 1.0:  # exp((1 + nu) x / r) = E^2
+        num = (np.einsum(dot, E, E) if all_neg else np.einsum(dot, X, E) if no_neg
+               else np.einsum(dot, np.where(neg, E, X), E))
+    else:
+        num = np.einsum(dot, X, E) if no_neg else np.exp(X * ((1.0 + nu) / safe)).sum(axis)
+        if not all_neg and not no_neg:
+            num = np.where(np.squeeze(neg, axis=axis), num, np.einsum(dot, X, E))
+    rr = np.squeeze(r, axis=axis)
+    value = np.where(rr < 0, rr * num / (den * math.e), num / den)
+    value[rr == 0] = 0.0
+    return value
+
+
+def _full_windows_numpy(x: np.ndarray, w: int, nu: float) -> np.ndarray:
+    """AND over every full window ``x[k : k + w]`` of a finite 1-D signal: the window
+    minimum from the O(T) sliding minimum, windows in chunks of `_BUDGET` elements
+    cut at the sign changes of that minimum (one formula per chunk)."""
+    n = x.shape[-1] - w + 1
+    r = sliding_min(np, x, w, n)
+    out = np.zeros(n)
+    cuts = [0, *(np.flatnonzero(np.diff(np.sign(r))) + 1).tolist(), n]
+    X = np.lib.stride_tricks.sliding_window_view(x, w)
+    rows = max(1, _WINDOW_BUDGET // w)
+    for a, b in itertools.pairwise(cuts):
+        if r[a] == 0:
+            continue  # r_min = 0: the AND is 0
+        for k0 in range(a, b, rows):
+            k1 = min(b, k0 + rows)
+            out[k0:k1] = _and_finite(X[k0:k1], r[k0:k1, None], nu, axis=1)
     return out
+
+
+def _and_list_numpy(xs: Sequence[np.ndarray], nu: float) -> np.ndarray | None:
+    """n-ary AND of finite NumPy arrays as an ``m x N`` stack reduced along its first
+    axis (a reduction along a short last axis costs ten times more), in column chunks
+    of `_BUDGET` elements. None where `_and_finite` does not apply."""
+    if nu > _UNSHIFTED_MAX_NU or not all(isinstance(x, np.ndarray) for x in xs):
+        return None
+    parts = np.broadcast_arrays(*xs)
+    shape = parts[0].shape
+    X = np.stack([p.reshape(-1) for p in parts])
+    if not np.isfinite(X).all():
+        return None
+    out = np.empty(X.shape[1])
+    cols = max(1, _BUDGET // len(xs))
+    for c in range(0, X.shape[1], cols):
+        Xc = X[:, c : c + cols]
+        out[c : c + cols] = _and_finite(Xc, Xc.min(axis=0, keepdims=True), nu, axis=0)
+    return out.reshape(shape)
 
 
 class NEW(Semantics):
@@ -91,6 +142,9 @@ class NEW(Semantics):
     def _and(self, xp: Any, xs: Sequence[Any]) -> Any:
         if len(xs) == 1:
             return xs[0]
+        fast = _and_list_numpy(xs, self.nu)
+        if fast is not None:
+            return fast
         return _and_axis(xp, xp.stack(list(xp.broadcast_arrays(*xs)), axis=-1), self.nu)
 
     def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
@@ -104,6 +158,16 @@ class NEW(Semantics):
         """Windowed AND: positions past the end are +inf, which NEW's AND ignores."""
         if w <= 1:
             return pad_to(xp, x, n, math.inf)
+        full = x.shape[-1] - w + 1  # outputs whose window lies inside the signal
+        if (isinstance(x, np.ndarray) and self.nu <= _UNSHIFTED_MAX_NU
+                and min(n, full) >= 64 and np.isfinite(x).all()):
+            rows = x.reshape(-1, x.shape[-1])
+            head = np.stack([_full_windows_numpy(row, w, self.nu)[:n] for row in rows])
+            head = head.reshape(*x.shape[:-1], head.shape[-1])
+            if n <= full:
+                return head
+            tail = self._window_and(xp, x[..., full:], w, n - full)
+            return np.concatenate([head, tail], axis=-1)
         view = window_view(xp, x, w, n, math.inf)  # ... x n x w
         batch = max(1, math.prod(x.shape[:-1]))
         chunk = max(1, _BUDGET // (w * batch))
