@@ -234,6 +234,33 @@ def test_gradients_match_finite_differences(metric, kw):
 
 
 # ------------------------------------------------------------------ conventions
+def test_avg_kernel_error_is_relative_to_the_window():
+    """Huge values just outside a window must not cost the window's tiny values
+    their digits (the prefix-sum differences are local to the window)."""
+    from stlopt.semantics.running import running_max_sums
+
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0, 1e-6, size=300)
+    p[::37] = 1e12
+    w = 25
+    got = running_max_sums(p, w, 300)
+    ref = [math.fsum(max(p[k:j + 1]) for j in range(k, min(k + w, 300))) for k in range(300)]
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=0)
+    # windows longer than the signal, one-sample windows, more outputs than samples
+    np.testing.assert_allclose(running_max_sums(p[:10], 50, 20),
+                               [math.fsum(np.maximum.accumulate(p[k:10])) for k in range(10)])
+    np.testing.assert_array_equal(running_max_sums(p[:10], 1, 10), p[:10])
+
+
+def test_avg_on_torch_gives_values_but_refuses_gradients():
+    x = torch.tensor([1.0, 1.5, -2.0, 1.0, 4.0], dtype=torch.float64)
+    assert float(robustness("F[0,4](x >= 2)", Trace.from_arrays(dt=1.0, x=x), "avg")) == \
+        pytest.approx(0.4)
+    x.requires_grad_(True)
+    with pytest.raises(stlopt.EvaluationError, match="metric 'avg' has no gradient"):
+        robustness("F[0,4](x >= 2)", Trace.from_arrays(dt=1.0, x=x), "avg")
+
+
 def test_smooth_uses_negation_normal_form():
     tr = Trace.from_arrays(dt=1.0, x=S1)
     # !F(x >= 2) is evaluated as G(x < 2): the soft min of 2 - x, not minus a Boltzmann mean

@@ -9,29 +9,29 @@ and predicates as in space robustness.
 
 Fragment: F and G whose operand has no temporal operator, boolean operators above
 them; until, release and nested temporal operators are refused by `check` with the
-operator's position. Cost: O(T w), each window reduced on its own as a strided view
-in chunks of at most 2^21 elements: the running-extremum sum is not a monoid, so the
-O(T) block scheme does not apply (an O(T) algorithm needs the nearest larger value
-of every sample, a sequential pass; see the README).
-A clipped window averages over the N samples it has.
+operator's position. Cost: O(T) whatever the window, by the compiled kernel of
+`running.py` (the running-extremum sum is not a monoid: it needs each sample's next
+larger value, a stack scan); the window's extremum (the other branch) is the O(T)
+sliding max / min. A clipped window averages over the N samples it has. On torch
+the value is computed on NumPy and has no gradient (a clear error if one is asked).
 Claims (seed paper Table I): sound, shadow-lifting, scale-invariant; not weakly
 smooth, not convergent.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
+
+import numpy as np
 
 from ..errors import EvaluationError
 from ..spec.ast import Formula, Release, Until
 from ..spec.printer import to_text
 from ..spec.transforms import children, is_temporal
-from .backend import cummax, cummin
+from .backend import is_torch
 from .base import MinMaxSemantics
-from .windows import window_view
-
-_BUDGET = 1 << 15  # elements of one chunk of stacked windows (batch x outputs x w)
+from .running import running_max_sums
+from .windows import sliding_max, sliding_min
 
 __all__ = ["Avg", "in_fragment"]
 
@@ -89,27 +89,36 @@ class Avg(MinMaxSemantics):
         )
 
     def _running(self, xp: Any, x: Any, w: int, n: int, *, is_max: bool) -> Any:
-        fill = -math.inf if is_max else math.inf
-        view = window_view(xp, x, w, n, fill)  # ... x n x w; padding never changes the run
-        counts = xp.clip(x.shape[-1] - xp.arange(n, dtype=x.dtype), 0, w)  # samples per window
-        batch = max(1, math.prod(x.shape[:-1]))
-        chunk = max(1, _BUDGET // (w * batch))
-        pieces = []
-        for i in range(0, n, chunk):
-            block = view[..., i : i + chunk, :]
-            run = (cummax if is_max else cummin)(block)
-            N = counts[i : i + chunk]
-            valid = xp.arange(w) < N[:, None]
-            part = xp.maximum(run, 0.0) if is_max else xp.minimum(run, 0.0)
-            mean = xp.sum(xp.where(valid, part, 0.0), axis=-1) / xp.maximum(N, 1.0)
-            last = run[..., -1]
-            if is_max:
-                pieces.append(xp.where(last > 0, mean, last))
-            else:
-                pieces.append(xp.where(last > 0, last, mean))
-        if not pieces:
-            return xp.full((*x.shape[:-1], 0), fill, dtype=x.dtype)
-        return pieces[0] if len(pieces) == 1 else xp.concat(pieces, axis=-1)
+        """F (``is_max``) or G over windows of ``w`` samples, ``n`` outputs.
+
+        The mean of the running maximum of ``[r]+`` for F; for G, the running minimum
+        of r is ``-`` the running maximum of ``-r``, so the same kernel on ``[-r]+``."""
+        if is_torch(x):
+            if x.requires_grad:
+                raise EvaluationError(
+                    "metric 'avg' has no gradient in stlopt (its running extremum is "
+                    "piecewise constant, Table I: not weakly smooth); evaluate it on NumPy "
+                    "or under torch.no_grad()")
+            value = self._running(np, x.detach().cpu().numpy(), w, n, is_max=is_max)
+            return xp.asarray(value, dtype=x.dtype, device=x.device)
+        x = np.asarray(x, dtype=np.float64)
+        if not np.isfinite(x).all():
+            raise EvaluationError(
+                "metric 'avg' needs finite values under its temporal operators; the "
+                "operand evaluated to +-inf or NaN (an overflow in a predicate?)")
+        T = x.shape[-1]
+        extreme = (sliding_max(np, x, w, n) if is_max else sliding_min(np, x, w, n))
+        if T == 0 or n == 0:
+            return extreme
+        p = np.maximum(x, 0.0) if is_max else np.maximum(-x, 0.0)
+        sums = running_max_sums(p, w, n)  # ... x min(n, T)
+        m = sums.shape[-1]
+        mean = sums / np.minimum(w, T - np.arange(m))
+        if not is_max:
+            mean = -mean
+        head = extreme[..., :m]
+        head = np.where(head > 0, mean, head) if is_max else np.where(head > 0, head, mean)
+        return np.concatenate([head, extreme[..., m:]], axis=-1)
 
     def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return self._running(xp, x, w, n, is_max=True)
