@@ -11,9 +11,13 @@ and counted: a `NormalizationWarning` says how many, never silently.
 With ``[r]- = min(r, 0)``, ``[r]+ = max(r, 0)`` and m arguments (metrics.md section 6):
 ``AND(r) = (1/m) sum [r_i]-`` if some r_i <= 0, else ``(prod (1 + r_i))^(1/m) - 1``;
 ``OR(r) = (1/m) sum [r_i]+`` if some r_i > 0, else ``1 - (prod (1 - r_i))^(1/m)``.
-Both are carried as additive states (count, count of the branch condition, sum of the
-clipped parts, sum of log1p terms), so windows take the O(T) block scheme with sums,
-and a clipped window divides by the samples it has. Geometric means as
+Both are additive: an n-ary node and a window need the count of arguments, whether
+the branch condition holds for one of them (the min <= 0 for AND, the max > 0 for
+OR), the sum of the clipped parts and the sum of log1p terms. n-ary nodes accumulate
+those elementwise (in place on NumPy); windows take the count from the window's
+length (a clipped window divides by the samples it has), the condition from the
+O(T) sliding min / max and the two sums from O(T) sliding sums. Until and release
+carry the same quantities as a monoid state (`_SUMS`). Geometric means as
 ``expm1(mean(log1p(.)))``.
 Claims (seed paper Table I): weakly smooth, sound, shadow-lifting; not convergent,
 not scale-invariant. (Measured: discontinuous where an argument crosses 0.)
@@ -23,15 +27,18 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
+
+import array_api_compat
+import numpy as np
 
 from ..errors import EvaluationError
 from ..spec.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
 from ..spec.printer import to_text
 from ..spec.transforms import predicates
 from .base import Aggregator, AggregatorSemantics, PredicateContext
-from .windows import ADD, Monoid
+from .windows import ADD, Monoid, sliding_max, sliding_min, sliding_op
 
 __all__ = ["AGM", "NormalizationWarning", "expression_range"]
 
@@ -69,6 +76,80 @@ def _or_finish(xp: Any, s: tuple[Any, ...]) -> Any:
     m = xp.maximum(count, 1.0)
     value = xp.where(pos > 0, total / m, -xp.expm1(logs / m))
     return xp.where(count == 0, -math.inf, value)
+
+
+def _agm_value(xp: Any, is_and: bool, count: Any, extreme: Any, clipped: Any, logs: Any
+               ) -> Any:
+    m = xp.maximum(count, 1.0) if not isinstance(count, int) else count
+    if is_and:
+        return xp.where(extreme <= 0, clipped / m, xp.expm1(logs / m))
+    return xp.where(extreme > 0, clipped / m, -xp.expm1(logs / m))
+
+
+def _terms(xp: Any, r: Any, is_and: bool, out: tuple[Any, Any] | None = None
+           ) -> tuple[Any, Any]:
+    """The clipped part and the log1p term of each value: ``([r]-, log1p([r]+))`` for
+    AND, ``([r]+, log1p(-[r]-))`` for OR (into ``out`` on NumPy)."""
+    if out is None:
+        if is_and:
+            return xp.minimum(r, 0.0), xp.log1p(xp.maximum(r, 0.0))
+        return xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0))
+    c, g = out
+    if is_and:
+        np.minimum(r, 0.0, out=c)
+        np.maximum(r, 0.0, out=g)
+    else:
+        np.maximum(r, 0.0, out=c)
+        np.minimum(r, 0.0, out=g)
+        np.negative(g, out=g)
+    np.log1p(g, out=g)
+    return c, g
+
+
+def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
+    """AND / OR of the children, accumulated one child at a time (each is computed,
+    folded and freed before the next; on NumPy into three buffers, no temporaries)."""
+    it = iter(xs)
+    first = next(it)
+    second = next(it, None)
+    if second is None:
+        return first
+    ext = (xp.minimum if is_and else xp.maximum)(first, second)
+    c1, g1 = _terms(xp, first, is_and)
+    c2, g2 = _terms(xp, second, is_and)
+    clipped, logs = c1 + c2, g1 + g2
+    del first, second, c1, g1, c2, g2
+    m = 2
+    numpy = isinstance(clipped, np.ndarray)
+    bufs = (np.empty_like(clipped), np.empty_like(logs)) if numpy else None
+    for r in it:
+        m += 1
+        if numpy and np.shape(r) == clipped.shape:
+            (np.minimum if is_and else np.maximum)(ext, r, out=ext)
+            c, g = _terms(xp, r, is_and, bufs)
+            clipped += c
+            logs += g
+        else:
+            ext = (xp.minimum if is_and else xp.maximum)(ext, r)
+            c, g = _terms(xp, r, is_and)
+            clipped, logs = clipped + c, logs + g
+            numpy = False
+    return _agm_value(xp, is_and, m, ext, clipped, logs)
+
+
+def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
+    """AND / OR over windows of ``w`` samples, ``n`` outputs; past the end of ``x`` a
+    window counts only the samples it has, and an empty one is the identity."""
+    T = x.shape[-1]
+    count = xp.clip(T - xp.arange(n, dtype=x.dtype, device=array_api_compat.device(x)), 0, w)
+    extreme = (sliding_min if is_and else sliding_max)(xp, x, w, n)
+    c, g = _terms(xp, x, is_and)
+    clipped = sliding_op(xp, c, w, n, ADD)
+    del c
+    logs = sliding_op(xp, g, w, n, ADD)
+    del g
+    value = _agm_value(xp, is_and, count, extreme, clipped, logs)
+    return xp.where(count == 0, math.inf if is_and else -math.inf, value)
 
 
 def expression_range(e: Expr, bounds: Mapping[str, tuple[float, float]]) -> tuple[float, float]:
@@ -151,6 +232,18 @@ class AGM(AggregatorSemantics):
                 f"[{lo:g}, {hi:g}]); give it an explicit scale with scales={{{text!r}: ...}}"
             )
         return scale
+
+    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+        return _nary(xp, xs, is_and=True)
+
+    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+        return _nary(xp, xs, is_and=False)
+
+    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        return _window(xp, x, w, n, is_and=True)
+
+    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        return _window(xp, x, w, n, is_and=False)
 
     def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
         r = value / self._scale_of[ctx.predicate]

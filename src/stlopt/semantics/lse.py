@@ -3,7 +3,10 @@
 ``OR(r) = (1/k) log sum exp(k r_i)``, ``AND(r) = -(1/k) log sum exp(-k r_i)``,
 negation ``-`` (metrics.md section 4). Computed with ``logaddexp`` (stable: no
 overflow for |k r| far beyond 1e4), windows by the O(T) block scheme with a
-log-cumulative-sum. Over-approximates max and under-approximates min by up to
+log-cumulative-sum. n-ary nodes over finite NumPy arrays are reduced in one go
+(`_SoftExtremum.reduce`: the extremum, then the shifted sum of exponentials, in
+cache-sized column chunks) rather than pairwise. Over-approximates max and
+under-approximates min by up to
 ``log(m)/k``, so it is not sound: ``OR(-0.1, -0.1)`` at k = 1 is +0.5931.
 Claims (seed paper Table I): weakly smooth, converges, scale-invariant; not sound,
 not shadow-lifting.
@@ -12,6 +15,11 @@ not shadow-lifting.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
 from .windows import LOGADDEXP, Monoid
@@ -21,12 +29,51 @@ __all__ = ["LSE", "soft_max", "soft_min"]
 _LSE = Monoid((-math.inf,), (LOGADDEXP,))
 
 
+_CHUNK = 1 << 15  # columns per chunk: a child's slice and the sums stay in cache
+
+
+@dataclass(frozen=True)
+class _SoftExtremum(Aggregator):
+    """``(1/k) log sum exp(k r)`` (``sign`` +1) or its min dual (``sign`` -1)."""
+
+    k: float = 1.0
+    sign: float = 1.0
+
+    def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
+        xs = list(xs)
+        if (len(xs) < 3 or not all(isinstance(x, np.ndarray) for x in xs)
+                or len({x.shape for x in xs}) != 1
+                or not all(np.isfinite(x).all() for x in xs)):
+            return super().reduce(xp, xs)  # pairwise logaddexp: exact for infinities
+        flat = [x.reshape(-1) for x in xs]
+        out = np.empty(flat[0].shape)
+        scale = self.sign * self.k
+        pick = np.maximum if self.sign > 0 else np.minimum
+        for c in range(0, out.shape[0], _CHUNK):
+            cols = slice(c, c + _CHUNK)
+            ext = flat[0][cols].copy()
+            for x in flat[1:]:
+                pick(ext, x[cols], out=ext)
+            acc = np.zeros(ext.shape)
+            tmp = np.empty(ext.shape)
+            for x in flat:
+                np.subtract(x[cols], ext, out=tmp)
+                tmp *= scale
+                np.exp(tmp, out=tmp)  # <= 1, and 1 for the extremum: acc >= 1
+                acc += tmp
+            np.log(acc, out=acc)
+            acc /= scale
+            out[cols] = ext + acc
+        return out.reshape(xs[0].shape)
+
+
 def soft_max(k: float) -> Aggregator:
-    return Aggregator(_LSE, lambda xp, r: (k * r,), lambda xp, s: s[0] / k)
+    return _SoftExtremum(_LSE, lambda xp, r: (k * r,), lambda xp, s: s[0] / k, k=k, sign=1.0)
 
 
 def soft_min(k: float) -> Aggregator:
-    return Aggregator(_LSE, lambda xp, r: (-k * r,), lambda xp, s: -s[0] / k)
+    return _SoftExtremum(_LSE, lambda xp, r: (-k * r,), lambda xp, s: -s[0] / k, k=k,
+                         sign=-1.0)
 
 
 class LSE(AggregatorSemantics):

@@ -82,7 +82,9 @@ def _and_finite(X: np.ndarray, r: np.ndarray, nu: float, axis: int) -> np.ndarra
         num = (np.einsum(dot, E, E) if all_neg else np.einsum(dot, X, E) if no_neg
                else np.einsum(dot, np.where(neg, E, X), E))
     else:
-        num = np.einsum(dot, X, E) if no_neg else np.exp(X * ((1.0 + nu) / safe)).sum(axis)
+        # exp((1 + nu) x / r) <= exp(1 + nu) where r < 0; 1 elsewhere (not used)
+        num = (np.einsum(dot, X, E) if no_neg
+               else np.exp(X * (np.where(neg, 1.0 + nu, 0.0) / safe)).sum(axis))
         if not all_neg and not no_neg:
             num = np.where(np.squeeze(neg, axis=axis), num, np.einsum(dot, X, E))
     rr = np.squeeze(r, axis=axis)

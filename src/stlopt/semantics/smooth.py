@@ -8,7 +8,12 @@ evaluator works on the negation normal form (``needs_nnf``).
 The Boltzmann mean is carried as a monoid state ``(L, m)`` = (log of the total
 weight ``k1 r``, weighted mean), combined by ``L = logaddexp(L1, L2)`` and the convex
 combination of the means: stable for any |k1 r|, exact for the n-ary mean, and
-associative, so windows take the O(T) block scheme.
+associative, so windows take the O(T) block scheme. On NumPy, windows take a faster
+route where the signal allows it (`_windows_numpy`): in blocks of w samples whose
+values span at most 300 / k1, the weights ``exp(k1 (r - block max))`` neither
+overflow nor underflow, so plain running sums inside each block (four cumulative
+sums) and one rescaling per pair of blocks give every window's mean; elsewhere the
+(L, m) monoid.
 Claims (seed paper Table I): weakly smooth, sound, converges, scale-invariant; not
 shadow-lifting.
 """
@@ -16,13 +21,14 @@ shadow-lifting.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
 from .lse import soft_min
-from .windows import LOGADDEXP, Monoid, State, logsumexp
+from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, State, _blocks, logsumexp
 
 __all__ = ["Smooth", "boltzmann"]
 
@@ -57,8 +63,77 @@ def _reduce(xp: Any, s: State) -> State:
 _BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine, reduce_fn=_reduce)
 
 
+# Largest k * (block max - block min) for `_windows_numpy`: every weight is then
+# >= exp(-300) relative to its block's largest, and any part that underflows in the
+# rescaling is below exp(-400) of the window's total.
+_MAX_BLOCK_SPAN = 300.0
+
+
+def _windows_numpy(x: np.ndarray, k: float, w: int, n: int) -> np.ndarray | None:
+    """The Boltzmann mean over each window of ``w`` samples (``n`` windows, -inf
+    past the end), or None when some block spans more than `_MAX_BLOCK_SPAN` / k
+    (or holds +inf / NaN): the caller then takes the monoid."""
+    blocks, length = _blocks(n, w)
+    m = min(x.shape[-1], length)
+    X = np.full((*x.shape[:-1], length), -math.inf)
+    X[..., :m] = x[..., :m]
+    if np.isnan(X).any() or np.isposinf(X).any():
+        return None
+    X = X.reshape(*x.shape[:-1], blocks, w)
+    top = X.max(axis=-1)
+    low = X.min(axis=-1)
+    has_neginf = bool(np.isneginf(low).any())
+    partial = np.isneginf(low) & np.isfinite(top)  # -inf (zero weight) among finite values
+    if partial.any():
+        low[partial] = np.where(np.isneginf(X[partial]), math.inf, X[partial]).min(axis=-1)
+    finite = np.isfinite(top)
+    if np.any(k * (top[finite] - low[finite]) > _MAX_BLOCK_SPAN):
+        return None
+    shift = np.where(finite, top, 0.0)
+    E = X - shift[..., None]
+    E *= k
+    np.exp(E, out=E)  # in (exp(-300), 1]; 0 for -inf
+    with np.errstate(invalid="ignore"):
+        R = X * E
+    if has_neginf:
+        R[E == 0] = 0.0  # -inf * 0
+    suffix_e = np.cumsum(E[..., ::-1], axis=-1)[..., ::-1]
+    suffix_r = np.cumsum(R[..., ::-1], axis=-1)[..., ::-1]
+    prefix_e = np.cumsum(E[..., 1:, :-1], axis=-1)  # block j+1 up to p-1, for p >= 1
+    prefix_r = np.cumsum(R[..., 1:, :-1], axis=-1)
+    # window j w + p (p >= 1): block j from p, then block j+1 up to p-1, both
+    # rescaled to the larger of the two blocks' shifts
+    # (a block of -inf only has no weight whatever its shift: it takes no part)
+    both = np.maximum(top[..., :-1], top[..., 1:])
+    both[~np.isfinite(both)] = 0.0
+    fa = np.exp(k * (top[..., :-1] - both))[..., None]
+    fb = np.exp(k * (top[..., 1:] - both))[..., None]
+    num = np.empty_like(E)
+    den = np.empty_like(E)
+    num[..., :, 0], den[..., :, 0] = suffix_r[..., :, 0], suffix_e[..., :, 0]
+    num[..., -1, 1:], den[..., -1, 1:] = 0.0, 0.0  # start past n: never read
+    num[..., :-1, 1:] = fa * suffix_r[..., :-1, 1:] + fb * prefix_r
+    den[..., :-1, 1:] = fa * suffix_e[..., :-1, 1:] + fb * prefix_e
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = num / den
+    mean[den == 0] = -math.inf  # no weight: every value -inf, or past the end
+    return mean.reshape(*x.shape[:-1], length)[..., :n]
+
+
+@dataclass(frozen=True)
+class _BoltzmannMax(Aggregator):
+    k: float = 1.0
+
+    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
+            fast = _windows_numpy(x, self.k, w, n)
+            if fast is not None:
+                return fast
+        return super().window(xp, x, w, n)
+
+
 def boltzmann(k: float) -> Aggregator:
-    return Aggregator(_BOLTZMANN, lambda xp, r: (k * r, r), lambda xp, s: s[1])
+    return _BoltzmannMax(_BOLTZMANN, lambda xp, r: (k * r, r), lambda xp, s: s[1], k=k)
 
 
 class Smooth(AggregatorSemantics):
