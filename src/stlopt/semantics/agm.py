@@ -38,7 +38,7 @@ from ..spec.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
 from ..spec.printer import to_text
 from ..spec.transforms import predicates
 from .base import Aggregator, AggregatorSemantics, PredicateContext
-from .windows import ADD, Monoid, sliding_max, sliding_min, sliding_op
+from .windows import ADD, Monoid, sliding_min, sliding_op
 
 __all__ = ["AGM", "NormalizationWarning", "expression_range"]
 
@@ -86,55 +86,69 @@ def _agm_value(xp: Any, is_and: bool, count: Any, extreme: Any, clipped: Any, lo
     return xp.where(extreme > 0, clipped / m, -xp.expm1(logs / m))
 
 
-def _terms(xp: Any, r: Any, is_and: bool, out: tuple[Any, Any] | None = None
-           ) -> tuple[Any, Any]:
+def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:
     """The clipped part and the log1p term of each value: ``([r]-, log1p([r]+))`` for
-    AND, ``([r]+, log1p(-[r]-))`` for OR (into ``out`` on NumPy)."""
-    if out is None:
-        if is_and:
-            return xp.minimum(r, 0.0), xp.log1p(xp.maximum(r, 0.0))
-        return xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0))
-    c, g = out
+    AND, ``([r]+, log1p(-[r]-))`` for OR."""
     if is_and:
-        np.minimum(r, 0.0, out=c)
-        np.maximum(r, 0.0, out=g)
-    else:
-        np.maximum(r, 0.0, out=c)
-        np.minimum(r, 0.0, out=g)
-        np.negative(g, out=g)
-    np.log1p(g, out=g)
-    return c, g
+        return xp.minimum(r, 0.0), xp.log1p(xp.maximum(r, 0.0))
+    return xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0))
+
+
+_CHUNK = 1 << 15  # columns per chunk on NumPy: every temporary stays in cache
+
+
+def _chunked(fn: Any, arrays: list[np.ndarray], outs: int = 1) -> Any:
+    """``fn`` (elementwise, NumPy in and out) applied chunk by chunk of columns of
+    same-shaped arrays: the many small passes of AGM's formulas then run in cache
+    instead of streaming 8 MB temporaries through memory at T = 1e6."""
+    shape = arrays[0].shape
+    flat = [a.reshape(-1) for a in arrays]
+    size = flat[0].shape[0]
+    results = [np.empty(size) for _ in range(outs)]
+    for c in range(0, size, _CHUNK):
+        got = fn(*(f[c : c + _CHUNK] for f in flat))
+        for r, g in zip(results, got if outs > 1 else (got,), strict=True):
+            r[c : c + _CHUNK] = g
+    shaped = [r.reshape(shape) for r in results]
+    return shaped if outs > 1 else shaped[0]
+
+
+def _same_numpy(arrays: list[Any]) -> bool:
+    return all(isinstance(a, np.ndarray) for a in arrays) and len({a.shape for a in arrays}) == 1
 
 
 def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
-    """AND / OR of the children, accumulated one child at a time (each is computed,
-    folded and freed before the next; on NumPy into three buffers, no temporaries)."""
-    it = iter(xs)
-    first = next(it)
-    second = next(it, None)
-    if second is None:
-        return first
-    ext = (xp.minimum if is_and else xp.maximum)(first, second)
-    c1, g1 = _terms(xp, first, is_and)
-    c2, g2 = _terms(xp, second, is_and)
-    clipped, logs = c1 + c2, g1 + g2
-    del first, second, c1, g1, c2, g2
-    m = 2
-    numpy = isinstance(clipped, np.ndarray)
-    bufs = (np.empty_like(clipped), np.empty_like(logs)) if numpy else None
-    for r in it:
-        m += 1
-        if numpy and np.shape(r) == clipped.shape:
-            (np.minimum if is_and else np.maximum)(ext, r, out=ext)
-            c, g = _terms(xp, r, is_and, bufs)
-            clipped += c
-            logs += g
-        else:
-            ext = (xp.minimum if is_and else xp.maximum)(ext, r)
-            c, g = _terms(xp, r, is_and)
-            clipped, logs = clipped + c, logs + g
-            numpy = False
-    return _agm_value(xp, is_and, m, ext, clipped, logs)
+    """AND / OR of the children (m of them): their extremum decides the branch, then
+    the mean of the clipped parts or the geometric mean through log1p."""
+    xs = list(xs)
+    if len(xs) == 1:
+        return xs[0]
+
+    def combine(*rs: Any) -> Any:
+        pick = xp.minimum if is_and else xp.maximum
+        ext = rs[0]
+        for r in rs[1:]:
+            ext = pick(ext, r)
+        clip = xp.minimum if is_and else xp.maximum
+        clipped = clip(rs[0], 0.0)
+        for r in rs[1:]:
+            clipped = clipped + clip(r, 0.0)
+        m = len(rs)
+        # the geometric branch: every argument > 0 (AND) or <= 0 (OR), so the log1p
+        # terms are log1p(r) and log1p(-r); where no output takes it, skip them
+        geo = ext > 0 if is_and else ext <= 0
+        if (isinstance(ext, np.ndarray) and ext.ndim == 1 and not geo.all()
+                and all(np.shape(r) == ext.shape for r in rs)):
+            value = clipped / m
+            where = np.flatnonzero(geo)
+            if where.size:
+                logs = sum(np.log1p(r[where] if is_and else -r[where]) for r in rs)
+                value[where] = np.expm1(logs / m) if is_and else -np.expm1(logs / m)
+            return value
+        logs = sum(xp.log1p(xp.maximum(r, 0.0) if is_and else -xp.minimum(r, 0.0)) for r in rs)
+        return _agm_value(xp, is_and, m, ext, clipped, logs)
+
+    return _chunked(combine, xs) if _same_numpy(xs) else combine(*xs)
 
 
 def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
@@ -142,14 +156,24 @@ def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
     window counts only the samples it has, and an empty one is the identity."""
     T = x.shape[-1]
     count = xp.clip(T - xp.arange(n, dtype=x.dtype, device=array_api_compat.device(x)), 0, w)
-    extreme = (sliding_min if is_and else sliding_max)(xp, x, w, n)
-    c, g = _terms(xp, x, is_and)
+    numpy = isinstance(x, np.ndarray)
+    c, g = (_chunked(lambda r: _terms(np, r, is_and), [x], outs=2) if numpy
+            else _terms(xp, x, is_and))
     clipped = sliding_op(xp, c, w, n, ADD)
     del c
     logs = sliding_op(xp, g, w, n, ADD)
     del g
-    value = _agm_value(xp, is_and, count, extreme, clipped, logs)
-    return xp.where(count == 0, math.inf if is_and else -math.inf, value)
+    # AND's branch needs the minimum (a 0 is "<= 0" but adds nothing to the sum);
+    # OR's is "some r > 0", exactly "the sum of the [r]+ is > 0" (no cancellation)
+    extreme = sliding_min(xp, x, w, n) if is_and else clipped
+
+    def value(count: Any, extreme: Any, clipped: Any, logs: Any) -> Any:
+        v = _agm_value(xp, is_and, count, extreme, clipped, logs)
+        return xp.where(count == 0, math.inf if is_and else -math.inf, v)
+
+    count = xp.broadcast_to(count, extreme.shape)
+    parts = [count, extreme, clipped, logs]
+    return _chunked(value, parts) if numpy and _same_numpy(parts) else value(*parts)
 
 
 def expression_range(e: Expr, bounds: Mapping[str, tuple[float, float]]) -> tuple[float, float]:
@@ -247,6 +271,9 @@ class AGM(AggregatorSemantics):
 
     def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
         r = value / self._scale_of[ctx.predicate]
+        if r.shape == () or r.shape[-1] == 0 or (bool(xp.max(r) <= 1.0)
+                                                  and bool(xp.min(r) >= -1.0)):
+            return r  # nothing to clip (two reductions, no temporary)
         outside = int(xp.sum(xp.astype(xp.abs(r) > 1.0, xp.int64)))
         if outside:
             self.clipped += outside
