@@ -90,6 +90,30 @@ def _windows_numpy(x: np.ndarray, k: float, w: int, n: int) -> np.ndarray | None
     if np.any(k * (top[finite] - low[finite]) > _MAX_BLOCK_SPAN):
         return None
     shift = np.where(finite, top, 0.0)
+    # (a block of -inf only has no weight whatever its shift: it takes no part)
+    both = np.maximum(top[..., :-1], top[..., 1:])
+    both[~np.isfinite(both)] = 0.0
+    fa = np.exp(k * (top[..., :-1] - both))
+    fb = np.exp(k * (top[..., 1:] - both))
+    mean = np.empty(X.shape)
+    group = max(1, _GROUP // w)  # blocks per chunk: its temporaries stay in cache
+    for j0 in range(0, blocks, group):
+        j1 = min(blocks, j0 + group)
+        mean[..., j0:j1, :] = _block_means(X[..., j0 : j1 + 1, :], shift[..., j0 : j1 + 1], k,
+                                           fa[..., j0:j1], fb[..., j0:j1], j1 - j0, has_neginf)
+    return mean.reshape(*x.shape[:-1], length)[..., :n]
+
+
+_GROUP = 1 << 15  # samples per chunk of `_block_means`
+
+
+def _block_means(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, fb: np.ndarray,
+                 g: int, has_neginf: bool) -> np.ndarray:
+    """Means of the windows that start in blocks ``0 .. g-1`` of ``X`` (``... x g(+1)
+    x w``: the block after them too, unless they end the signal; ``fa``, ``fb`` for
+    each block that has its successor). Window ``j w + p``
+    (p >= 1) is block j from p, then block j+1 up to p-1, rescaled by ``fa`` and
+    ``fb`` to the larger of the two blocks' shifts; window ``j w`` is block j."""
     E = X - shift[..., None]
     E *= k
     np.exp(E, out=E)  # in (exp(-300), 1]; 0 for -inf
@@ -97,27 +121,21 @@ def _windows_numpy(x: np.ndarray, k: float, w: int, n: int) -> np.ndarray | None
         R = X * E
     if has_neginf:
         R[E == 0] = 0.0  # -inf * 0
-    suffix_e = np.cumsum(E[..., ::-1], axis=-1)[..., ::-1]
-    suffix_r = np.cumsum(R[..., ::-1], axis=-1)[..., ::-1]
+    suffix_e = np.cumsum(E[..., :g, ::-1], axis=-1)[..., ::-1]
+    suffix_r = np.cumsum(R[..., :g, ::-1], axis=-1)[..., ::-1]
+    num, den = suffix_r.copy(), suffix_e.copy()
+    nxt = X.shape[-2] - 1  # blocks with a successor in X (g, or g - 1 at the end)
     prefix_e = np.cumsum(E[..., 1:, :-1], axis=-1)  # block j+1 up to p-1, for p >= 1
     prefix_r = np.cumsum(R[..., 1:, :-1], axis=-1)
-    # window j w + p (p >= 1): block j from p, then block j+1 up to p-1, both
-    # rescaled to the larger of the two blocks' shifts
-    # (a block of -inf only has no weight whatever its shift: it takes no part)
-    both = np.maximum(top[..., :-1], top[..., 1:])
-    both[~np.isfinite(both)] = 0.0
-    fa = np.exp(k * (top[..., :-1] - both))[..., None]
-    fb = np.exp(k * (top[..., 1:] - both))[..., None]
-    num = np.empty_like(E)
-    den = np.empty_like(E)
-    num[..., :, 0], den[..., :, 0] = suffix_r[..., :, 0], suffix_e[..., :, 0]
-    num[..., -1, 1:], den[..., -1, 1:] = 0.0, 0.0  # start past n: never read
-    num[..., :-1, 1:] = fa * suffix_r[..., :-1, 1:] + fb * prefix_r
-    den[..., :-1, 1:] = fa * suffix_e[..., :-1, 1:] + fb * prefix_e
+    a, b = fa[..., :nxt, None], fb[..., :nxt, None]
+    num[..., :nxt, 1:] = a * suffix_r[..., :nxt, 1:] + b * prefix_r
+    den[..., :nxt, 1:] = a * suffix_e[..., :nxt, 1:] + b * prefix_e
+    if nxt < g:
+        den[..., nxt:, 1:] = 0.0  # the last block's later windows start past n: unread
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = num / den
     mean[den == 0] = -math.inf  # no weight: every value -inf, or past the end
-    return mean.reshape(*x.shape[:-1], length)[..., :n]
+    return mean
 
 
 @dataclass(frozen=True)
