@@ -234,22 +234,23 @@ def test_gradients_match_finite_differences(metric, kw):
 
 
 # ------------------------------------------------------------------ conventions
-def test_smooth_windows_far_from_zero_and_across_its_fast_route_limit():
-    """Windows of values near -100 at k1 = 10 (a weight of exp(-1000) if the shift
-    were 0), and k1 on both sides of the block span where the NumPy route hands over
-    to the monoid."""
+@pytest.mark.parametrize("metric", ["smooth", "lse"])
+def test_soft_windows_far_from_zero_and_across_their_fast_route_limit(metric):
+    """Windows of values near -100 at k = 10 (a weight of exp(-1000) if the shift
+    were 0), and k on both sides of the block span where the NumPy route hands over
+    to the monoid, for always and eventually."""
     nrng = np.random.default_rng(5)
     x = -100 + np.round(nrng.normal(size=300), 2)
-    for k1 in (10.0, 30.0, 2000.0):
-        for spec in ("F[0,20] x > 0", "F[3,45] x > -100"):
-            got = robustness(spec, Trace.from_arrays(dt=0.5, x=x), "smooth", at="all",
-                             k1=k1, k2=5.0).values
-            ref = np.array(naive_signal(stlopt.parse(spec), {"x": x}, 0.5, "smooth",
-                                        k1=k1, k2=5.0))
+    for k in (10.0, 30.0, 2000.0):
+        kw = {"k1": k, "k2": k} if metric == "smooth" else {"k": k}
+        for spec in ("F[0,20] x > 0", "F[3,45] x > -100", "G[0,30] x < -99"):
+            got = robustness(spec, Trace.from_arrays(dt=0.5, x=x), metric, at="all",
+                             **kw).values
+            ref = np.array(naive_signal(stlopt.parse(spec), {"x": x}, 0.5, metric, **kw))
             np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
             fin = np.isfinite(ref)
             np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-9, atol=1e-12,
-                                       err_msg=f"{spec} k1={k1}")
+                                       err_msg=f"{spec} k={k}")
 
 
 def test_avg_kernel_error_is_relative_to_the_window():

@@ -3,11 +3,12 @@
 ``OR(r) = (1/k) log sum exp(k r_i)``, ``AND(r) = -(1/k) log sum exp(-k r_i)``,
 negation ``-`` (metrics.md section 4). Computed with ``logaddexp`` (stable: no
 overflow for |k r| far beyond 1e4), windows by the O(T) block scheme with a
-log-cumulative-sum. n-ary nodes over finite NumPy arrays are reduced in one go
-(`_SoftExtremum.reduce`: the extremum, then the shifted sum of exponentials, in
-cache-sized column chunks) rather than pairwise. Over-approximates max and
-under-approximates min by up to
-``log(m)/k``, so it is not sound: ``OR(-0.1, -0.1)`` at k = 1 is +0.5931.
+log-cumulative-sum (on NumPy, where the signal allows, by shifted running sums:
+`windows.exp_weighted_windows`). n-ary nodes over finite NumPy arrays are reduced
+in one go (`_SoftExtremum.reduce`: the extremum, then the shifted sum of
+exponentials, in cache-sized column chunks) rather than pairwise. Over-approximates
+max and under-approximates min by up to ``log(m)/k``, so it is not sound:
+``OR(-0.1, -0.1)`` at k = 1 is +0.5931.
 Claims (seed paper Table I): weakly smooth, converges, scale-invariant; not sound,
 not shadow-lifting.
 """
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
-from .windows import LOGADDEXP, Monoid
+from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, exp_weighted_windows
 
 __all__ = ["LSE", "soft_max", "soft_min"]
 
@@ -65,6 +66,13 @@ class _SoftExtremum(Aggregator):
             acc /= scale
             out[cols] = ext + acc
         return out.reshape(xs[0].shape)
+
+    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+        if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
+            fast = exp_weighted_windows(self.sign * x, self.k, w, n, mean=False)
+            if fast is not None:
+                return fast[0] / (self.sign * self.k)
+        return super().window(xp, x, w, n)
 
 
 def soft_max(k: float) -> Aggregator:

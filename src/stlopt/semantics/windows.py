@@ -36,7 +36,7 @@ import numpy as np
 from .backend import is_torch
 
 __all__ = ["Op", "MAX", "MIN", "LOGADDEXP", "ADD", "Monoid", "sliding", "sliding_max",
-           "sliding_min", "pad_to", "window_view", "logsumexp"]
+           "sliding_min", "pad_to", "window_view", "logsumexp", "exp_weighted_windows"]
 
 # Across-blocks costs ~3w ufunc calls of T/w elements: worth it only when both the
 # call count is bounded and each call has enough elements to amortise its overhead.
@@ -265,6 +265,110 @@ def sliding_max(xp: Any, x: Any, w: int, n: int) -> Any:
 def sliding_min(xp: Any, x: Any, w: int, n: int) -> Any:
     """Min over each window of ``w`` samples, ``n`` windows, +inf past the end."""
     return sliding_op(xp, x, w, n, MIN)
+
+
+# Largest k * (block max - block min) for `exp_weighted_windows`: every weight is then
+# >= exp(-300) relative to its block's largest, and any part that underflows in the
+# rescaling is below exp(-400) of the window's total.
+_MAX_BLOCK_SPAN = 300.0
+
+
+def exp_weighted_windows(x: np.ndarray, k: float, w: int, n: int, *, mean: bool
+                         ) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """``(L, m)`` over each window of ``w`` samples (``n`` windows): ``L = log sum
+    exp(k x)`` and, if ``mean``, the Boltzmann mean ``m = sum x exp(k x) / sum exp(k
+    x)`` (-inf both for an empty window). None when some block of ``w`` samples spans
+    more than `_MAX_BLOCK_SPAN` / k, or holds +inf or NaN: the caller then takes its
+    monoid (LSE's logaddexp, smooth's (L, m) pairs), exact for any values.
+
+    Inside a block shifted by its largest value, the weights ``exp(k (x - top))`` lie
+    in (exp(-300), 1]: plain running sums (cumulative sums, in cache-sized groups of
+    blocks), and one rescaling per pair of blocks, give every window, about a third of
+    the logaddexp scan's work. NumPy only (autograd takes the monoid)."""
+    blocks, length = _blocks(n, w)
+    m = min(x.shape[-1], length)
+    X = np.full((*x.shape[:-1], length), -math.inf)
+    X[..., :m] = x[..., :m]
+    if np.isnan(X).any() or np.isposinf(X).any():
+        return None
+    X = X.reshape(*x.shape[:-1], blocks, w)
+    top = X.max(axis=-1)
+    low = X.min(axis=-1)
+    has_neginf = bool(np.isneginf(low).any())
+    partial = np.isneginf(low) & np.isfinite(top)  # -inf (zero weight) among finite values
+    if partial.any():
+        low[partial] = np.where(np.isneginf(X[partial]), math.inf, X[partial]).min(axis=-1)
+    finite = np.isfinite(top)
+    if np.any(k * (top[finite] - low[finite]) > _MAX_BLOCK_SPAN):
+        return None
+    shift = np.where(finite, top, 0.0)
+    # (a block of -inf only has no weight whatever its shift: it takes no part)
+    both = np.maximum(top[..., :-1], top[..., 1:])
+    both[~np.isfinite(both)] = 0.0
+    fa = np.exp(k * (top[..., :-1] - both))
+    fb = np.exp(k * (top[..., 1:] - both))
+    L = np.empty(X.shape)
+    m_out = np.empty(X.shape) if mean else None
+    group = max(1, _GROUP // w)  # blocks per chunk: its temporaries stay in cache
+    for j0 in range(0, blocks, group):
+        j1 = min(blocks, j0 + group)
+        part = _block_windows(X[..., j0 : j1 + 1, :], shift[..., j0 : j1 + 1], k,
+                              fa[..., j0:j1], fb[..., j0:j1], both[..., j0:j1], j1 - j0,
+                              has_neginf, mean)
+        L[..., j0:j1, :] = part[0]
+        if m_out is not None:
+            m_out[..., j0:j1, :] = part[1]
+
+    def flat(a: np.ndarray) -> np.ndarray:
+        return a.reshape(*x.shape[:-1], length)[..., :n]
+
+    return flat(L), (flat(m_out) if m_out is not None else None)
+
+
+_GROUP = 1 << 15  # samples per chunk of `_block_windows`
+
+
+def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, fb: np.ndarray,
+                   both: np.ndarray, g: int, has_neginf: bool, mean: bool
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Means of the windows that start in blocks ``0 .. g-1`` of ``X`` (``... x g(+1)
+    x w``: the block after them too, unless they end the signal; ``fa``, ``fb`` for
+    each block that has its successor). Window ``j w + p``
+    (p >= 1) is block j from p, then block j+1 up to p-1, rescaled by ``fa`` and
+    ``fb`` to the larger of the two blocks' shifts; window ``j w`` is block j."""
+    E = X - shift[..., None]
+    E *= k
+    np.exp(E, out=E)  # in (exp(-300), 1]; 0 for -inf
+    nxt = X.shape[-2] - 1  # blocks with a successor in X (g, or g - 1 at the end)
+    a, b = fa[..., :nxt, None], fb[..., :nxt, None]
+
+    def windows(Z: np.ndarray) -> np.ndarray:
+        total = np.cumsum(Z[..., :g, ::-1], axis=-1)[..., ::-1]  # block j from p
+        prefix = np.cumsum(Z[..., 1:, :-1], axis=-1)  # block j+1 up to p-1, for p >= 1
+        total[..., :nxt, 1:] *= a
+        total[..., :nxt, 1:] += b * prefix
+        if nxt < g:
+            total[..., nxt:, 1:] = 0.0  # the last block's later windows start past n
+        return total
+
+    den = windows(E)
+    empty = den == 0  # no weight: every value -inf, or past the end
+    ref = np.broadcast_to(shift[..., :g, None], den.shape).copy()  # den's unit: exp(k ref)
+    ref[..., :nxt, 1:] = both[..., :nxt, None]
+    with np.errstate(divide="ignore"):
+        L = np.log(den)
+    L += k * ref
+    L[empty] = -math.inf
+    if not mean:
+        return L, None
+    with np.errstate(invalid="ignore"):
+        R = X * E
+    if has_neginf:
+        R[E == 0] = 0.0  # -inf * 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = windows(R) / den
+    m[empty] = -math.inf
+    return L, m
 
 
 # ------------------------------------------------------------ general monoids
