@@ -43,9 +43,8 @@ class _SoftExtremum(Aggregator):
     def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
         xs = list(xs)
         if (len(xs) < 3 or not all(isinstance(x, np.ndarray) for x in xs)
-                or len({x.shape for x in xs}) != 1
-                or not all(np.isfinite(x).all() for x in xs)):
-            return super().reduce(xp, xs)  # pairwise logaddexp: exact for infinities
+                or len({x.shape for x in xs}) != 1):
+            return super().reduce(xp, xs)  # pairwise logaddexp
         flat = [x.reshape(-1) for x in xs]
         out = np.empty(flat[0].shape)
         scale = self.sign * self.k
@@ -57,14 +56,19 @@ class _SoftExtremum(Aggregator):
                 pick(ext, x[cols], out=ext)
             acc = np.zeros(ext.shape)
             tmp = np.empty(ext.shape)
-            for x in flat:
-                np.subtract(x[cols], ext, out=tmp)
-                tmp *= scale
-                np.exp(tmp, out=tmp)  # <= 1, and 1 for the extremum: acc >= 1
-                acc += tmp
-            np.log(acc, out=acc)
-            acc /= scale
-            out[cols] = ext + acc
+            with np.errstate(invalid="ignore"):  # inf - inf where the extremum is infinite
+                for x in flat:
+                    np.subtract(x[cols], ext, out=tmp)
+                    tmp *= scale
+                    np.exp(tmp, out=tmp)  # <= 1, 1 for the extremum, 0 for no weight
+                    acc += tmp
+                np.log(acc, out=acc)
+                acc /= scale
+                acc += ext
+            inf = np.isinf(ext)  # an infinite extremum is the answer (all -inf, or a +inf)
+            if inf.any():
+                acc[inf] = ext[inf]
+            out[cols] = acc
         return out.reshape(xs[0].shape)
 
     def window(self, xp: Any, x: Any, w: int, n: int) -> Any:

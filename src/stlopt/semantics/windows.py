@@ -289,7 +289,7 @@ def exp_weighted_windows(x: np.ndarray, k: float, w: int, n: int, *, mean: bool
     m = min(x.shape[-1], length)
     X = np.full((*x.shape[:-1], length), -math.inf)
     X[..., :m] = x[..., :m]
-    if np.isnan(X).any() or np.isposinf(X).any():
+    if not np.isfinite(x).all() and (np.isnan(x).any() or np.isposinf(x).any()):
         return None
     X = X.reshape(*x.shape[:-1], blocks, w)
     top = X.max(axis=-1)
