@@ -40,8 +40,10 @@ def dump(db: Path) -> dict:
 
 def test_study_file_checks(tmp_path):
     study = study_from_toml(TINY)
-    assert [k for k, _ in study.runs()][:3] == ["space/cma/seed=0", "space/cma/seed=1",
-                                                "space/random/seed=0"]
+    # seed-major: every cell's first seed before any cell's second
+    assert [k for k, _ in study.runs()][:5] == ["space/cma/seed=0", "space/random/seed=0",
+                                                "new/cma/seed=0", "new/random/seed=0",
+                                                "space/cma/seed=1"]
     assert len(study.runs()) == 8 and study.options == {"cma": {"sigma0": 0.25}}
     for bad, msg in [
         (TINY.replace("budget = 10", "budget = 0"), "study.budget: expected an integer >= 1"),

@@ -58,11 +58,13 @@ class Study:
     source_text: str = ""
 
     def runs(self) -> list[tuple[str, RunSpec]]:
-        """(key, spec) for every cell of the grid, metric-major."""
+        """(key, spec) for every run of the grid, seed-major: runs start in this order,
+        so a long study stopped early holds the first seeds of every cell (a balanced
+        partial Table II), not all seeds of the first metrics."""
         out = []
-        for m in self.metrics:
-            for o in self.optimizers:
-                for s in self.seeds:
+        for s in self.seeds:
+            for m in self.metrics:
+                for o in self.optimizers:
                     spec = RunSpec(self.task, m, o, seed=s, budget=self.budget,
                                    env=self.environment,
                                    metric_params=dict(self.metric_params.get(m, {})),
