@@ -7,10 +7,10 @@ evaluator works on the negation normal form (``needs_nnf``).
 
 The Boltzmann mean is carried as a monoid state ``(L, m)`` = (log of the total
 weight ``k1 r``, weighted mean), combined by ``L = logaddexp(L1, L2)`` and the convex
-combination of the means: stable for any |k1 r|, exact for the n-ary mean, and
-associative, so windows take the O(T) block scheme. On NumPy, windows take a faster
-route where the signal allows it (`windows.exp_weighted_windows`: plain running sums
-of shifted weights in blocks); elsewhere the (L, m) monoid.
+combination of the means: stable for any |k1 r|, exact for the n-ary mean and for
+until / release. Windows, O(T): on NumPy where the signal allows it, plain running
+sums of shifted weights in blocks (`windows.exp_weighted_windows`); elsewhere and on
+torch, three log-sum-exp windows (`_split_windows`).
 Claims (seed paper Table I): weakly smooth, sound, converges, scale-invariant; not
 shadow-lifting.
 """
@@ -25,7 +25,14 @@ import numpy as np
 
 from .base import Aggregator, AggregatorSemantics
 from .lse import soft_min
-from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, State, exp_weighted_windows, logsumexp
+from .windows import (
+    _DIRECT_MAX_N,
+    LOGADDEXP,
+    Monoid,
+    State,
+    exp_weighted_windows,
+    sliding_op,
+)
 
 __all__ = ["Smooth", "boltzmann"]
 
@@ -47,17 +54,28 @@ def _combine(xp: Any, a: State, b: State) -> State:
     return L, m
 
 
-def _reduce(xp: Any, s: State) -> State:
-    Ls, ms = s
-    L = logsumexp(xp, Ls)
+_BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine)
+
+
+def _split_windows(xp: Any, x: Any, k: float, w: int, n: int) -> Any:
+    """The Boltzmann mean over each window as three log-sum-exp windows, O(T) on every
+    backend and differentiable: ``L = log sum exp(k r)`` and the logs of the positive
+    and negative parts of ``sum r exp(k r)`` (``k r + log |r|`` over the r of each
+    sign), so ``m = exp(N+ - L) - exp(N- - L)``. A +inf value dominates (m = +inf);
+    -inf values have no weight; no weight at all is -inf."""
+    finite = xp.isfinite(x)
+    mag = xp.abs(x)
+    logmag = xp.log(xp.where(finite & (mag > 0), mag, 1.0))  # safe for autograd
+    kx = k * x
+    pos = xp.where(finite & (x > 0), kx + logmag, -math.inf)
+    neg = xp.where(finite & (x < 0), kx + logmag, -math.inf)
+    L = sliding_op(xp, kx, w, n, LOGADDEXP)
+    up = sliding_op(xp, pos, w, n, LOGADDEXP)
+    down = sliding_op(xp, neg, w, n, LOGADDEXP)
     with np.errstate(invalid="ignore"):
-        w = xp.exp(Ls - L[..., None])
-        m = xp.sum(_weighted(xp, ms, w), axis=-1)
-    m = xp.where(math.inf == L, math.inf, xp.where(-math.inf == L, -math.inf, m))
-    return L, m
-
-
-_BOLTZMANN = Monoid((-math.inf, -math.inf), combine_fn=_combine, reduce_fn=_reduce)
+        shift = xp.where(xp.isfinite(L), L, 0.0)
+        m = xp.exp(up - shift) - xp.exp(down - shift)
+    return xp.where(math.inf == L, math.inf, xp.where(-math.inf == L, -math.inf, m))
 
 
 @dataclass(frozen=True)
@@ -69,7 +87,7 @@ class _BoltzmannMax(Aggregator):
             fast = exp_weighted_windows(x, self.k, w, n, mean=True)
             if fast is not None:
                 return fast[1]
-        return super().window(xp, x, w, n)
+        return _split_windows(xp, x, self.k, w, n)
 
 
 def boltzmann(k: float) -> Aggregator:

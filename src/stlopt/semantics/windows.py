@@ -18,9 +18,11 @@ next block's prefix. How the running combinations are taken depends on the case:
   elements each), about twice as fast as ``ufunc.accumulate`` along short rows;
 - the same with a native cumulative op (torch ``cummax``, ``logcumsumexp``,
   ``cumsum``; NumPy ``ufunc.accumulate``): along the block;
-- any other monoid (smooth's Boltzmann mean, carried as a (log-weight, mean) pair):
-  across blocks on NumPy when ``w <= 1024``, else a Hillis-Steele scan inside each
-  block, O(T log w) in log w vectorised passes (the only path that is not O(T)).
+- exponentially weighted windows (LSE's log-sum-exp, smooth's Boltzmann mean) on
+  NumPy where every block spans at most 300/k: weights shifted by the block's
+  largest value, plain cumulative sums (`exp_weighted_windows`).
+Monoids whose state is not component-wise (smooth's (L, m) pairs) bring their own
+window (smooth: three log-sum-exp windows); every path here is O(T).
 """
 
 from __future__ import annotations
@@ -144,20 +146,12 @@ class Monoid:
     identity: tuple[float, ...]
     ops: tuple[Op, ...] | None = None
     combine_fn: Callable[[Any, State, State], State] | None = None
-    reduce_fn: Callable[[Any, State], State] | None = None  # over the last axis
 
     def combine(self, xp: Any, a: State, b: State) -> State:
         if self.ops is not None:
             return tuple(op.combine(xp, u, v) for op, u, v in zip(self.ops, a, b, strict=True))
         assert self.combine_fn is not None
         return self.combine_fn(xp, a, b)
-
-    def reduce(self, xp: Any, states: State) -> State:
-        """The monoid over the last axis of every component."""
-        if self.ops is not None:
-            return tuple(op.reduce(xp, s) for op, s in zip(self.ops, states, strict=True))
-        assert self.reduce_fn is not None
-        return self.reduce_fn(xp, states)
 
 
 def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
@@ -371,70 +365,11 @@ def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, f
     return L, m
 
 
-# ------------------------------------------------------------ general monoids
-def _generic_numpy_across(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
-    b, length = _blocks(n, w)
-    X = [pad_to(xp, s, length, fill).reshape(*s.shape[:-1], b, w)
-         for s, fill in zip(states, mon.identity, strict=True)]
-
-    def col(p: int, rows: slice = slice(None)) -> State:
-        return tuple(x[..., rows, p] for x in X)
-
-    suffix: list[State] = [()] * w
-    suffix[w - 1] = col(w - 1)
-    for p in range(w - 2, -1, -1):
-        suffix[p] = mon.combine(xp, col(p), suffix[p + 1])
-    outs = [np.empty((*s.shape[:-1], b, w), dtype=np.result_type(s)) for s in states]
-    for o, s in zip(outs, suffix[0], strict=True):
-        o[..., :, 0] = s
-    run = col(0, slice(1, None))
-    for p in range(1, w):
-        term = mon.combine(xp, tuple(s[..., : b - 1] for s in suffix[p]), run)
-        for o, t in zip(outs, term, strict=True):
-            o[..., : b - 1, p] = t
-        run = mon.combine(xp, run, col(p, slice(1, None)))
-    return tuple(o.reshape(*o.shape[:-2], length)[..., :n] for o in outs)
-
-
-def _scan_in_blocks(xp: Any, X: list[Any], w: int, mon: Monoid, reverse: bool) -> list[Any]:
-    """Inclusive Hillis-Steele scan along the last axis of ``... x b x w`` arrays."""
-    shift = 1
-    while shift < w:
-        head = tuple(x[..., :-shift] for x in X)  # positions p
-        tail = tuple(x[..., shift:] for x in X)  # positions p + shift
-        comb = mon.combine(xp, head, tail)
-        if reverse:  # suffix scan: p takes p + shift
-            X = [xp.concat([c, x[..., -shift:]], axis=-1) for c, x in zip(comb, X, strict=True)]
-        else:  # prefix scan: p + shift takes p
-            X = [xp.concat([x[..., :shift], c], axis=-1) for c, x in zip(comb, X, strict=True)]
-        shift *= 2
-    return X
-
-
-def _generic_along(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
-    b, length = _blocks(n, w)
-    padded = [pad_to(xp, s, length, fill) for s, fill in zip(states, mon.identity, strict=True)]
-    shaped = [xp.reshape(p, (*p.shape[:-1], b, w)) for p in padded]
-    prefix = [xp.reshape(p, q.shape) for p, q in
-              zip(_scan_in_blocks(xp, shaped, w, mon, False), padded, strict=True)]
-    suffix = [xp.reshape(s, q.shape) for s, q in
-              zip(_scan_in_blocks(xp, shaped, w, mon, True), padded, strict=True)]
-    both = mon.combine(xp, tuple(s[..., :n] for s in suffix),
-                       tuple(p[..., w - 1 : w - 1 + n] for p in prefix))
-    starts = _block_starts(xp, n, w, states[0])
-    return tuple(xp.where(starts, s[..., :n], c) for s, c in zip(suffix, both, strict=True))
-
-
+# ------------------------------------------------------------ monoid states
 def sliding(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
-    """The monoid over each window of ``w`` states, ``n`` windows, identity past the end."""
-    if mon.ops is not None:
-        return tuple(sliding_op(xp, s, w, n, op) for s, op in zip(states, mon.ops, strict=True))
-    if w <= 1:
-        return tuple(pad_to(xp, s, n, f) for s, f in zip(states, mon.identity, strict=True))
-    if n <= _DIRECT_MAX_N:
-        return mon.reduce(xp, tuple(window_view(xp, s, w, n, f)
-                                    for s, f in zip(states, mon.identity, strict=True)))
-    if (isinstance(states[0], np.ndarray) and w <= _ACROSS_BLOCKS_MAX_W
-            and n >= _ACROSS_BLOCKS_MIN_B * w):
-        return _generic_numpy_across(xp, states, w, n, mon)
-    return _generic_along(xp, states, w, n, mon)
+    """The monoid over each window of ``w`` states, ``n`` windows, identity past the end:
+    component-wise, so only for monoids with ``ops`` (a monoid with a combined
+    ``combine_fn``, smooth's (L, m) pairs, brings its own window: `Aggregator.window`)."""
+    if mon.ops is None:
+        raise TypeError("sliding() needs a monoid with per-component ops")
+    return tuple(sliding_op(xp, s, w, n, op) for s, op in zip(states, mon.ops, strict=True))
