@@ -13,11 +13,13 @@ With ``[r]- = min(r, 0)``, ``[r]+ = max(r, 0)`` and m arguments (metrics.md sect
 ``OR(r) = (1/m) sum [r_i]+`` if some r_i > 0, else ``1 - (prod (1 - r_i))^(1/m)``.
 Both are additive: an n-ary node and a window need the count of arguments, whether
 the branch condition holds for one of them (the min <= 0 for AND, the max > 0 for
-OR), the sum of the clipped parts and the sum of log1p terms. n-ary nodes accumulate
-those elementwise (in place on NumPy); windows take the count from the window's
-length (a clipped window divides by the samples it has), the condition from the
-O(T) sliding min / max and the two sums from O(T) sliding sums. Until and release
-carry the same quantities as a monoid state (`_SUMS`). Geometric means as
+OR), the sum of the clipped parts and the sum of log1p terms. n-ary nodes compute
+them elementwise (on NumPy in cache-sized chunks, the log1p terms only where the
+geometric branch is taken); windows take the count from the window's length (a
+clipped window divides by the samples it has), AND's condition from the O(T)
+sliding min, OR's from the clipped sum itself (a sum of [r]+ is > 0 exactly when
+some r > 0) and the two sums from O(T) sliding sums. Until and release carry the
+same quantities as a monoid state (`_SUMS`). Geometric means as
 ``expm1(mean(log1p(.)))``.
 Claims (seed paper Table I): weakly smooth, sound, shadow-lifting; not convergent,
 not scale-invariant. (Measured: discontinuous where an argument crosses 0.)
