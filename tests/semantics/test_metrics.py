@@ -171,6 +171,14 @@ def test_long_windows_match_naive_reference(metric):
             np.testing.assert_array_equal(np.isinf(fast), np.isinf(ref), err_msg=text)
             fin = np.isfinite(ref)
             np.testing.assert_allclose(fast[fin], ref[fin], rtol=1e-9, atol=1e-12, err_msg=text)
+            # the same trace in a batch beside its reversal: the fast routes' batch loops
+            batch = {k: np.stack([v, v[::-1]]) for k, v in data.items()}
+            both = robustness(f, Trace.from_arrays(dt=0.5, **batch), metric, at="all",
+                              **kw).values
+            np.testing.assert_allclose(both[0], fast, rtol=1e-12, atol=1e-14, err_msg=text)
+            rev = robustness(f, Trace.from_arrays(dt=0.5, **{k: v[1] for k, v in batch.items()}),
+                             metric, at="all", **kw).values
+            np.testing.assert_allclose(both[1], rev, rtol=1e-12, atol=1e-14, err_msg=text)
 
 
 def _agm_friendly(f):
