@@ -95,7 +95,7 @@ def _and_finite(X: np.ndarray, r: np.ndarray, nu: float, axis: int) -> np.ndarra
 
 def _full_windows_numpy(x: np.ndarray, w: int, nu: float) -> np.ndarray:
     """AND over every full window ``x[k : k + w]`` of a finite 1-D signal: the window
-    minimum from the O(T) sliding minimum, windows in chunks of `_BUDGET` elements
+    minimum from the O(T) sliding minimum, windows in chunks of `_WINDOW_BUDGET` elements
     cut at the sign changes of that minimum (one formula per chunk)."""
     n = x.shape[-1] - w + 1
     r = sliding_min(np, x, w, n)
