@@ -2,6 +2,7 @@
 
     python bench/robustness.py [--sizes 1e3,1e4,1e5,1e6] [--rtamt-max 1e6] [--repeat 3]
                                [--metrics space,time,...] [--no-torch] [--no-stljax]
+                               [--widths 10,100,1000,10000] [--width-t 1e6]
 
 Part 1: a 2-D trace at 100 Hz (a smooth random path through the workspace) of T
 samples, the full robustness signal (a value at every sample) under every metric,
@@ -12,6 +13,9 @@ checked equal.
 Part 2: value plus gradient on torch for a batch of 256 traces of 1600 samples, per
 differentiable metric, and the same with stljax (its logsumexp and softmax
 approximations, on JAX CPU) where stljax can be imported.
+
+Part 3: cost against the window width (``--widths``) at a fixed T (``--width-t``):
+``F[0, b] x > 0 & G[0, b] x > 0`` for every metric; flat but for NEW.
 Prints tables; run by hand, not by CI.
 """
 
@@ -146,6 +150,33 @@ def part2(args: argparse.Namespace, formula: stlopt.Formula) -> None:
         break
 
 
+def part3(args: argparse.Namespace) -> None:
+    """Cost against the window width at a fixed T: flat for every metric but NEW."""
+    T = int(float(args.width_t))
+    widths = [int(float(w)) for w in args.widths.split(",")]
+    metrics = args.metrics.split(",")
+    x, _ = trace_arrays(T)
+    trace = stlopt.Trace.from_arrays(dt=0.01, x=x - 0.5, bounds={"x": (-0.5, 0.5)})
+    rows = []
+    for m in metrics:
+        cells = []
+        for w in widths:
+            if m == "new" and T * w > args.new_max_work:
+                cells.append(f"{'skipped':>12}")
+                continue
+            b = (w - 1) * 0.01
+            spec = stlopt.parse(f"F[0, {b:.2f}] (x > 0) & G[0, {b:.2f}] (x > 0)")
+            secs, _ = best_of(lambda spec=spec, m=m: stlopt.robustness(spec, trace, m, at="all"),
+                              args.repeat)
+            cells.append(f"{secs:>12.4f}")
+            print(f"  done {m} w={w}", file=sys.stderr, flush=True)
+        rows.append(f"{m:<12}" + "".join(cells))
+    print(f"\nWindow width: F[0, b] (x > 0) & G[0, b] (x > 0) at T = {T:.0e}, full signal, "
+          f"seconds (best of {args.repeat}); NEW is O(T w) by definition")
+    print(f"{'metric':<12}" + "".join(f"{'w=' + str(w):>12}" for w in widths))
+    print("\n".join(rows))
+
+
 def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, float]]:
     import jax
     import jax.numpy as jnp
@@ -184,11 +215,18 @@ def main() -> None:
     ap.add_argument("--metrics", default=",".join(stlopt.METRICS))
     ap.add_argument("--no-torch", action="store_true")
     ap.add_argument("--no-stljax", action="store_true")
+    ap.add_argument("--widths", default="10,100,1000,10000",
+                    help="window widths (samples) of part 3; empty to skip it")
+    ap.add_argument("--width-t", default="1e6", help="trace length of part 3")
+    ap.add_argument("--new-max-work", type=float, default=2e9,
+                    help="part 3 skips NEW where T * w exceeds this")
     args = ap.parse_args()
     formula = stlopt.parse(paper_spec_text())
     part1(args, formula)
     if not args.no_torch:
         part2(args, formula)
+    if args.widths:
+        part3(args)
 
 
 if __name__ == "__main__":
