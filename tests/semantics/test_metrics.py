@@ -398,6 +398,21 @@ def test_new_at_zero_minimum_and_ties():
     assert np.all(np.abs(values) < 1e-8)
 
 
+def test_new_with_subnormal_minimum():
+    """A window minimum of 1e-310 (nu / r overflows): finite values, the same as the
+    guarded form gives, on a trace long enough for the fast route."""
+    from stlopt.semantics.new import _and_axis
+
+    x = np.full(300, 0.5)
+    x[100], x[200] = -1e-310, 1e-310
+    tr = Trace.from_arrays(dt=0.01, x=x)
+    got = robustness("G[0,1] x > 0", tr, "new", at="all").values
+    view = np.lib.stride_tricks.sliding_window_view(np.r_[x, np.full(100, np.inf)], 101)[:300]
+    np.testing.assert_allclose(got, _and_axis(np, view, 1.0), rtol=1e-12, atol=0)
+    nary = robustness("x > 0 & x > -1 & x < 2", tr, "new", at="all").values
+    assert np.all(np.isfinite(nary)) and nary[100] < 0 < nary[200]
+
+
 def test_cli_metric_all_prints_seven_rows(tmp_path, capsys):
     from stlopt.cli import main
 

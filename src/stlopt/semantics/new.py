@@ -74,7 +74,11 @@ def _and_finite(X: np.ndarray, r: np.ndarray, nu: float, axis: int) -> np.ndarra
     neg = r < 0
     all_neg, no_neg = bool(neg.all()), not neg.any()
     safe = np.where(r == 0, 1.0, r)
-    E = X * (np.where(neg, nu, -nu) / safe)
+    with np.errstate(over="ignore"):
+        scale = np.where(neg, nu, -nu) / safe
+    if not np.isfinite(scale).all():  # a subnormal minimum: nu / r overflows
+        return _and_axis(np, X if axis == 1 else X.T, nu)
+    E = X * scale
     np.exp(E, out=E)  # <= exp(nu) (r < 0), <= exp(-nu) (r > 0)
     dot = "ij,ij->i" if axis == 1 else "ij,ij->j"
     den = E.sum(axis=axis)
