@@ -6,9 +6,9 @@
 
 Part 1: a 2-D trace at 100 Hz (a smooth random path through the workspace) of T
 samples, the full robustness signal (a value at every sample) under every metric,
-best of ``--repeat`` runs. Space robustness is compared with RTAMT's discrete-time
-offline monitor in the same run (once per size, up to ``--rtamt-max``), values
-checked equal.
+best of ``--repeat`` runs, and the peak memory of one evaluation at the largest T.
+Space robustness is compared with RTAMT's discrete-time offline monitor in the same
+run (once per size, up to ``--rtamt-max``), values checked equal.
 
 Part 2: value plus gradient on torch for a batch of 256 traces of 1600 samples, per
 differentiable metric, and the same with stljax (its logsumexp and softmax
@@ -101,11 +101,15 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
                 same = np.allclose(sig.values, ref, rtol=0, atol=1e-12)
                 rtamt_row[size] = (theirs, "yes" if same else "NO")
             print(f"  done {m} T={size}", file=sys.stderr, flush=True)
+    peak = {m: peak_mib(formula, trace, m) for m in metrics}  # at the largest size
     print("\nFull robustness signal, paper specification, seconds (best of "
-          f"{args.repeat}); RTAMT once")
-    print(f"{'metric':<12}" + "".join(f"{'T=' + f'{s:.0e}':>12}" for s in sizes))
+          f"{args.repeat}); RTAMT once; peak memory of one evaluation at T={sizes[-1]:.0e} "
+          "(tracemalloc: NumPy's allocations; the trace itself excluded)")
+    print(f"{'metric':<12}" + "".join(f"{'T=' + f'{s:.0e}':>12}" for s in sizes)
+          + f"{'peak MiB':>12}")
     for m in metrics:
-        print(f"{m:<12}" + "".join(f"{table[m][s]:>12.4f}" for s in sizes))
+        print(f"{m:<12}" + "".join(f"{table[m][s]:>12.4f}" for s in sizes)
+              + f"{peak[m]:>12.1f}")
     if rtamt_row:
         print(f"{'RTAMT':<12}" + "".join(
             f"{rtamt_row[s][0]:>12.3f}" if s in rtamt_row else f"{'skipped':>12}" for s in sizes))
@@ -114,6 +118,18 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
             table else f"{'-':>12}" for s in sizes))
         print(f"{'equal':<12}" + "".join(f"{rtamt_row[s][1] if s in rtamt_row else '-':>12}"
                                            for s in sizes))
+
+
+def peak_mib(formula: stlopt.Formula, trace: stlopt.Trace, metric: str) -> float:
+    """Peak memory allocated while evaluating the full signal once, in MiB."""
+    import tracemalloc
+
+    stlopt.robustness(formula, trace, metric, at="all")  # caches and compiled kernels first
+    tracemalloc.start()
+    stlopt.robustness(formula, trace, metric, at="all")
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
 
 
 def part2(args: argparse.Namespace, formula: stlopt.Formula) -> None:
