@@ -440,15 +440,22 @@ def _summary_args(p: argparse.ArgumentParser) -> None:
 
 def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.store import Store
-    from .study.summary import format_summary, summarize
+    from .study.summary import format_summary, run_states, summarize
 
     if not Path(args.db).is_file():
         raise UsageError(f"no database {args.db!r}")
     store = Store(args.db)
     try:
         cells = summarize(store, args.study)
+        states = run_states(store, args.study)
     finally:
         store.close()
+    total, done = sum(states.values()), states.get("done", 0)
+    if done < total:  # on stderr: the table on stdout stays machine-readable
+        print(f"stlopt summary: partial study: {done} of {total} runs done "
+              f"({states.get('running', 0)} not finished, {states.get('failed', 0)} failed); "
+              "the table covers the done runs; re-running `stlopt study` on the same "
+              "database resumes the rest", file=sys.stderr)
     fmt = "json" if args.json else args.format
     return {"text": format_summary(cells, fmt), "cells": len(cells)}
 

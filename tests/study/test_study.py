@@ -75,6 +75,26 @@ def test_summary_table(tmp_path):
     store.close()
 
 
+def test_summary_says_when_a_study_is_partial(tmp_path, capsys):
+    from stlopt.cli import main
+
+    study = study_from_toml(TINY)
+    db = tmp_path / "r.db"
+    run_study(study, db, workers=2, progress=False)
+    assert main(["summary", str(db), "--format", "csv"]) == 0
+    assert "partial" not in capsys.readouterr().err
+    store = Store(db)
+    with store.db:  # as a study stopped early leaves them
+        store.db.execute("UPDATE runs SET state='running' WHERE key LIKE '%seed=1'")
+    store.close()
+    assert main(["summary", str(db), "--format", "csv"]) == 0
+    out = capsys.readouterr()
+    assert ("stlopt summary: partial study: 4 of 8 runs done (4 not finished, 0 failed)"
+            in out.err)
+    assert out.out.splitlines()[0].startswith("optimizer,metric")  # stdout stays CSV
+    assert all(row.endswith(",1") for row in out.out.splitlines()[1:])  # one run per cell
+
+
 def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
     """SIGKILL the whole study (workers included) at random moments, resume, repeat:
     the result equals an uninterrupted study's, evaluation for evaluation."""

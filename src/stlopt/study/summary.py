@@ -55,6 +55,14 @@ def study_flags(store: Store, study: str | None = None) -> dict[tuple[str, str],
     return out
 
 
+def run_states(store: Store, study: str | None = None) -> dict[str, int]:
+    """How many runs are in each state (done / running / failed): a study stopped
+    early leaves registered runs 'running', and its table covers only the done ones."""
+    query = ("SELECT r.state, COUNT(*) FROM runs r JOIN studies s ON r.study_id = s.id"
+             + (" WHERE s.name = ?" if study is not None else "") + " GROUP BY r.state")
+    return dict(store.db.execute(query, () if study is None else (study,)).fetchall())
+
+
 def _ci(values: list[float]) -> tuple[float, float, float]:
     mean = float(np.mean(values))
     if len(values) < 2:
