@@ -10,6 +10,7 @@ from stlopt.cli import main
 from stlopt.report.html import ReportError, write_report
 from stlopt.study.runner import run_study
 from stlopt.study.spec import study_from_toml
+from stlopt.study.store import Store
 
 STUDY = """
 [study]
@@ -46,8 +47,21 @@ def test_report_files(report):
     page = index.read_text()
     assert page.count("<img ") == 6 and "Table II" in page and "report-test" in page
     assert "Table I, measured" in page and "scale-invariant" in page
+    assert "Partial study" not in page  # every run finished
     for png in index.parent.glob("*.png"):
         assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5_000
+
+
+def test_report_of_a_partial_study_says_so(report, tmp_path):
+    db, _ = report
+    part = tmp_path / "part.db"
+    shutil.copy(db, part)
+    store = Store(part)
+    with store.db:
+        store.db.execute("UPDATE runs SET state='running' WHERE key LIKE '%seed=1'")
+    store.close()
+    page = write_report(part, tmp_path / "out").read_text()
+    assert "<b>Partial study:</b> 4 of 8 runs finished" in page
 
 
 def test_report_in_headless_chromium(report):

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import Error
 from ..study.run import decode_trace, first_success
 from ..study.store import Store
-from ..study.summary import format_summary, summarize, summary_rows
+from ..study.summary import format_summary, run_states, summarize, summary_rows
 from ..tasks.regions import regions
 from ..tasks.task import task_from_toml
 from . import figures
@@ -153,7 +153,7 @@ def _write(store: Store, out: Path, study_name: str | None,
     cells = summarize(store, name)
     config = json.loads(config_text)
     page = _page(name, figs, _html_table(*summary_rows(cells)), config, len(runs),
-                 _table_one(properties))
+                 _table_one(properties), sum(run_states(store, name).values()))
     (out / "table2.md").write_text(format_summary(cells, "md") + "\n")
     index = out / "index.html"
     index.write_text(page)
@@ -168,8 +168,13 @@ def _html_table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def _page(name: str, figs: list[tuple[str, str, str]], table_html: str, config: dict[str, Any],
-          n_runs: int, table_one: str) -> str:
+          n_runs: int, table_one: str, registered: int) -> str:
     settings = {k: v for k, v in config.items() if k != "study_toml"}
+    partial = ("" if n_runs >= registered else
+               f"<p><b>Partial study:</b> {n_runs} of {registered} runs finished (stopped "
+               "early, or still running); the tables and figures cover the finished runs, "
+               "and re-running <code>stlopt study</code> on the same database resumes the "
+               "rest.</p>")
     blocks = "\n".join(
         f'<figure><img src="{html.escape(f)}" alt="{html.escape(t)}"><figcaption><b>'
         f"{html.escape(t)}.</b> {html.escape(c)}</figcaption></figure>" for f, t, c in figs)
@@ -187,6 +192,7 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 <p>{n_runs} finished runs. SR = satisfying evaluations / evaluations of a run (mean and 95%
 CI over seeds); TS = first satisfying evaluation (median and IQR over the runs that succeed);
 satisfaction is the Boolean semantics of the specification.</p>
+{partial}
 <h2>Table II</h2>
 {table_html}
 <h2>Figures</h2>
