@@ -398,6 +398,26 @@ def test_new_at_zero_minimum_and_ties():
     assert np.all(np.abs(values) < 1e-8)
 
 
+@pytest.mark.parametrize("route", ["segmented", "dense"])
+@pytest.mark.parametrize("nu", [1.0, 2.5])
+def test_new_window_routes_agree_with_the_guarded_form(monkeypatch, route, nu):
+    """NEW's full windows by either route (forced), on signals whose window minimum
+    changes at every step, in long runs, and through 0, against the guarded form."""
+    from stlopt.semantics import new
+
+    monkeypatch.setattr(new, "_SEGMENT_COST", 0 if route == "segmented" else 10**9)
+    monkeypatch.setattr(new, "_SEGMENT_BUDGET", 256)  # many chunks, runs cut across them
+    rng = np.random.default_rng(11)
+    w = 40
+    signals = [np.linspace(-1, 2, 900),  # a new minimum every step
+               np.repeat(rng.choice([-2.0, -0.5, 0.0, 0.7, 3.0], size=30), 30),  # long runs
+               np.round(rng.normal(size=900), 1)]  # ties
+    for x in signals:
+        got = new._full_windows_numpy(x, w, nu)
+        view = np.lib.stride_tricks.sliding_window_view(x, w)
+        np.testing.assert_allclose(got, new._and_axis(np, view, nu), rtol=1e-11, atol=1e-14)
+
+
 def test_new_with_subnormal_minimum():
     """A window minimum of 1e-310 (nu / r overflows): finite values, the same as the
     guarded form gives, on a trace long enough for the fast route."""

@@ -10,14 +10,17 @@ second), so nothing overflows; tends to space robustness as nu grows; exactly
 scale-invariant.
 
 Cost: the weights depend on the minimum of the whole window, so windows are not a
-monoid: every window is reduced on its own, O(T w) time, in chunks of at most 2^17
-elements (outputs x w), which bounds the memory whatever T. On NumPy a finite signal
-takes the fast route: the window minimum from the O(T) sliding minimum, one
-exponential per element (the softmax shift cancels in the ratio, `_and_finite`), and
-n-ary conjunctions reduced along the first axis of an ``m x N`` stack; windows
-clipped at the trace end, infinities and torch take the guarded form (`_and_axis`),
-which autograd can differentiate. Until is O(T b^2): each inner conjunction over
-[k, k+j) is its own windowed AND.
+monoid. Windows that share their minimum share their weights' scale, though, so on
+NumPy a run of them is served by running sums over the run's span: O(T + S w) for
+S runs of equal window minimum (`_segmented_windows`; S is about T/14 on the
+benchmark's noisy paths); where the minimum changes at nearly every step (S ~ T) a
+dense route is cheaper and taken instead, O(T w), one exponential per element (the
+softmax shift cancels in the ratio, `_and_finite`). Either way the window minimum
+comes from the O(T) sliding minimum and memory is bounded by chunks (2^16 / 2^17
+elements), whatever T. n-ary conjunctions are reduced along the first axis of an
+``m x N`` stack. Windows clipped at the trace end, and torch, take the guarded form
+(`_and_axis`), which autograd can differentiate. Until is O(T b^2): each inner
+conjunction over [k, k+j) is its own windowed AND.
 Claims (seed paper Table I): every property (weakly smooth, sound, converges,
 shadow-lifting, scale-invariant).
 """
@@ -98,11 +101,22 @@ def _and_finite(X: np.ndarray, r: np.ndarray, nu: float, axis: int) -> np.ndarra
 
 
 def _full_windows_numpy(x: np.ndarray, w: int, nu: float) -> np.ndarray:
-    """AND over every full window ``x[k : k + w]`` of a finite 1-D signal: the window
-    minimum from the O(T) sliding minimum, windows in chunks of `_WINDOW_BUDGET` elements
-    cut at the sign changes of that minimum (one formula per chunk)."""
+    """AND over every full window ``x[k : k + w]`` of a finite 1-D signal. The window
+    minimum comes from the O(T) sliding minimum; then whichever of two routes costs
+    less: `_segmented_windows` (windows that share their minimum share their weights'
+    scale, so running sums serve a whole run of them) or dense chunks of
+    `_WINDOW_BUDGET` elements cut at the sign changes of the minimum."""
     n = x.shape[-1] - w + 1
     r = sliding_min(np, x, w, n)
+    starts = np.flatnonzero(np.r_[True, r[1:] != r[:-1]])  # runs of one minimum
+    lengths = np.diff(np.r_[starts, n])
+    live = r[starts] != 0
+    union = int((lengths[live] + w - 1).sum())  # samples the running sums visit
+    if _SEGMENT_COST * union < _DENSE_COST * int(lengths[live].sum()) * w:
+        with np.errstate(over="ignore", divide="ignore"):
+            finite = np.isfinite(1.0 / r[starts[live]]).all()
+        if finite:
+            return _segmented_windows(x, r, w, nu, starts[live], lengths[live])
     out = np.zeros(n)
     cuts = [0, *(np.flatnonzero(np.diff(np.sign(r))) + 1).tolist(), n]
     X = np.lib.stride_tricks.sliding_window_view(x, w)
@@ -116,22 +130,80 @@ def _full_windows_numpy(x: np.ndarray, w: int, nu: float) -> np.ndarray:
     return out
 
 
+# Passes per sample of each route (measured on NumPy): the segmented route touches each
+# sample of a run's span about 15 times, the dense one each window element about 4.
+_SEGMENT_COST, _DENSE_COST = 15, 4
+_SEGMENT_BUDGET = 1 << 16  # samples per chunk of `_segmented_windows`
+
+
+def _segmented_windows(x: np.ndarray, r: np.ndarray, w: int, nu: float, starts: np.ndarray,
+                       lengths: np.ndarray) -> np.ndarray:
+    """The AND over windows grouped in runs that share their minimum ``r`` (nonzero).
+
+    In ``q = x / r`` the weights are ``exp(nu (q - 1))`` (r < 0) and ``exp(-nu (q -
+    1))`` (r > 0), every one <= 1 and the minimum's exactly 1, the same scale for the
+    whole run: each window's sums are differences of running sums over the run's span
+    (its windows' union), O(run length + w) per run instead of O(run length * w). The
+    spans of many runs are processed together in chunks of `_SEGMENT_BUDGET` samples;
+    every term of a chunk's running sums is <= 1 (<= 1 / nu for the numerator where r
+    > 0) while each window's sum is >= 1, so the differences lose at most ~ budget *
+    eps relative to the value."""
+    n = r.shape[0]
+    out = np.zeros(n)
+    piece = max(1, _SEGMENT_BUDGET - w + 1)  # rows of one run in one chunk
+    reps = -(-lengths // piece)
+    sub = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+    a_all = np.repeat(starts, reps) + sub * piece  # runs cut to fit a chunk
+    L_all = np.minimum(np.repeat(starts + lengths, reps) - a_all, piece)
+    U_all = L_all + w - 1
+    chunk = (np.cumsum(U_all) - U_all) // _SEGMENT_BUDGET
+    bounds = np.flatnonzero(np.r_[True, chunk[1:] != chunk[:-1], True])
+    for c0, c1 in itertools.pairwise(bounds.tolist()):
+        a, L, U = a_all[c0:c1], L_all[c0:c1], U_all[c0:c1]
+        ra = r[a]
+        off = np.cumsum(U) - U
+        idx = np.repeat(a - off, U) + np.arange(int(U.sum()))
+        q = x[idx] * np.repeat(1.0 / ra, U)
+        neg = np.repeat(ra < 0, U)
+        d = q - 1.0
+        E = np.exp(d * np.where(neg, nu, -nu))
+        # exp((1 + nu)(q - 1)) = E^2 where r < 0 and nu = 1
+        F = (E * np.where(neg, E, q) if nu == 1.0
+             else np.where(neg, np.exp((1.0 + nu) * d), q * E))
+        CE = np.concatenate([[0.0], np.cumsum(E)])
+        CF = np.concatenate([[0.0], np.cumsum(F)])
+        row = np.arange(int(L.sum())) - np.repeat(np.cumsum(L) - L, L)
+        pos = np.repeat(off, L) + row
+        k = np.repeat(a, L) + row
+        out[k] = np.repeat(ra, L) * (CF[pos + w] - CF[pos]) / (CE[pos + w] - CE[pos])
+    return out
+
+
 def _and_list_numpy(xs: Sequence[np.ndarray], nu: float) -> np.ndarray | None:
-    """n-ary AND of finite NumPy arrays as an ``m x N`` stack reduced along its first
-    axis (a reduction along a short last axis costs ten times more), in column chunks
-    of `_BUDGET` elements. None where `_and_finite` does not apply."""
+    """n-ary AND of NumPy arrays as an ``m x N`` stack reduced along its first axis (a
+    reduction along a short last axis costs ten times more), in column chunks of
+    `_BUDGET` elements. None where `_and_finite` does not apply."""
     if nu > _UNSHIFTED_MAX_NU or not all(isinstance(x, np.ndarray) for x in xs):
         return None
     parts = np.broadcast_arrays(*xs)
     shape = parts[0].shape
     X = np.stack([p.reshape(-1) for p in parts])
-    if not np.isfinite(X).all():
-        return None
     out = np.empty(X.shape[1])
     cols = max(1, _BUDGET // len(xs))
     for c in range(0, X.shape[1], cols):
         Xc = X[:, c : c + cols]
-        out[c : c + cols] = _and_finite(Xc, Xc.min(axis=0, keepdims=True), nu, axis=0)
+        r = Xc.min(axis=0, keepdims=True)
+        if np.isfinite(Xc).all():
+            out[c : c + cols] = _and_finite(Xc, r, nu, axis=0)
+            continue
+        # an infinite minimum is the value; a +inf among finite values has no weight,
+        # which a huge finite stand-in also gets (exp underflows to exactly 0)
+        bad = ~np.isfinite(r[0])
+        Xf = np.where(np.isposinf(Xc), 1e300, Xc)
+        Xf[:, bad], rf = 1.0, np.where(bad, 1.0, r)
+        value = _and_finite(Xf, rf, nu, axis=0)
+        value[bad] = r[0, bad]
+        out[c : c + cols] = value
     return out.reshape(shape)
 
 
