@@ -188,7 +188,7 @@ def part3(args: argparse.Namespace) -> None:
             print(f"  done {m} w={w}", file=sys.stderr, flush=True)
         rows.append(f"{m:<12}" + "".join(cells))
     print(f"\nWindow width: F[0, b] (x > 0) & G[0, b] (x > 0) at T = {T:.0e}, full signal, "
-          f"seconds (best of {args.repeat}); NEW is O(T w) by definition")
+          f"seconds (best of {args.repeat}); NEW is O(T + S w), S = runs of equal window minimum")
     print(f"{'metric':<12}" + "".join(f"{'w=' + str(w):>12}" for w in widths))
     print("\n".join(rows))
 
@@ -234,7 +234,7 @@ def main() -> None:
     ap.add_argument("--widths", default="10,100,1000,10000",
                     help="window widths (samples) of part 3; empty to skip it")
     ap.add_argument("--width-t", default="1e6", help="trace length of part 3")
-    ap.add_argument("--new-max-work", type=float, default=2e9,
+    ap.add_argument("--new-max-work", type=float, default=2e10,
                     help="part 3 skips NEW where T * w exceeds this")
     args = ap.parse_args()
     formula = stlopt.parse(paper_spec_text())
