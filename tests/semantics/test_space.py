@@ -179,3 +179,24 @@ def test_torch_equals_numpy_and_gradients():
     grads = torch.cat([xt.grad, yt.grad], dim=-1)
     assert torch.all((grads != 0).sum(dim=-1) == 1)
     assert set(grads[grads != 0].abs().tolist()) <= {1.0, 2.0}
+
+
+@pytest.mark.parametrize("metric", ["space", "time"])
+def test_linear_until_equals_the_offset_loop(monkeypatch, metric):
+    """The O(T) until of min/max semantics (min of a G prefix, an F window and the
+    unbounded until) gives exactly the offset loop's values: nested, batched, clipped
+    at the trace end, a = 0 and a > 0, until and release, ties included."""
+    from stlopt.semantics.base import AggregatorSemantics, MinMaxSemantics
+
+    rng = np.random.default_rng(4)
+    T = 300
+    x = np.round(np.cumsum(rng.normal(size=(2, T)), axis=-1) * 0.1, 1)
+    y = np.round(np.cumsum(rng.normal(size=(2, T)), axis=-1) * 0.1, 1)
+    tr = Trace.from_arrays(dt=0.1, x=x, y=y)
+    specs = ["x > 0 U[0,2] y > 0", "x > -0.5 U[1.5,4] y > 0.2", "x > 0 R[0.5,3] y < 1",
+             "(x > 0 U[0,1] y > 0) U[0.2,0.8] F[0,1] x > y", "G[0,2] (y >= 0 U[3,3] x >= 0)"]
+    fast = [robustness(s, tr, metric, at="all").values for s in specs]
+    monkeypatch.setattr(MinMaxSemantics, "until", AggregatorSemantics.until)
+    for spec, got in zip(specs, fast, strict=True):
+        loop = robustness(spec, tr, metric, at="all").values
+        np.testing.assert_array_equal(got, loop, err_msg=spec)

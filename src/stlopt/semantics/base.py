@@ -237,3 +237,25 @@ class MinMaxSemantics(AggregatorSemantics):
 
     def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
         return sliding_max(xp, x, w, n)
+
+    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+        """O(T) on NumPy, by min / max distributing over each other: with ``c = b - a``,
+        ``rho(i) = min(G[0, a) phi (i), F[0, c] psi (i + a), U(i))``, where ``U`` is the
+        unbounded strict until of ``phi`` shifted by ``a`` and ``psi``, over the samples
+        given (the offsets a bounded window reaches are among them, which is all the
+        identity needs). The same values as the offset loop, which torch keeps
+        (autograd) and NaN input takes (to surface as the evaluator's NaN error)."""
+        if (not isinstance(left, np.ndarray) or not isinstance(right, np.ndarray)
+                or np.isnan(left).any() or np.isnan(right).any()):
+            return super().until(xp, left, right, a, b, n)
+        from .running import unbounded_until
+
+        width = right.shape[-1]  # right[k] is psi at output k + a
+        phi = pad_to(np, left, max(n, width) + a, math.inf)
+        head = sliding_min(np, phi, a, n) if a > 0 else np.full((*phi.shape[:-1], n), math.inf)
+        reach = sliding_max(np, right, b - a + 1, n)  # -inf where no offset exists
+        tail = np.full((*np.broadcast_shapes(phi.shape[:-1], right.shape[:-1]), n), -math.inf)
+        m = min(n, width)
+        if m:
+            tail[..., :m] = unbounded_until(phi[..., a : a + width], right)[..., :m]
+        return np.minimum(np.minimum(head, reach), tail)

@@ -1,4 +1,7 @@
-"""Sums of running maxima over sliding windows, in O(T): avg robustness's kernel.
+"""Compiled sequential scans (numba): avg's sums of running maxima over sliding
+windows, and the unbounded strict until of min/max semantics, both O(T).
+
+Sums of running maxima (avg robustness's kernel):
 
 For windows ``[k, k + N_k)`` with ``N_k = min(w, T - k)``, ``S(k)`` is the sum over
 the window of the running maximum from its start, ``sum_j max(p_k .. p_j)``, for a
@@ -23,18 +26,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["running_max_sums"]
+__all__ = ["running_max_sums", "unbounded_until"]
 
-_kernel = None
+_kernels: dict[str, object] = {}
 
 
-def _compile():  # numba is imported (and the kernel compiled or loaded) on first use
-    global _kernel
-    if _kernel is None:
+def _compiled(fn):  # numba is imported (and the kernel compiled or loaded) on first use
+    if fn.__name__ not in _kernels:
         from numba import njit
 
-        _kernel = njit(cache=True, nogil=True)(_running_max_sums)
-    return _kernel
+        _kernels[fn.__name__] = njit(cache=True, nogil=True)(fn)
+    return _kernels[fn.__name__]
 
 
 def running_max_sums(p: np.ndarray, w: int, n: int) -> np.ndarray:
@@ -43,10 +45,34 @@ def running_max_sums(p: np.ndarray, w: int, n: int) -> np.ndarray:
     rows = np.ascontiguousarray(p, dtype=np.float64).reshape(-1, p.shape[-1])
     m = min(n, p.shape[-1])
     out = np.empty((rows.shape[0], m))
-    kernel = _compile()
+    kernel = _compiled(_running_max_sums)
     for i in range(rows.shape[0]):
         kernel(rows[i], w, m, out[i])
     return out.reshape(*p.shape[:-1], m)
+
+
+def unbounded_until(phi: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """``U(i) = max over t >= 0 of min(psi[i + t], min phi[i .. i + t - 1])`` along the
+    last axis (``t`` up to the end of ``psi``; ``phi`` at least as long), by the
+    backward recursion ``U(i) = max(psi[i], min(phi[i], U(i + 1)))``. NaN-free input."""
+    m = psi.shape[-1]
+    P = np.ascontiguousarray(np.broadcast_to(phi[..., :m], psi.shape), dtype=np.float64)
+    Q = np.ascontiguousarray(psi, dtype=np.float64)
+    rows_p, rows_q = P.reshape(-1, m), Q.reshape(-1, m)
+    out = np.empty(rows_q.shape)
+    kernel = _compiled(_unbounded_until)
+    for i in range(rows_q.shape[0]):
+        kernel(rows_p[i], rows_q[i], out[i])
+    return out.reshape(psi.shape)
+
+
+def _unbounded_until(phi, psi, out):  # pragma: no cover - compiled by numba
+    u = -np.inf
+    for i in range(psi.shape[0] - 1, -1, -1):
+        inner = phi[i] if phi[i] < u else u
+        u = psi[i] if psi[i] > inner else inner
+        out[i] = u
+    return out
 
 
 def _running_max_sums(p, w, n, out):  # pragma: no cover - compiled by numba
