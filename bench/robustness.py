@@ -16,6 +16,9 @@ approximations, on JAX CPU) where stljax can be imported.
 
 Part 3: cost against the window width (``--widths``) at a fixed T (``--width-t``):
 ``F[0, b] x > 0 & G[0, b] x > 0`` for every metric; flat but for NEW.
+
+Part 4: until and release under space robustness at ``--until-t`` samples: the O(T)
+route, stlopt's own offset loop (O(T b)) and RTAMT, values checked equal.
 Prints tables; run by hand, not by CI.
 """
 
@@ -193,6 +196,57 @@ def part3(args: argparse.Namespace) -> None:
     print("\n".join(rows))
 
 
+def part4(args: argparse.Namespace) -> None:
+    """Until and release under space robustness: stlopt's O(T) route against its own
+    offset loop (O(T b), what the other metrics use) and RTAMT, values checked equal."""
+    from stlopt.semantics.base import AggregatorSemantics, MinMaxSemantics
+
+    size = int(float(args.until_t))
+    rng = np.random.default_rng(0)
+    x, y = (np.cumsum(rng.normal(size=size)) * 0.01 for _ in range(2))
+    trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y)
+    specs = {"x > 0 U[0,2] y > 0": "(x > 0) until[0:200] (y > 0)",
+             "x > 0 U[1,3] y > 0": "(x > 0) until[100:300] (y > 0)",
+             "x > 0 R[1,3] y > 0": "not ((not (x > 0)) until[100:300] (not (y > 0)))"}
+    rows = []
+    for spec, theirs in specs.items():
+        f = stlopt.parse(spec)
+        fast, sig = best_of(lambda f=f: stlopt.robustness(f, trace, "space", at="all"),
+                            args.repeat)
+        linear = MinMaxSemantics.until
+        MinMaxSemantics.until = AggregatorSemantics.until  # the offset loop, for comparison
+        try:
+            loop, ref = best_of(lambda f=f: stlopt.robustness(f, trace, "space", at="all"), 1)
+        finally:
+            MinMaxSemantics.until = linear
+        same = np.array_equal(sig.values, ref.values)
+        cell = "skipped"
+        if size <= args.rtamt_max:
+            secs, values = time_rtamt_spec(x, y, theirs)
+            agree = np.allclose(values, sig.values, rtol=0, atol=1e-12)
+            cell = f"{secs:.3f}{'' if agree else ' (DIFFERS)'}"
+        rows.append(f"{spec:<22}{fast:>12.4f}{loop:>12.4f}{cell:>14}{'yes' if same else 'NO':>8}")
+        print(f"  done {spec}", file=sys.stderr, flush=True)
+    print(f"\nUntil / release, space robustness, T = {size:.0e}, full signal, seconds (stlopt best "
+          f"of {args.repeat}; its offset loop and RTAMT once)")
+    print(f"{'formula':<22}{'stlopt':>12}{'loop':>12}{'RTAMT':>14}{'equal':>8}")
+    print("\n".join(rows))
+
+
+def time_rtamt_spec(x: np.ndarray, y: np.ndarray, text: str) -> tuple[float, np.ndarray]:
+    import rtamt
+
+    spec = rtamt.StlDiscreteTimeOfflineSpecification()
+    spec.declare_var("x", "float")
+    spec.declare_var("y", "float")
+    spec.spec = text
+    spec.parse()
+    data = {"time": list(range(len(x))), "x": x.tolist(), "y": y.tolist()}
+    start = time.perf_counter()
+    out = spec.evaluate(data)
+    return time.perf_counter() - start, np.array([v for _, v in out])
+
+
 def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, float]]:
     import jax
     import jax.numpy as jnp
@@ -236,6 +290,7 @@ def main() -> None:
     ap.add_argument("--width-t", default="1e6", help="trace length of part 3")
     ap.add_argument("--new-max-work", type=float, default=2e10,
                     help="part 3 skips NEW where T * w exceeds this")
+    ap.add_argument("--until-t", default="1e5", help="trace length of part 4 (until); 0 skips")
     args = ap.parse_args()
     formula = stlopt.parse(paper_spec_text())
     part1(args, formula)
@@ -243,6 +298,8 @@ def main() -> None:
         part2(args, formula)
     if args.widths:
         part3(args)
+    if float(args.until_t) > 0:
+        part4(args)
 
 
 if __name__ == "__main__":
