@@ -17,8 +17,9 @@ approximations, on JAX CPU) where stljax can be imported.
 Part 3: cost against the window width (``--widths``) at a fixed T (``--width-t``):
 ``F[0, b] x > 0 & G[0, b] x > 0`` for every metric; flat but for NEW.
 
-Part 4: until and release under space robustness at ``--until-t`` samples: the O(T)
-route, stlopt's own offset loop (O(T b)) and RTAMT, values checked equal.
+Part 4: until and release under space robustness (``--until-sizes``): the O(T)
+route, stlopt's own offset loop (O(T b)) and RTAMT (up to ``--until-rtamt-max``),
+values checked equal.
 Prints tables; run by hand, not by CI.
 """
 
@@ -201,35 +202,37 @@ def part4(args: argparse.Namespace) -> None:
     offset loop (O(T b), what the other metrics use) and RTAMT, values checked equal."""
     from stlopt.semantics.base import AggregatorSemantics, MinMaxSemantics
 
-    size = int(float(args.until_t))
-    rng = np.random.default_rng(0)
-    x, y = (np.cumsum(rng.normal(size=size)) * 0.01 for _ in range(2))
-    trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y)
     specs = {"x > 0 U[0,2] y > 0": "(x > 0) until[0:200] (y > 0)",
              "x > 0 U[1,3] y > 0": "(x > 0) until[100:300] (y > 0)",
              "x > 0 R[1,3] y > 0": "not ((not (x > 0)) until[100:300] (not (y > 0)))"}
     rows = []
-    for spec, theirs in specs.items():
-        f = stlopt.parse(spec)
-        fast, sig = best_of(lambda f=f: stlopt.robustness(f, trace, "space", at="all"),
-                            args.repeat)
-        linear = MinMaxSemantics.until
-        MinMaxSemantics.until = AggregatorSemantics.until  # the offset loop, for comparison
-        try:
-            loop, ref = best_of(lambda f=f: stlopt.robustness(f, trace, "space", at="all"), 1)
-        finally:
-            MinMaxSemantics.until = linear
-        same = np.array_equal(sig.values, ref.values)
-        cell = "skipped"
-        if size <= args.rtamt_max:
-            secs, values = time_rtamt_spec(x, y, theirs)
-            agree = np.allclose(values, sig.values, rtol=0, atol=1e-12)
-            cell = f"{secs:.3f}{'' if agree else ' (DIFFERS)'}"
-        rows.append(f"{spec:<22}{fast:>12.4f}{loop:>12.4f}{cell:>14}{'yes' if same else 'NO':>8}")
-        print(f"  done {spec}", file=sys.stderr, flush=True)
-    print(f"\nUntil / release, space robustness, T = {size:.0e}, full signal, seconds (stlopt best "
-          f"of {args.repeat}; its offset loop and RTAMT once)")
-    print(f"{'formula':<22}{'stlopt':>12}{'loop':>12}{'RTAMT':>14}{'equal':>8}")
+    for size in (int(float(t)) for t in args.until_sizes.split(",")):
+        rng = np.random.default_rng(0)
+        x, y = (np.cumsum(rng.normal(size=size)) * 0.01 for _ in range(2))
+        trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y)
+        for spec, theirs in specs.items():
+            f = stlopt.parse(spec)
+            fast, sig = best_of(lambda f=f, tr=trace: stlopt.robustness(f, tr, "space",
+                                                                        at="all"), args.repeat)
+            linear = MinMaxSemantics.until
+            MinMaxSemantics.until = AggregatorSemantics.until  # the offset loop, to compare
+            try:
+                loop, ref = best_of(lambda f=f, tr=trace: stlopt.robustness(f, tr, "space",
+                                                                            at="all"), 1)
+            finally:
+                MinMaxSemantics.until = linear
+            same = np.array_equal(sig.values, ref.values)
+            cell = "skipped"
+            if size <= args.until_rtamt_max:
+                secs, values = time_rtamt_spec(x, y, theirs)
+                agree = np.allclose(values, sig.values, rtol=0, atol=1e-12)
+                cell = f"{secs:.3f}{'' if agree else ' (DIFFERS)'}"
+            rows.append(f"{spec:<22}{f'{size:.0e}':>8}{fast:>12.4f}{loop:>12.4f}{cell:>14}"
+                        f"{'yes' if same else 'NO':>8}")
+            print(f"  done {spec} T={size}", file=sys.stderr, flush=True)
+    print(f"\nUntil / release, space robustness, full signal, seconds (stlopt best of "
+          f"{args.repeat}; its offset loop and RTAMT once)")
+    print(f"{'formula':<22}{'T':>8}{'stlopt':>12}{'loop':>12}{'RTAMT':>14}{'equal':>8}")
     print("\n".join(rows))
 
 
@@ -290,7 +293,10 @@ def main() -> None:
     ap.add_argument("--width-t", default="1e6", help="trace length of part 3")
     ap.add_argument("--new-max-work", type=float, default=2e10,
                     help="part 3 skips NEW where T * w exceeds this")
-    ap.add_argument("--until-t", default="1e5", help="trace length of part 4 (until); 0 skips")
+    ap.add_argument("--until-sizes", default="1e4,1e6",
+                    help="trace lengths of part 4 (until); empty to skip it")
+    ap.add_argument("--until-rtamt-max", type=float, default=1e4,
+                    help="RTAMT's until is slow (about 25-50 s at T = 1e4): up to this T only")
     args = ap.parse_args()
     formula = stlopt.parse(paper_spec_text())
     part1(args, formula)
@@ -298,7 +304,7 @@ def main() -> None:
         part2(args, formula)
     if args.widths:
         part3(args)
-    if float(args.until_t) > 0:
+    if args.until_sizes:
         part4(args)
 
 
