@@ -75,7 +75,7 @@ class _SoftExtremum(Aggregator):
         if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
             fast = exp_weighted_windows(self.sign * x, self.k, w, n, mean=False)
             if fast is not None:
-                return fast[0] / (self.sign * self.k)
+                return fast / (self.sign * self.k)
         return super().window(xp, x, w, n)
 
 

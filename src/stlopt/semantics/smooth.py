@@ -86,7 +86,7 @@ class _BoltzmannMax(Aggregator):
         if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
             fast = exp_weighted_windows(x, self.k, w, n, mean=True)
             if fast is not None:
-                return fast[1]
+                return fast
         return _split_windows(xp, x, self.k, w, n)
 
 

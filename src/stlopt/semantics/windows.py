@@ -268,10 +268,10 @@ _MAX_BLOCK_SPAN = 300.0
 
 
 def exp_weighted_windows(x: np.ndarray, k: float, w: int, n: int, *, mean: bool
-                         ) -> tuple[np.ndarray, np.ndarray | None] | None:
-    """``(L, m)`` over each window of ``w`` samples (``n`` windows): ``L = log sum
-    exp(k x)`` and, if ``mean``, the Boltzmann mean ``m = sum x exp(k x) / sum exp(k
-    x)`` (-inf both for an empty window). None when some block of ``w`` samples spans
+                         ) -> np.ndarray | None:
+    """Over each window of ``w`` samples (``n`` windows): ``L = log sum exp(k x)``, or
+    with ``mean`` the Boltzmann mean ``m = sum x exp(k x) / sum exp(k x)`` (-inf for
+    an empty window). None when some block of ``w`` samples spans
     more than `_MAX_BLOCK_SPAN` / k, or holds +inf or NaN: the caller then takes its
     monoid (LSE's logaddexp, smooth's (L, m) pairs), exact for any values.
 
@@ -301,35 +301,27 @@ def exp_weighted_windows(x: np.ndarray, k: float, w: int, n: int, *, mean: bool
     both[~np.isfinite(both)] = 0.0
     fa = np.exp(k * (top[..., :-1] - both))
     fb = np.exp(k * (top[..., 1:] - both))
-    L = np.empty(X.shape)
-    m_out = np.empty(X.shape) if mean else None
+    out = np.empty(X.shape)
     group = max(1, _GROUP // w)  # blocks per chunk: its temporaries stay in cache
     for j0 in range(0, blocks, group):
         j1 = min(blocks, j0 + group)
-        part = _block_windows(X[..., j0 : j1 + 1, :], shift[..., j0 : j1 + 1], k,
-                              fa[..., j0:j1], fb[..., j0:j1], both[..., j0:j1], j1 - j0,
-                              has_neginf, mean)
-        L[..., j0:j1, :] = part[0]
-        if m_out is not None:
-            m_out[..., j0:j1, :] = part[1]
-
-    def flat(a: np.ndarray) -> np.ndarray:
-        return a.reshape(*x.shape[:-1], length)[..., :n]
-
-    return flat(L), (flat(m_out) if m_out is not None else None)
+        out[..., j0:j1, :] = _block_windows(X[..., j0 : j1 + 1, :], shift[..., j0 : j1 + 1], k,
+                                            fa[..., j0:j1], fb[..., j0:j1], both[..., j0:j1],
+                                            j1 - j0, has_neginf, mean)
+    return out.reshape(*x.shape[:-1], length)[..., :n]
 
 
 _GROUP = 1 << 15  # samples per chunk of `_block_windows`
 
 
 def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, fb: np.ndarray,
-                   both: np.ndarray, g: int, has_neginf: bool, mean: bool
-                   ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Means of the windows that start in blocks ``0 .. g-1`` of ``X`` (``... x g(+1)
-    x w``: the block after them too, unless they end the signal; ``fa``, ``fb`` for
-    each block that has its successor). Window ``j w + p``
-    (p >= 1) is block j from p, then block j+1 up to p-1, rescaled by ``fa`` and
-    ``fb`` to the larger of the two blocks' shifts; window ``j w`` is block j."""
+                   both: np.ndarray, g: int, has_neginf: bool, mean: bool) -> np.ndarray:
+    """Log-sum-exps (or, with ``mean``, Boltzmann means) of the windows that start in
+    blocks ``0 .. g-1`` of ``X`` (``... x g(+1) x w``: the block after them too, unless
+    they end the signal; ``fa``, ``fb`` for each block that has its successor). Window
+    ``j w + p`` (p >= 1) is block j from p, then block j+1 up to p-1, rescaled by
+    ``fa`` and ``fb`` to the larger of the two blocks' shifts; window ``j w`` is
+    block j."""
     E = X - shift[..., None]
     E *= k
     np.exp(E, out=E)  # in (exp(-300), 1]; 0 for -inf
@@ -347,14 +339,14 @@ def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, f
 
     den = windows(E)
     empty = den == 0  # no weight: every value -inf, or past the end
-    ref = np.broadcast_to(shift[..., :g, None], den.shape).copy()  # den's unit: exp(k ref)
-    ref[..., :nxt, 1:] = both[..., :nxt, None]
-    with np.errstate(divide="ignore"):
-        L = np.log(den)
-    L += k * ref
-    L[empty] = -math.inf
     if not mean:
-        return L, None
+        ref = np.broadcast_to(shift[..., :g, None], den.shape).copy()  # den's unit: exp(k ref)
+        ref[..., :nxt, 1:] = both[..., :nxt, None]
+        with np.errstate(divide="ignore"):
+            L = np.log(den)
+        L += k * ref
+        L[empty] = -math.inf
+        return L
     with np.errstate(invalid="ignore"):
         R = X * E
     if has_neginf:
@@ -362,7 +354,7 @@ def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, f
     with np.errstate(invalid="ignore", divide="ignore"):
         m = windows(R) / den
     m[empty] = -math.inf
-    return L, m
+    return m
 
 
 # ------------------------------------------------------------ monoid states
