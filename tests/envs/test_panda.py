@@ -72,3 +72,19 @@ def test_render_shows_arm_regions_and_path(task, env, tmp_path):
     assert img.std() > 20  # not a blank frame
     assert ((g > r + 40) & (g > b + 40)).sum() > 50  # region A (green)
     assert ((b > r + 60) & (b > g + 60)).sum() > 20  # the path (blue)
+
+
+@pytest.mark.parametrize("params", [
+    # found in a study: a 1 s segment from the (0.75, -0.35) corner, out of reach with the
+    # gripper down; the arm swung round its base to x = -0.85 m before the fix
+    [7.596, 1.0, 4.61, 0.75, -0.35, 0.3, -0.046, 0.75, 0.197],
+    [1, 1, 1, 0.75, 0.35, 0.3, -0.35, 0.75, -0.35],  # every corner, as fast as allowed
+])
+def test_unreachable_or_fast_references_do_not_throw_the_arm_around(env, params):
+    """Near the workspace's edge the damped least squares damps more and the joints keep
+    their speed limits: the path may lag or stop short, but stays near the box (it
+    left it by up to 1.2 m before) and ends within 10 cm of the last waypoint. (The
+    height still dips by up to 0.23 m in these two cases: a known defect.)"""
+    out, ref, _ = env._simulate(params)
+    assert out[0].min() > 0.25 and out[0].max() < 0.80 and np.abs(out[1]).max() < 0.40
+    assert np.linalg.norm(out[:2, -1] - ref[:2, -1]) < 0.10

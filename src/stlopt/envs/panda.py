@@ -7,11 +7,16 @@ package, inside a scene of our own (floor, lights, camera). Control at 500 Hz:
 1. the reference position is the three-segment minimum-jerk profile at height
    ``height`` (0.40 m) with the gripper pointing down;
 2. differential inverse kinematics (damped least squares on MuJoCo's site Jacobian,
-   position and orientation, with a null-space pull towards the home posture) moves
-   a kinematic copy of the arm along the reference, giving joint targets;
+   position and orientation, with a null-space pull towards the home posture; more
+   damping near singularities; each step scaled to the joints' speed limits) moves a
+   kinematic copy of the arm along the reference, giving joint targets. A reference
+   out of reach (the box's far corners with the gripper down) or too fast leaves the
+   arm short of it or lagging, no longer thrown round its base (which happened to 15%
+   of a study's evaluations before); such paths can still dip by up to ~0.2 m;
 3. the position servos get the joint targets plus a velocity lead that cancels the
    lag of the joints' damping (``ctrl = q + (b / kp) qdot``), and gravity is
-   compensated (``body_gravcomp``), so the arm tracks within a few millimetres.
+   compensated (``body_gravcomp``), so the arm tracks reachable references within a
+   few millimetres.
 
 The trace is the gripper site's position (x, y, z) at ``rate`` Hz. `render` draws
 the arm, the regions of the specification and the executed path offscreen (EGL by
@@ -97,6 +102,14 @@ def _model() -> Any:
     return spec.compile()
 
 
+# Franka Panda joint speed limits (rad/s, the datasheet's), and where the damped least
+# squares starts adding damping: the smallest singular value of J below 0.05
+# (squared below _SINGULAR_S2), rising to _SINGULAR_LAM at the singularity.
+_QDOT_MAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+_SINGULAR_S2 = 0.05**2
+_SINGULAR_LAM = 0.05
+
+
 class _IK:
     """Damped least-squares steps of the site towards a position and orientation."""
 
@@ -120,8 +133,8 @@ class _IK:
         self.mj.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site].copy(), self.data.site_xmat[self.site].reshape(3, 3)
 
-    def step(self, q: np.ndarray, target: np.ndarray, rot: np.ndarray, rest: np.ndarray
-             ) -> np.ndarray:
+    def step(self, q: np.ndarray, target: np.ndarray, rot: np.ndarray, rest: np.ndarray,
+             max_step: np.ndarray | None = None) -> np.ndarray:
         pos, R = self.fk(q)
         self.mj.mj_comPos(self.model, self.data)
         self.mj.mj_jacSite(self.model, self.data, self.jacp, self.jacr, self.site)
@@ -132,7 +145,17 @@ class _IK:
         # task-priority form of the null-space pull: v0 + J+ (err - J v0)
         v0 = self.posture_gain * (rest - q)
         err = np.concatenate([e_pos, e_rot]) - J @ v0
-        dq = v0 + J.T @ np.linalg.solve(J @ J.T + self.lam2 * self.eye6, err)
+        JJ = J @ J.T
+        # damping that grows near a singularity (the arm stretched to a far corner of the
+        # box): with the fixed 1e-3 alone, the step blew up there and the arm swung round
+        smin2 = max(float(np.linalg.eigvalsh(JJ)[0]), 0.0)
+        lam2 = self.lam2 + (_SINGULAR_LAM**2 * (1.0 - smin2 / _SINGULAR_S2)
+                            if smin2 < _SINGULAR_S2 else 0.0)
+        dq = v0 + J.T @ np.linalg.solve(JJ + lam2 * self.eye6, err)
+        if max_step is not None:  # the joints' speed limits: scale the step, keep its direction
+            over = float(np.max(np.abs(dq) / max_step))
+            if over > 1.0:
+                dq /= over
         return np.clip(q + dq, self.lo, self.hi)
 
 
@@ -209,7 +232,7 @@ class PandaEnv:
             if k % self.sub == 0:
                 out[:, k // self.sub] = data.site_xpos[site]
             nxt = ref[:, min(k + 1, ref.shape[1] - 1)]
-            q_new = ik.step(q_des, nxt, _R_DOWN, self.q_home)
+            q_new = ik.step(q_des, nxt, _R_DOWN, self.q_home, _QDOT_MAX * h)
             qdot = (q_new - q_des) / h
             q_des = q_new
             data.ctrl[:_ARM] = q_des + self.lead * qdot
