@@ -84,7 +84,8 @@ def test_unreachable_or_fast_references_do_not_throw_the_arm_around(env, params)
     """Near the workspace's edge the damped least squares damps more and the joints keep
     their speed limits: the path may lag or stop short, but stays near the box (it
     left it by up to 1.2 m before) and ends within 10 cm of the last waypoint. (The
-    height still dips by up to 0.23 m in these two cases: a known defect.)"""
+    height is still left by up to 0.23 m in these two cases, where the servos of
+    joints 2 and 4 saturate: a known defect.)"""
     out, ref, _ = env._simulate(params)
     assert out[0].min() > 0.25 and out[0].max() < 0.80 and np.abs(out[1]).max() < 0.40
     assert np.linalg.norm(out[:2, -1] - ref[:2, -1]) < 0.10

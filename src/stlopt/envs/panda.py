@@ -12,7 +12,8 @@ package, inside a scene of our own (floor, lights, camera). Control at 500 Hz:
    kinematic copy of the arm along the reference, giving joint targets. A reference
    out of reach (the box's far corners with the gripper down) or too fast leaves the
    arm short of it or lagging, no longer thrown round its base (which happened to 15%
-   of a study's evaluations before); such paths can still dip by up to ~0.2 m;
+   of a study's evaluations before); on a segment too fast for the servos (their torque
+   saturates) the height can still be left by up to ~0.2 m;
 3. the position servos get the joint targets plus a velocity lead that cancels the
    lag of the joints' damping (``ctrl = q + (b / kp) qdot``), and gravity is
    compensated (``body_gravcomp``), so the arm tracks reachable references within a
