@@ -39,6 +39,7 @@ from ..errors import EvaluationError
 from ..spec.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
 from ..spec.printer import to_text
 from ..spec.transforms import predicates
+from .backend import chunked, same_numpy
 from .base import Aggregator, AggregatorSemantics, PredicateContext
 from .windows import ADD, Monoid, sliding_min, sliding_op
 
@@ -96,29 +97,6 @@ def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:
     return xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0))
 
 
-_CHUNK = 1 << 15  # columns per chunk on NumPy: every temporary stays in cache
-
-
-def _chunked(fn: Any, arrays: list[np.ndarray], outs: int = 1) -> Any:
-    """``fn`` (elementwise, NumPy in and out) applied chunk by chunk of columns of
-    same-shaped arrays: the many small passes of AGM's formulas then run in cache
-    instead of streaming 8 MB temporaries through memory at T = 1e6."""
-    shape = arrays[0].shape
-    flat = [a.reshape(-1) for a in arrays]
-    size = flat[0].shape[0]
-    results = [np.empty(size) for _ in range(outs)]
-    for c in range(0, size, _CHUNK):
-        got = fn(*(f[c : c + _CHUNK] for f in flat))
-        for r, g in zip(results, got if outs > 1 else (got,), strict=True):
-            r[c : c + _CHUNK] = g
-    shaped = [r.reshape(shape) for r in results]
-    return shaped if outs > 1 else shaped[0]
-
-
-def _same_numpy(arrays: list[Any]) -> bool:
-    return all(isinstance(a, np.ndarray) for a in arrays) and len({a.shape for a in arrays}) == 1
-
-
 def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
     """AND / OR of the children (m of them): their extremum decides the branch, then
     the mean of the clipped parts or the geometric mean through log1p."""
@@ -150,7 +128,7 @@ def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
         logs = sum(xp.log1p(xp.maximum(r, 0.0) if is_and else -xp.minimum(r, 0.0)) for r in rs)
         return _agm_value(xp, is_and, m, ext, clipped, logs)
 
-    return _chunked(combine, xs) if _same_numpy(xs) else combine(*xs)
+    return chunked(combine, xs) if same_numpy(xs) else combine(*xs)
 
 
 def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
@@ -159,7 +137,7 @@ def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
     T = x.shape[-1]
     count = xp.clip(T - xp.arange(n, dtype=x.dtype, device=array_api_compat.device(x)), 0, w)
     numpy = isinstance(x, np.ndarray)
-    c, g = (_chunked(lambda r: _terms(np, r, is_and), [x], outs=2) if numpy
+    c, g = (chunked(lambda r: _terms(np, r, is_and), [x], outs=2) if numpy
             else _terms(xp, x, is_and))
     clipped = sliding_op(xp, c, w, n, ADD)
     del c
@@ -175,7 +153,7 @@ def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
 
     count = xp.broadcast_to(count, extreme.shape)
     parts = [count, extreme, clipped, logs]
-    return _chunked(value, parts) if numpy and _same_numpy(parts) else value(*parts)
+    return chunked(value, parts) if numpy and same_numpy(parts) else value(*parts)
 
 
 def expression_range(e: Expr, bounds: Mapping[str, tuple[float, float]]) -> tuple[float, float]:

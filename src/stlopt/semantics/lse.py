@@ -22,15 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from .backend import chunked, same_numpy
 from .base import Aggregator, AggregatorSemantics
 from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, exp_weighted_windows
 
 __all__ = ["LSE", "soft_max", "soft_min"]
 
 _LSE = Monoid((-math.inf,), (LOGADDEXP,))
-
-
-_CHUNK = 1 << 15  # columns per chunk: a child's slice and the sums stay in cache
 
 
 @dataclass(frozen=True)
@@ -42,23 +40,20 @@ class _SoftExtremum(Aggregator):
 
     def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
         xs = list(xs)
-        if (len(xs) < 3 or not all(isinstance(x, np.ndarray) for x in xs)
-                or len({x.shape for x in xs}) != 1):
+        if len(xs) < 3 or not same_numpy(xs):
             return super().reduce(xp, xs)  # pairwise logaddexp
-        flat = [x.reshape(-1) for x in xs]
-        out = np.empty(flat[0].shape)
         scale = self.sign * self.k
         pick = np.maximum if self.sign > 0 else np.minimum
-        for c in range(0, out.shape[0], _CHUNK):
-            cols = slice(c, c + _CHUNK)
-            ext = flat[0][cols].copy()
-            for x in flat[1:]:
-                pick(ext, x[cols], out=ext)
+
+        def soft(*cols: np.ndarray) -> np.ndarray:
+            ext = cols[0].copy()
+            for x in cols[1:]:
+                pick(ext, x, out=ext)
             acc = np.zeros(ext.shape)
             tmp = np.empty(ext.shape)
             with np.errstate(invalid="ignore"):  # inf - inf where the extremum is infinite
-                for x in flat:
-                    np.subtract(x[cols], ext, out=tmp)
+                for x in cols:
+                    np.subtract(x, ext, out=tmp)
                     tmp *= scale
                     np.exp(tmp, out=tmp)  # <= 1, 1 for the extremum, 0 for no weight
                     acc += tmp
@@ -66,10 +61,10 @@ class _SoftExtremum(Aggregator):
                 acc /= scale
                 acc += ext
             inf = np.isinf(ext)  # an infinite extremum is the answer (all -inf, or a +inf)
-            if inf.any():
-                acc[inf] = ext[inf]
-            out[cols] = acc
-        return out.reshape(xs[0].shape)
+            acc[inf] = ext[inf]
+            return acc
+
+        return chunked(soft, xs)
 
     def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
         if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:

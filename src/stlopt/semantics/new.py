@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from .backend import chunked
 from .base import Semantics
 from .windows import pad_to, sliding_min, window_view
 
@@ -180,31 +181,27 @@ def _segmented_windows(x: np.ndarray, r: np.ndarray, w: int, nu: float, starts: 
 
 
 def _and_list_numpy(xs: Sequence[np.ndarray], nu: float) -> np.ndarray | None:
-    """n-ary AND of NumPy arrays as an ``m x N`` stack reduced along its first axis (a
-    reduction along a short last axis costs ten times more), in column chunks of
-    `_BUDGET` elements. None where `_and_finite` does not apply."""
+    """n-ary AND of NumPy arrays: each chunk of columns stacked ``m x N`` and reduced
+    along its first axis (a reduction along a short last axis costs ten times more).
+    None where `_and_finite` does not apply."""
     if nu > _UNSHIFTED_MAX_NU or not all(isinstance(x, np.ndarray) for x in xs):
         return None
-    parts = np.broadcast_arrays(*xs)
-    shape = parts[0].shape
-    X = np.stack([p.reshape(-1) for p in parts])
-    out = np.empty(X.shape[1])
-    cols = max(1, _BUDGET // len(xs))
-    for c in range(0, X.shape[1], cols):
-        Xc = X[:, c : c + cols]
-        r = Xc.min(axis=0, keepdims=True)
-        if np.isfinite(Xc).all():
-            out[c : c + cols] = _and_finite(Xc, r, nu, axis=0)
-            continue
+
+    def conj(*cols: np.ndarray) -> np.ndarray:
+        X = np.stack(cols)
+        r = X.min(axis=0, keepdims=True)
+        if np.isfinite(X).all():
+            return _and_finite(X, r, nu, axis=0)
         # an infinite minimum is the value; a +inf among finite values has no weight,
         # which a huge finite stand-in also gets (exp underflows to exactly 0)
         bad = ~np.isfinite(r[0])
-        Xf = np.where(np.isposinf(Xc), 1e300, Xc)
+        Xf = np.where(np.isposinf(X), 1e300, X)
         Xf[:, bad], rf = 1.0, np.where(bad, 1.0, r)
         value = _and_finite(Xf, rf, nu, axis=0)
         value[bad] = r[0, bad]
-        out[c : c + cols] = value
-    return out.reshape(shape)
+        return value
+
+    return chunked(conj, [np.ascontiguousarray(p) for p in np.broadcast_arrays(*xs)])
 
 
 class NEW(Semantics):
