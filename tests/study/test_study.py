@@ -124,6 +124,56 @@ def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
     assert dump(killed) == dump(clean)
 
 
+def _children(pid: int) -> set[int]:
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _evaluations(db: Path) -> int:
+    import sqlite3
+
+    con = sqlite3.connect(db, timeout=30)
+    try:
+        return con.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+    finally:
+        con.close()
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_workers_end_with_a_killed_study(tmp_path):
+    """SIGTERM to the study process alone (not its group): its workers must not go on
+    writing into the store."""
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(TINY.replace("budget = 10", "budget = 60"))
+    db = tmp_path / "r.db"
+    proc = subprocess.Popen([sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db",
+                             str(db), "--workers", "2", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (db.exists() and _evaluations(db) > 0):
+        time.sleep(0.2)
+    workers = _children(proc.pid)
+    assert db.exists() and _evaluations(db) > 0 and workers, "the study never started"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    deadline = time.time() + 10
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.2)
+    alive = [w for w in workers if Path(f"/proc/{w}/stat").exists()
+             and Path(f"/proc/{w}/stat").read_text().split()[2] != "Z"]
+    assert not alive, f"workers {alive} outlived the study"
+    count = _evaluations(db)
+    time.sleep(1.5)
+    assert _evaluations(db) == count  # nothing writes any more
+
+
 def test_ray_executor_gives_the_local_evaluations(tmp_path):
     ray = pytest.importorskip("ray")
     text = TINY.replace('metrics = ["space", "new"]', 'metrics = ["new"]')

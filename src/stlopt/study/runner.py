@@ -41,6 +41,24 @@ def single_thread() -> None:
         pass
 
 
+def _exit_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker when the study's process is gone.
+
+    Killed by a signal that only reaches it (``kill PID``, a scheduler's SIGTERM), the
+    study process leaves its pool's workers running: they went on writing their runs
+    into the store, even under a study resumed on the same database (seen). A daemon
+    thread polls the parent once a second instead (portable, unlike prctl)."""
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="stlopt-exit-with-parent", daemon=True).start()
+
+
 def _execute(db: str, study_text: str, source: str, base: str | None, key: str) -> str:
     """One run in a worker: returns "done" or the error text (also stored)."""
     single_thread()
@@ -137,7 +155,9 @@ def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
     if not keys:
         return errors
     ctx = mp.get_context("spawn")  # no inherited torch / BLAS state
-    with cf.ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
+                                initializer=_exit_with_parent,
+                                initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(_execute, db, *args, key): key for key in keys}
         remaining = set(futures)
         while remaining:
