@@ -125,7 +125,7 @@ def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
                 logs = sum(np.log1p(r[where] if is_and else -r[where]) for r in rs)
                 value[where] = np.expm1(logs / m) if is_and else -np.expm1(logs / m)
             return value
-        logs = sum(xp.log1p(xp.maximum(r, 0.0) if is_and else -xp.minimum(r, 0.0)) for r in rs)
+        logs = sum(_terms(xp, r, is_and)[1] for r in rs)
         return _agm_value(xp, is_and, m, ext, clipped, logs)
 
     return chunked(combine, xs) if same_numpy(xs) else combine(*xs)
