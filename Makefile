@@ -8,7 +8,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip --disable-pip-version-check
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean system-deps
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -31,7 +31,27 @@ demo: $(VENV)/.stamp-demo
 	$(VENV)/bin/stlopt report $(DEMO_DB) -o report --properties report-properties.json
 	$(VENV)/bin/stlopt summary $(DEMO_DB)
 
-test: $(VENV)/.stamp-test
+# What pip cannot install: Debian's Mesa EGL (the Panda's offscreen render) and
+# Chromium (the report test opens the report as a person would). Installed when
+# missing and running as root; otherwise the missing package and the command to
+# install it are named, and the tests that need it fail saying so.
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so.0'; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null) \
+	      || echo "make: could not install Mesa EGL; the Panda render test will fail" >&2; \
+	  else echo "make: Mesa EGL is missing: sudo apt-get install libegl1 libegl-mesa0 \
+	libgl1-mesa-dri (the Panda render test needs it)" >&2; fi; fi
+	@if ! command -v chromium >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      chromium >/dev/null) \
+	      || echo "make: could not install chromium; the report test will fail" >&2; \
+	  else echo "make: chromium is missing: sudo apt-get install chromium (the report \
+	test opens the report in it)" >&2; fi; fi
+
+test: $(VENV)/.stamp-test system-deps
 	$(VENV)/bin/ruff check src tests bench
 	$(PY) -m pytest -q
 

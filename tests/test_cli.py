@@ -57,8 +57,8 @@ def test_eval_signal_to_file(tmp_path, csv, capsys):
          "stlopt: error: --param takes NAME=VALUE, got 'k'\n"),
         (["eval", "x > 0", "{csv}", "--out", "f.csv"],
          "stlopt: error: --out writes the robustness signal: use it with --at all\n"),
-        (["eval", "x > 0"], "stlopt: error: stlopt eval: the following arguments are required: "
-                            "trace\n"),
+        (["eval", "x > 0"], "stlopt: error: the following arguments are required: trace "
+                            "(see `stlopt eval --help`)\n"),
         (["eval", "F[0,9] x > 0", "{csv}"], "stlopt: error: the trace ends at 3 s"),
     ],
 )
@@ -120,7 +120,10 @@ def test_optimize_with_db_and_resume(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith("cma on paper (planar), metric smooth, seed 0: 8 evaluations")
     assert "SR = " in out and "TS = " in out
-    assert main([*argv, "--budget", "20", "--json"]) == 0  # resumes the same run
+    # another budget is another run: refused on the same study, never mixed into it
+    assert main([*argv, "--budget", "20", "--json"]) == 1
+    assert "budget: 8 -> 20" in capsys.readouterr().err
+    assert main([*argv, "--budget", "20", "--json", "--study", "longer"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert len(data["values"]) == 20
     assert main(["optimize", "src/stlopt/tasks/paper.toml", "--metric", "smooth", "--optimizer",

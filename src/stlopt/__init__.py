@@ -17,7 +17,7 @@ from .semantics.registry import ParameterError
 from .spec import Formula, horizon, nnf, parse, to_text
 from .trace import Trace, resample
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "Error", "EvaluationError", "HorizonError", "ParameterError", "SpecError", "TraceError",

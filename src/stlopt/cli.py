@@ -31,19 +31,51 @@ class UsageError(Error):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
 
 
 # ------------------------------------------------------------------- helpers
+_SPEC_SUFFIXES = (".stl", ".spec", ".txt", ".toml")
+
+
 def _read_spec(spec: str) -> tuple[str, str]:
-    """SPEC is a file when such a file exists, else the specification text itself."""
+    """SPEC is a file when such a file exists, else the specification text itself; a
+    name that looks like a file (``phi.stl``) but does not exist is said to be missing
+    rather than reported as a syntax error."""
     path = Path(spec)
     try:
         if path.is_file():
-            return path.read_text(), str(path)
-    except OSError:
-        pass
+            try:
+                return path.read_bytes().decode("utf-8"), str(path)
+            except UnicodeDecodeError as exc:
+                raise UsageError(f"{path}: not a text file (byte {exc.start} is not UTF-8); "
+                                 "a specification file is plain text") from None
+        if path.is_dir():
+            raise UsageError(f"{path} is a folder, not a specification file")
+    except OSError as exc:
+        raise UsageError(f"cannot read {spec!r}: {exc.strerror}") from None
+    if "\n" not in spec and path.suffix.lower() in _SPEC_SUFFIXES:
+        raise UsageError(f"no specification file {spec!r} (to give the specification as "
+                         "text, quote the formula itself)")
     return spec, "spec"
+
+
+def _output(path: str, *, folder: bool = False) -> Path:
+    """An output path whose folder exists and is writable (checked before the work)."""
+    out = Path(path)
+    parent = out if folder else out.parent
+    if folder and out.exists() and not out.is_dir():
+        raise UsageError(f"{out} exists and is not a folder")
+    if not folder and out.is_dir():
+        raise UsageError(f"{out} is a folder; give a file name")
+    probe = parent if parent.exists() else None
+    if probe is None and not folder:
+        raise UsageError(f"cannot write {out}: the folder {str(parent)!r} does not exist")
+    import os
+
+    if probe is not None and not os.access(probe, os.W_OK):
+        raise UsageError(f"cannot write into {str(probe)!r}: permission denied")
+    return out
 
 
 def _parse_params(items: Sequence[str]) -> dict[str, Any]:
@@ -89,12 +121,9 @@ def _fmt(value: Any) -> str:
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    cells = [[_fmt(c) for c in r] for r in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
-    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
-    sep = "  ".join("-" * w for w in widths)
-    body = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
-    return "\n".join([line, sep, *body])
+    from .tables import render
+
+    return render(headers, [[_fmt(c) for c in r] for r in rows])
 
 
 def _jsonable(value: Any) -> Any:
@@ -115,7 +144,8 @@ def _jsonable(value: Any) -> Any:
 # ------------------------------------------------------------------- eval
 def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", help="a specification file, or the specification text")
-    p.add_argument("trace", help="a CSV file: a time column (t/time/first) and one per channel")
+    p.add_argument("trace", help="a CSV file: a time column (t or time, or --time-column) "
+                   "and one per channel")
     p.add_argument("--metric", default="space", help="a metric name or 'all' (default: space)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a metric parameter, e.g. k=20 (repeatable)")
@@ -146,10 +176,14 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     if at is not None and at != "all":
         try:
             at = float(at)
+            if not math.isfinite(at):
+                raise ValueError
         except ValueError:
-            raise UsageError(f"--at takes a time in seconds or 'all', got {args.at!r}") from None
+            raise UsageError(f"--at takes a finite time in seconds or 'all', got "
+                             f"{args.at!r}") from None
     if args.out and at != "all":
         raise UsageError("--out writes the robustness signal: use it with --at all")
+    out_path = _output(args.out) if args.out else None
     result: dict[str, Any] = {
         "spec": source if source != "spec" else text,
         "trace": args.trace,
@@ -161,28 +195,54 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     if at == "all":
         sat = satisfied(formula, trace, at="all")
         columns = {"t": trace.t}
+        complete = None
         for name in names:
-            sig = robustness(formula, trace, name, at="all", **_params_for(name, params, single))
+            try:
+                sig = robustness(formula, trace, name, at="all",
+                                 **_params_for(name, params, single))
+            except Error as exc:
+                if single:
+                    raise
+                result["metrics"][name] = {"min": None, "max": None, "n/a": _na(name, exc)}
+                continue
             columns[name] = np.asarray(sig.values)
+            complete = sig.complete
             result["metrics"][name] = {"min": float(np.min(sig.values)),
                                        "max": float(np.max(sig.values))}
         columns["satisfied"] = np.asarray(sat.values).astype(int)
-        columns["complete"] = sig.complete.astype(int)
+        if complete is None:
+            raise UsageError("no metric could score this trace")
+        columns["complete"] = complete.astype(int)
         csv_text = _csv(columns)
-        if args.out:
-            Path(args.out).write_text(csv_text)
+        if out_path is not None:
+            out_path.write_text(csv_text)
             result["out"] = args.out
         else:
             result["csv"] = csv_text
-        result["complete_samples"] = int(sig.complete.sum())
+        result["complete_samples"] = int(complete.sum())
         return result
     result["satisfied"] = bool(satisfied(formula, trace, at=at))
     for name in names:
         own = _params_for(name, params, single)
-        value = robustness(formula, trace, name, at=at, **own)
+        try:
+            value = robustness(formula, trace, name, at=at, **own)
+        except Error as exc:
+            if single:
+                raise
+            result["metrics"][name] = {"robustness": None, "n/a": _na(name, exc)}
+            continue
         result["metrics"][name] = {"robustness": float(value),
                                    "params": METRICS[name].resolve_params(own)}
     return result
+
+
+def _na(metric: str, exc: Error) -> str:
+    """Why a metric of ``--metric all`` cannot score, said in the CLI's own terms."""
+    text = str(exc)
+    if metric == "agm" and ("bound" in text or "scale" in text):
+        return ("n/a: AGM needs each channel's range: give --bounds CHANNEL=LO:HI for every "
+                "channel (or --param scale=S)")
+    return f"n/a: {text}"
 
 
 def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, Any]:
@@ -206,11 +266,13 @@ def _eval_show(result: dict[str, Any]) -> str:
     if "csv" in result:
         return result["csv"].rstrip("\n")
     if "out" in result:
-        rows = [(m, v["min"], v["max"]) for m, v in result["metrics"].items()]
+        rows = [(m, v["min"], v["max"]) if "n/a" not in v else (m, v["n/a"], "")
+                for m, v in result["metrics"].items()]
         return (_table(["metric", "min", "max"], rows) +
                 f"\nwrote {result['samples']} samples to {result['out']} "
                 f"({result['complete_samples']} with the full horizon)")
-    rows = [(m, v["robustness"]) for m, v in result["metrics"].items()]
+    rows = [(m, v["robustness"] if "n/a" not in v else v["n/a"])
+            for m, v in result["metrics"].items()]
     return (_table(["metric", "robustness"], rows) +
             f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:g} s)")
 
@@ -251,6 +313,18 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
 
     task = load_task(args.task)
     params = task.params_from(_parse_assignments(args.params) if args.params else {})
+    if args.seed is not None:
+        from .study.run import check_seed
+
+        check_seed(args.seed)
+    outputs = {k: _output(getattr(args, k)) for k in ("plot", "render", "out")
+               if getattr(args, k)}
+    if "render" in outputs and not task.env_info(args.env).renders:
+        from .envs import ENVIRONMENTS
+
+        able = ", ".join(n for n, e in ENVIRONMENTS.items() if e.renders)
+        raise UsageError(f"--render needs an environment that renders ({able}), not "
+                         f"{args.env or task.environment!r}")
     env = task.make_env(args.env)
     start = _time.perf_counter()
     trace = env.run(params, seed=args.seed)
@@ -272,16 +346,13 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     if args.plot:
         from .report.episode import plot_episode
 
-        result["plot"] = str(plot_episode(trace, task.formula, args.plot,
+        result["plot"] = str(plot_episode(trace, task.formula, outputs["plot"],
                                           title=f"{task.name} on {env.name}"))
     if args.render:
-        if not hasattr(env, "render"):
-            raise UsageError(f"--render needs an environment that renders (panda), not "
-                             f"{env.name!r}")
-        result["render"] = str(env.render(params, args.render, formula=task.formula,
+        result["render"] = str(env.render(params, outputs["render"], formula=task.formula,
                                           trace=trace))
     if args.out:
-        Path(args.out).write_text(_csv({"t": trace.t, **{k: np.asarray(v) for k, v in
+        outputs["out"].write_text(_csv({"t": trace.t, **{k: np.asarray(v) for k, v in
                                                          trace.channels.items()}}))
         result["out"] = args.out
     return result
@@ -311,36 +382,50 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an optimiser option, e.g. sigma0=0.3 (repeatable)")
     p.add_argument("--db", default=None, help="store the run's evaluations in this SQLite file")
+    p.add_argument("--study", default=None, help="with --db: the study the run is stored in "
+                   "(default optimize-TASK-ENV)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
-    from .study.run import RunSpec, run_optimization
-    from .study.runner import single_thread
+    from .study.run import RunSpec, check_seed, run_optimization
+    from .study.runner import execute_run, single_thread
     from .tasks import load_task
 
-    single_thread()  # one BLAS / torch thread, as in study workers (design.md)
+    single_thread()  # one BLAS / torch thread, as in study workers
     task = load_task(args.task)
+    check_seed(args.seed)
+    if args.budget < 1:
+        raise UsageError(f"--budget must be at least 1 evaluation, got {args.budget}")
     spec = RunSpec(task=task, metric=args.metric, optimizer=args.optimizer, seed=args.seed,
                    budget=args.budget, env=args.env, metric_params=_parse_params(args.param),
                    options=_parse_params(args.option))
-    store = run_id = None
+    if args.study and not args.db:
+        raise UsageError("--study names where --db stores the run: give --db too")
+    task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
+    store = run_id = lock = None
     if args.db:
-        from .study.store import Store
+        from .study.spec import run_key
+        from .study.store import Store, StoreLock
 
         store = Store(args.db)
-        study = store.study("optimize", {"command": "optimize"})
-        key = (f"{task.name}/{spec.env_name}/{spec.metric}{sorted(spec.metric_params.items())}"
-               f"/{spec.optimizer}{sorted(spec.options.items())}/seed={spec.seed}")
-        run_id = store.run(study, key, spec, Path(args.task).read_text())
+        lock = StoreLock(args.db)
+        try:
+            lock.acquire()
+            name = args.study or f"optimize-{task.name}-{spec.env_name}"
+            found = store.find_study(name)
+            sid = found[0] if found else store.create_study(name, {"command": "optimize"})
+            run_id = store.run(sid, run_key(spec), spec)
+        except BaseException:
+            store.close()
+            lock.release()
+            raise
     done = store.evaluations(run_id) if store is not None else []
     bar = _progress(args.budget, initial=len(done), disable=args.no_progress or args.json)
     state = {"best": max((e.value for e in done), default=-math.inf),
              "sat": any(e.satisfied for e in done)}
 
     def seen(ev: Any) -> None:
-        if store is not None:
-            store.add(run_id, ev)
         state["best"] = max(state["best"], ev.value)
         state["sat"] = state["sat"] or ev.satisfied
         sat = "yes" if state["sat"] else "no"
@@ -348,15 +433,15 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
         bar.update(1)
 
     try:
-        result = run_optimization(spec, on_evaluation=seen, done=done)
-    except BaseException as exc:
-        if store is not None and not isinstance(exc, KeyboardInterrupt):
-            store.finish(run_id, error=str(exc))
-        raise
+        if store is not None:
+            result = execute_run(store, run_id, spec, on_evaluation=seen)
+        else:
+            result = run_optimization(spec, on_evaluation=seen)
     finally:
         bar.close()
-    if store is not None:
-        store.finish(run_id)
+        if store is not None:
+            store.close()
+            lock.release()
     best = result.best
     return {
         "task": task.name, "environment": spec.env_name, "metric": spec.metric,
@@ -365,7 +450,7 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
         "best_params": dict(zip(task.param_names, map(float, best.params), strict=True)),
         "best_satisfied": best.satisfied,
         "SR": result.success_rate, "TS": result.first_success,
-        "wall_time": result.wall_time, "db": args.db,
+        "wall_time": result.wall_time, "db": args.db, "optimizer_notes": result.stop,
         "values": [e.value for e in result.evaluations],
         "satisfied": [e.satisfied for e in result.evaluations],
     }
@@ -388,7 +473,8 @@ def _optimize_show(r: dict[str, Any]) -> str:
         f"(satisfied: {_fmt(r['best_satisfied'])})",
         f"best parameters: {params}",
         f"SR = {100 * r['SR']:.1f}% ({sum(r['satisfied'])} of {r['budget']} satisfy), TS = {ts}",
-    ] + ([f"stored in {r['db']}"] if r["db"] else []))
+    ] + ([f"optimizer notes: {r['optimizer_notes']}"] if r["optimizer_notes"] else [])
+      + ([f"stored in {r['db']}"] if r["db"] else []))
 
 
 # ------------------------------------------------------------------- study
@@ -398,6 +484,10 @@ def _study_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", default="local", help="local (process pool) or ray")
     p.add_argument("--address", default=None, help="with --executor ray: the cluster address")
     p.add_argument("--db", default="results.db", help="the SQLite store (default results.db)")
+    p.add_argument("--name", default=None, help="store the study under this name instead of "
+                   "the file's [study] name (e.g. after changing it)")
+    p.add_argument("--extend", action="store_true", help="allow seeds, metrics or optimizers "
+                   "added to a stored study whose configuration is otherwise unchanged")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -408,13 +498,16 @@ def _study_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.summary import format_summary, summarize
 
     study = load_study(args.study)
+    if args.name is not None:
+        study = study.renamed(args.name)
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    _output(args.db)
     result = run_study(study, args.db, workers=args.workers, executor=args.executor,
                        address=args.address, source=args.study,
                        base=Path(args.study).resolve().parent,
-                       progress=not (args.no_progress or args.json))
-    store = Store(args.db)
+                       progress=not (args.no_progress or args.json), extend=args.extend)
+    store = Store(args.db, readonly=True)
     try:
         cells = summarize(store, study.name)
     finally:
@@ -433,29 +526,42 @@ def _study_show(r: dict[str, Any]) -> str:
 
 
 def _summary_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", help="a study database (SQLite)")
+    p.add_argument("db", help="a study database (SQLite), opened read-only")
     p.add_argument("--format", default="table", choices=("table", "csv", "md", "json"))
-    p.add_argument("--study", default=None, help="the study's name (default: every study)")
+    p.add_argument("--study", default=None, help="one study by name (default: every study of "
+                   "the database, each apart)")
+    p.add_argument("--pool", action="store_true", help="pool the runs of the studies into one "
+                   "table (only meaningful for studies of the same task and settings)")
+    p.add_argument("--list", action="store_true", help="list the database's studies and their "
+                   "runs' states")
 
 
 def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.store import Store
-    from .study.summary import format_summary, run_states, summarize
+    from .study.summary import format_summary, summarize
 
-    if not Path(args.db).is_file():
-        raise UsageError(f"no database {args.db!r}")
-    store = Store(args.db)
-    try:
-        cells = summarize(store, args.study)
-        states = run_states(store, args.study)
-    finally:
-        store.close()
-    total, done = sum(states.values()), states.get("done", 0)
-    if done < total:  # on stderr: the table on stdout stays machine-readable
-        print(f"stlopt summary: partial study: {done} of {total} runs done "
-              f"({states.get('running', 0)} not finished, {states.get('failed', 0)} failed); "
-              "the table covers the done runs; re-running `stlopt study` on the same "
-              "database resumes the rest", file=sys.stderr)
+    with Store(args.db, readonly=True) as store:
+        studies = store.studies()
+        if args.list:
+            rows = [[s["name"], str(sum(s["states"].values())), str(s["states"].get("done", 0)),
+                     str(s["states"].get("running", 0)), str(s["states"].get("failed", 0))]
+                    for s in studies]
+            text = (json.dumps(studies, indent=2) if args.json else
+                    _table(["study", "runs", "done", "not finished", "errored"], rows))
+            return {"text": text, "cells": 0}
+        cells = summarize(store, args.study, pool=args.pool)
+    for s in studies:  # on stderr: the table on stdout stays machine-readable
+        if args.study is not None and s["name"] != args.study:
+            continue
+        states = s["states"]
+        total, done = sum(states.values()), states.get("done", 0)
+        if done < total:
+            print(f"stlopt summary: study {s['name']!r} is partial: {done} of {total} runs "
+                  f"done ({states.get('running', 0)} not finished, {states.get('failed', 0)} "
+                  "errored); the table covers the done runs; re-running `stlopt study` on "
+                  "the same database resumes the rest", file=sys.stderr)
+    if not cells:
+        print(f"stlopt summary: {args.db}: no finished run yet", file=sys.stderr)
     fmt = "json" if args.json else args.format
     return {"text": format_summary(cells, fmt), "cells": len(cells)}
 
@@ -464,7 +570,8 @@ def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
 def _report_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", help="a study database (SQLite)")
     p.add_argument("-o", "--out", default="report", help="output folder (default report/)")
-    p.add_argument("--study", default=None, help="the study's name (default: the latest)")
+    p.add_argument("--study", default=None, help="the study's name (needed when the database "
+                   "holds several)")
     p.add_argument("--properties", default=None, metavar="JSON",
                    help="the measured Table I (stlopt properties --out FILE)")
 
@@ -472,9 +579,11 @@ def _report_args(p: argparse.ArgumentParser) -> None:
 def _report_run(args: argparse.Namespace) -> dict[str, Any]:
     from .report.html import write_report
 
-    if not Path(args.db).is_file():
-        raise UsageError(f"no database {args.db!r}")
-    index = write_report(args.db, args.out, study=args.study, properties=args.properties)
+    out = _output(args.out, folder=True)
+    if args.properties is not None and not Path(args.properties).is_file():
+        raise UsageError(f"no properties file {args.properties!r}: make it first with "
+                         f"`stlopt properties --out {args.properties}`")
+    index = write_report(args.db, out, study=args.study, properties=args.properties)
     return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir())}
 
 
@@ -575,24 +684,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _fail(message: str, as_json: bool) -> int:
+    """One message, never a traceback; under --json, a JSON object on stdout too."""
+    print(f"stlopt: error: {message}", file=sys.stderr)
+    if as_json:
+        print(json.dumps({"error": message}))
+    return 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    as_json = "--json" in argv
+    parser = build_parser()
+    if not argv:
+        parser.print_help(sys.stderr)
+        return 2
     try:
-        args = build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
         _, _, run, show = COMMANDS[args.command]
         result = run(args)
+        if args.json and args.command in ("summary", "properties"):
+            text = result["text"]
+        elif args.json:
+            text = json.dumps(_jsonable(result), indent=2)
+        else:
+            text = show(result)
+        print(text)
+        sys.stdout.flush()
     except Error as exc:
-        print(f"stlopt: error: {exc}", file=sys.stderr)
-        return 1
+        return _fail(str(exc), as_json)
+    except ModuleNotFoundError as exc:
+        from .extras import missing_extra
+
+        return _fail(str(missing_extra(exc, f"stlopt {argv[0]}")), as_json)
+    except BrokenPipeError:  # `stlopt summary db | head -1`: the reader has gone
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except OSError as exc:  # an output that cannot be written (full disk, read-only)
+        where = f" {exc.filename}" if exc.filename else ""
+        return _fail(f"cannot write{where}: {exc.strerror or exc}", as_json)
+    except RecursionError:
+        return _fail("the specification is nested too deeply to evaluate", as_json)
     except KeyboardInterrupt:
         print("stlopt: interrupted; every completed evaluation is stored (with --db), and "
               "re-running the same command resumes", file=sys.stderr)
         return 130
-    if args.json and args.command in ("summary", "properties"):
-        print(result["text"])
-    elif args.json:
-        print(json.dumps(_jsonable(result), indent=2))
-    else:
-        print(show(result))
     return 0
 
 

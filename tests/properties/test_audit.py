@@ -53,3 +53,12 @@ def test_table_marks_disagreements():
     text = format_table(cells, "md")
     assert "no / yes (!)" in text  # LSE is not scale-invariant for a fixed k
     assert format_table(cells, "json").startswith("[")
+
+
+def test_avg_convergence_is_not_measured_and_says_so():
+    """Before: avg's "converges" was set to False without a single trial and printed as
+    a measured "no / no [0/0]"."""
+    (cell,) = audit(("avg",), samples=20, properties=("converges",))
+    assert cell.verdict is None and cell.tried == 0 and "not measured" in cell.note
+    assert "n/a / no [0/0]" in format_table([cell], "md")
+    assert "(!)" not in format_table([cell], "md").splitlines()[2]

@@ -1,3 +1,5 @@
+import csv
+import io
 import json
 import os
 import random
@@ -89,10 +91,14 @@ def test_summary_says_when_a_study_is_partial(tmp_path, capsys):
     store.close()
     assert main(["summary", str(db), "--format", "csv"]) == 0
     out = capsys.readouterr()
-    assert ("stlopt summary: partial study: 4 of 8 runs done (4 not finished, 0 failed)"
-            in out.err)
-    assert out.out.splitlines()[0].startswith("optimizer,metric")  # stdout stays CSV
-    assert all(row.endswith(",1") for row in out.out.splitlines()[1:])  # one run per cell
+    assert ("stlopt summary: study 'tiny' is partial: 4 of 8 runs done (4 not finished, "
+            "0 errored)" in out.err)
+    assert out.out.splitlines()[0].startswith("study,optimizer,metric")  # stdout stays CSV
+    rows = list(csv.DictReader(io.StringIO(out.out)))
+    assert len(rows) == 4 and all(r["runs"] == "1" and r["study"] == "tiny" for r in rows)
+    # one run per cell: no confidence interval to show
+    assert main(["summary", str(db)]) == 0
+    assert "n/a (1 run)" in capsys.readouterr().out
 
 
 def test_killed_again_and_again_then_resumed_loses_nothing(tmp_path):
@@ -185,3 +191,58 @@ def test_ray_executor_gives_the_local_evaluations(tmp_path):
         ray.shutdown()
     assert result["failed"] == []
     assert dump(tmp_path / "ray.db") == dump(tmp_path / "local.db")
+
+
+def test_a_killed_bo_run_resumes_to_the_uninterrupted_evaluations(tmp_path):
+    """BO's resume replays the stored evaluations into a GP refitted from them: killed
+    (SIGKILL, workers too) after its initial design, the resumed run must ask for the
+    same points as a run never killed."""
+    text = """
+[study]
+name = "bo-kill"
+budget = 14
+seeds = 1
+metrics = ["smooth"]
+optimizers = ["bo"]
+
+[optimizer.bo]
+n_init = 5
+num_restarts = 2
+raw_samples = 64
+"""
+    spec = tmp_path / "bo.toml"
+    spec.write_text(text)
+    clean = tmp_path / "clean.db"
+    assert run_study(study_from_toml(text), clean, workers=1, progress=False)["failed"] == []
+    killed = tmp_path / "killed.db"
+    cmd = [sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db", str(killed),
+           "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (killed.exists() and _evaluations(killed) >= 8):
+        time.sleep(0.1)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    part = _evaluations(killed)
+    assert 8 <= part < 14
+    final = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert final.returncode == 0, final.stderr
+    assert dump(killed) == dump(clean)
+
+
+def test_study_workers_run_with_one_thread_each(tmp_path):
+    """Before: the thread variables were set after numpy had loaded its BLAS, so they did
+    not hold in the workers. Checked in a worker started the way a study starts them."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from stlopt.study import runner
+
+    runner.single_thread()  # as run_study does before it starts its pool
+    with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"),
+                                initializer=runner._worker_init,
+                                initargs=(os.getpid(), str(tmp_path / "r.db"))) as pool:
+        threads = pool.submit(runner.worker_threads).result(timeout=120)
+    assert threads and all(n == 1 for n in threads.values()), threads

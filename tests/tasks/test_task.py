@@ -5,6 +5,16 @@ from stlopt.tasks import TaskError, load_task, paper_task
 from stlopt.tasks.regions import regions
 from stlopt.tasks.task import task_from_toml
 
+_REST = "".join(f"""
+[[parameter]]
+name = "{n}"
+lower = {lo}
+upper = {hi}
+nominal = {nom}
+""" for n, lo, hi, nom in [("d2", 1, 8, 5), ("d3", 1, 8, 5), ("x1", 0, 1, 0.5), ("y1", 0, 1, 0.5),
+                           ("x2", 0, 1, 0.5), ("y2", 0, 1, 0.5), ("x3", 0, 1, 0.5),
+                           ("y3", 0, 1, 0.5)])
+
 GOOD = """
 [task]
 name = "t"
@@ -14,6 +24,7 @@ name = "d1"
 lower = 1
 upper = 8
 nominal = 5
+""" + _REST + """
 [channels]
 x = [0, 1]
 """
@@ -62,12 +73,49 @@ def test_load_from_file(tmp_path):
          "t.toml: environments.plannar: unknown key (did you mean 'planar'?); expected one of "
          "planar, panda"),
         (lambda s: s.replace("[channels]", "[channels"), "t.toml: invalid TOML: "),
+        # environment settings, checked at load time (before: tracebacks, a trajectory
+        # diverging to 1e34 with exit 0, or noise silently off)
+        (lambda s: s + "\n[environments.planar]\nrate = 30\n",
+         "t.toml: environments.planar: environment 'planar': rate = 30 Hz must divide "
+         "sim_rate = 100 Hz (e.g. 100, 50, 25, 20, 10), or set sim_rate to a multiple of it"),
+        (lambda s: s + "\n[environments.planar]\nrate = 3\n",
+         "t.toml: environments.planar: environment 'planar': rate = 3 Hz must divide"),
+        (lambda s: s + "\n[environments.planar]\nrate = 0\n",
+         "t.toml: environments.planar: parameter 'rate' of environment 'planar' must be a "
+         "finite number of Hz > 0, got 0"),
+        (lambda s: s + "\n[environments.planar]\nwn = -8\n",
+         "t.toml: environments.planar: parameter 'wn' of environment 'planar' must be a finite "
+         "number of rad/s > 0, got -8"),
+        (lambda s: s + "\n[environments.planar]\nwn = 0\n", "parameter 'wn'"),
+        (lambda s: s + "\n[environments.planar]\nnoise = nan\n",
+         "t.toml: environments.planar: parameter 'noise' of environment 'planar' must be a "
+         "finite number >= 0, got nan"),
+        (lambda s: s + "\n[environments.planar]\nnoise = -1\n", "parameter 'noise'"),
+        (lambda s: s + "\n[environments.planar]\nhome = [0.5]\n",
+         "t.toml: environments.planar: parameter 'home' of environment 'planar' must be a list "
+         "of 2 finite numbers, got [0.5]"),
+        (lambda s: s + '\n[environments.planar]\nhome = "ab"\n', "parameter 'home'"),
+        (lambda s: s + "\n[environments.planar]\nduration = -1\n", "parameter 'duration'"),
+        (lambda s: s + "\n[environments.planar]\nduration = 1e9\n",
+         "t.toml: environments.planar: environment 'planar': duration = 1e+09 s at 100 Hz is "
+         "1e+11 steps, more than 1e+07"),
+        (lambda s: s + "\n[environments.planar]\nspeed = 1\n",
+         "t.toml: environments.planar: unknown parameter 'speed' for environment 'planar'"),
+        (lambda s: s + "\n[environments.panda]\ncontrol_rate = 1000\n",
+         "t.toml: environments.panda: environment 'panda': control_rate must be 500 Hz"),
+        # the parameter count the environment takes
+        (lambda s: s.split("[[parameter]]\nname = \"x3\"")[0] + "[channels]\nx = [0, 1]\n",
+         "t.toml: parameter: environment 'planar' takes 9 parameters, the task declares 7"),
+        (lambda s: s.replace("[channels]", '[[parameter]]\nname = "extra"\nlower = 0\n'
+                             "upper = 1\nnominal = 0\n[channels]"),
+         "t.toml: parameter: environment 'planar' takes 9 parameters, the task declares 10"),
     ],
 )
 def test_broken_task_files_name_file_key_and_expectation(edit, message):
     with pytest.raises(TaskError) as info:
         task_from_toml(edit(GOOD), source="t.toml")
-    assert str(info.value).startswith(message)
+    text = str(info.value)
+    assert text.startswith(message) if message.startswith("t.toml") else message in text, text
 
 
 def test_bad_spec_in_task_points_into_it():

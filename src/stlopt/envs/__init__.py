@@ -1,10 +1,60 @@
-"""Environments in which a task's parameters produce a trace.
+"""Environments in which a task's parameters produce a trace, and their registry.
 
 `PlanarEnv` (NumPy or torch, batched, differentiable) and `PandaEnv` (MuJoCo; the
-``sim`` extra) share the three-segment minimum-jerk profile of `profile.py`.
+``sim`` extra) share the three-segment minimum-jerk profile of `profile.py`. Both
+register in `ENVIRONMENTS` with their channels, parameter count, settings and
+capabilities; the modules themselves are imported only when an environment is made.
 """
+
+from typing import Any
 
 from .base import Environment, split_params
 from .profile import min_jerk, waypoint_profile
+from .registry import ENVIRONMENTS, EnvInfo, number, point, sample_limits
 
-__all__ = ["Environment", "split_params", "min_jerk", "waypoint_profile"]
+
+def _positive(v: float) -> bool:
+    return v > 0
+
+
+def _planar_check(s: dict[str, Any]) -> None:
+    sample_limits(s, "sim_rate")
+
+
+def _panda_check(s: dict[str, Any]) -> None:
+    if s["control_rate"] != 500.0:
+        raise ValueError(f"control_rate must be 500 Hz (the model's timestep is 0.002 s), "
+                         f"got {s['control_rate']:g}")
+    sample_limits(s, "control_rate")
+
+
+_TIMING = (
+    number("duration", 16.0, _positive, "a finite number of seconds > 0", "episode length"),
+    number("rate", 100.0, _positive, "a finite number of Hz > 0", "trace sample rate"),
+)
+
+ENVIRONMENTS.register(EnvInfo(
+    "planar", "stlopt.envs.planar:PlanarEnv",
+    "second-order tracking of a three-segment minimum-jerk reference in (x, y)",
+    channels=("x", "y"), n_params=9,
+    settings=(point("home", (0.5, 0.0), "start and home position (x, y), m"), *_TIMING,
+              number("sim_rate", 100.0, _positive, "a finite number of Hz > 0",
+                     "simulation rate (a multiple of rate)"),
+              number("wn", 8.0, _positive, "a finite number of rad/s > 0", "natural frequency"),
+              number("zeta", 0.7, _positive, "a finite number > 0", "damping ratio"),
+              number("noise", 0.0, lambda v: v >= 0, "a finite number >= 0",
+                     "std of the acceleration noise, m/s^2 (0: none)")),
+    batched=True, differentiable=True, check=_planar_check))
+
+ENVIRONMENTS.register(EnvInfo(
+    "panda", "stlopt.envs.panda:PandaEnv",
+    "the Franka Panda in MuJoCo: IK on the minimum-jerk reference, position servos",
+    channels=("x", "y", "z"), n_params=9,
+    settings=(point("home", (0.5, 0.0), "start and home position (x, y), m"),
+              number("height", 0.40, _positive, "a finite number of metres > 0",
+                     "gripper height of the task plane"), *_TIMING,
+              number("control_rate", 500.0, _positive, "500 (Hz)", "control rate")),
+    renders=True, check=_panda_check))
+
+__all__ = ["Environment", "split_params", "min_jerk", "waypoint_profile", "ENVIRONMENTS",
+           "EnvInfo"]

@@ -82,5 +82,10 @@ def make_optimizer(name: str, dim: int, *, seed: int, x0: np.ndarray | None = No
     info = OPTIMIZERS[name]
     resolved = info.resolve_options(options)
     module, _, attr = info.target.partition(":")
-    cls = getattr(importlib.import_module(module), attr)
-    return cls(dim, seed=seed, x0=x0, **resolved)
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+        return cls(dim, seed=seed, x0=x0, **resolved)
+    except ModuleNotFoundError as exc:
+        from ..extras import missing_extra
+
+        raise missing_extra(exc, f"optimizer {name!r}") from None

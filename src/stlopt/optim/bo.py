@@ -28,6 +28,7 @@ class BayesOpt(OptimizerBase):
                  acquisition: str = "logei", num_restarts: int = 8, raw_samples: int = 256
                  ) -> None:
         super().__init__(dim, seed=seed, x0=x0)
+        import botorch  # noqa: F401 - fail at the start of a run, not at its 10th step
         sobol = qmc.Sobol(dim, scramble=True, seed=seed)
         n_sobol = n_init - (1 if self.x0 is not None else 0)
         design = [self.x0] if self.x0 is not None else []

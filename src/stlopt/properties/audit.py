@@ -52,7 +52,7 @@ _PARAMS: dict[str, dict[str, Any]] = {"agm": {"scale": 4.0}}  # random traces: a
 class Cell:
     metric: str
     prop: str
-    verdict: bool
+    verdict: bool | None  # None: not measurable for this metric (shown as n/a)
     tried: int = 0
     counterexamples: int = 0
     worst: str = ""
@@ -312,9 +312,9 @@ def check_converges(metric: str, n: int, rng: random.Random, nrng: np.random.Gen
                     steps: int = 60) -> Cell:
     from ..optim.gradient import GRADIENT_METRICS, Adam
 
-    cell = Cell(metric, "converges", False)
-    if metric not in GRADIENT_METRICS:
-        cell.note = "no gradient: gradient ascent cannot run"
+    cell = Cell(metric, "converges", None)
+    if metric not in GRADIENT_METRICS:  # not measured, and shown so (n/a), never as a "no"
+        cell.note = "not measured: the metric has no gradient, so gradient ascent cannot run"
         return cell
     import torch
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from ..tables import render
 from .audit import PROPERTIES, Cell
 
 __all__ = ["format_table", "table_rows", "counterexamples", "LEGEND"]
@@ -13,11 +14,11 @@ _LABEL = {"weakly_smooth": "weakly smooth", "sound": "sound", "converges": "conv
 
 
 def _yn(v: bool | None) -> str:
-    return "?" if v is None else ("yes" if v else "no")
+    return "n/a" if v is None else ("yes" if v else "no")
 
 
 LEGEND = ("cells: measured / claimed by the paper, (!) = disagreement, "
-          "[counter-examples / cases tried]")
+          "[counter-examples / cases tried], n/a = not measurable for that metric")
 
 
 def table_rows(cells: list[Cell]) -> tuple[list[str], list[list[str]]]:
@@ -29,7 +30,7 @@ def table_rows(cells: list[Cell]) -> tuple[list[str], list[list[str]]]:
     def entry(c: Cell | None) -> str:
         if c is None:
             return "-"
-        mark = "" if c.claimed is None or c.claimed == c.verdict else " (!)"
+        mark = "" if None in (c.claimed, c.verdict) or c.claimed == c.verdict else " (!)"
         return f"{_yn(c.verdict)} / {_yn(c.claimed)}{mark} [{c.counterexamples}/{c.tried}]"
 
     header = ["property", *metrics]
@@ -41,18 +42,9 @@ def format_table(cells: list[Cell], fmt: str = "table") -> str:
     if fmt == "json":
         return json.dumps([c.public() for c in cells], indent=2)
     header, rows = table_rows(cells)
-    legend = LEGEND
-    if fmt == "md":
-        lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(lines) + "\n\n" + legend
-    if fmt != "table":
+    if fmt not in ("table", "md"):
         raise ValueError(f"unknown format {fmt!r}; formats: table, md, json")
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)),
-             "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
-    return "\n".join(lines) + "\n" + legend
+    return render(header, rows, fmt) + ("\n\n" if fmt == "md" else "\n") + LEGEND
 
 
 def counterexamples(cells: list[Cell]) -> str:

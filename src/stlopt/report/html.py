@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import Error
-from ..study.run import decode_trace, first_success
+from ..study.codec import decode_trace
+from ..study.outcome import first_success
 from ..study.store import Store
-from ..study.summary import format_summary, run_states, summarize, summary_rows
+from ..study.summary import format_summary, summarize, summary_rows
 from ..tasks.regions import regions
 from ..tasks.task import task_from_toml
 from . import figures
@@ -47,11 +48,8 @@ def _pick(runs: list[dict[str, Any]], metric: str, optimizer: str) -> dict[str, 
 def write_report(db: str | Path, out: str | Path, *, study: str | None = None,
                  properties: str | Path | None = None) -> Path:
     """``properties``: the JSON of ``stlopt properties --out``, shown as Table I."""
-    store = Store(db)
-    try:
+    with Store(db, readonly=True) as store:
         return _write(store, Path(out), study, properties)
-    finally:
-        store.close()
 
 
 def _table_one(path: str | Path | None) -> str:
@@ -73,27 +71,31 @@ def _table_one(path: str | Path | None) -> str:
 
 def _write(store: Store, out: Path, study_name: str | None,
            properties: str | Path | None) -> Path:
-    studies = store.db.execute("SELECT id, name, config FROM studies ORDER BY id").fetchall()
+    studies = store.studies()
     if study_name is not None:
-        studies = [s for s in studies if s[1] == study_name]
-    if not studies:
-        named = f" named {study_name!r}" if study_name else ""
-        raise ReportError(f"{store.path}: no study{named}")
-    sid, name, config_text = studies[-1]
+        sid = store.study_id(study_name)  # raises with the list of studies
+        chosen = next(s for s in studies if s["id"] == sid)
+    elif not studies:
+        raise ReportError(f"{store.path}: no study")
+    elif len(studies) > 1:
+        names = ", ".join(repr(s["name"]) for s in studies)
+        raise ReportError(f"{store.path} holds {len(studies)} studies ({names}): choose one "
+                          "with --study NAME")
+    else:
+        chosen = studies[0]
+    sid, name, config = chosen["id"], chosen["name"], chosen["config"]
     runs = [r for r in store.runs(sid) if r["state"] == "done"]
     if not runs:
         raise ReportError(f"{store.path}: study {name!r} has no finished run yet")
     out.mkdir(parents=True, exist_ok=True)
-    task_toml = store.db.execute("SELECT task_toml FROM runs WHERE id=?",
-                                 (runs[0]["id"],)).fetchone()[0]
-    task = task_from_toml(task_toml, source=f"{name}: task")
+    task = task_from_toml(store.task_toml(runs[0]["id"]), source=f"{name}: task")
     evals = {r["id"]: store.evaluations(r["id"]) for r in runs}
     figs: list[tuple[str, str, str]] = []  # (file, title, caption)
 
     main_run = _pick(runs, "new", "bo") or runs[0]
     evs = evals[main_run["id"]]
     label = f"{main_run['metric']} + {main_run['optimizer']}, seed {main_run['seed']}"
-    traces = [decode_trace(e.trace) for e in evs]
+    traces = [decode_trace(e.trace, where=f"run {main_run['key']!r}: a trace") for e in evs]
     figures.fig_paths(task, traces, [e.value for e in evs], out / "fig1-paths.png",
                       f"end-effector paths per evaluation ({label})")
     figs.append(("fig1-paths.png", "Fig. 1: paths per evaluation", f"{label}: darker blue = "
@@ -151,9 +153,8 @@ def _write(store: Store, out: Path, study_name: str | None,
                  "whose first satisfying evaluation came by each evaluation"))
 
     cells = summarize(store, name)
-    config = json.loads(config_text)
     page = _page(name, figs, _html_table(*summary_rows(cells)), config, len(runs),
-                 _table_one(properties), sum(run_states(store, name).values()))
+                 _table_one(properties), sum(chosen["states"].values()))
     (out / "table2.md").write_text(format_summary(cells, "md") + "\n")
     index = out / "index.html"
     index.write_text(page)
@@ -169,7 +170,7 @@ def _html_table(header: list[str], rows: list[list[str]]) -> str:
 
 def _page(name: str, figs: list[tuple[str, str, str]], table_html: str, config: dict[str, Any],
           n_runs: int, table_one: str, registered: int) -> str:
-    settings = {k: v for k, v in config.items() if k != "study_toml"}
+    settings = config.get("identity", {k: v for k, v in config.items() if k != "study_toml"})
     partial = ("" if n_runs >= registered else
                f"<p><b>Partial study:</b> {n_runs} of {registered} runs finished (stopped "
                "early, or still running); the tables and figures cover the finished runs, "

@@ -10,9 +10,9 @@ evaluation i is drawn from a seed derived from (run seed, i).
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
-import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,9 +24,11 @@ from ..optim import OPTIMIZERS, make_optimizer
 from ..semantics import METRICS, robustness, satisfied
 from ..tasks import Task
 from ..trace import Trace
+from .codec import decode_trace, encode_trace
+from .outcome import first_success, success_rate
 
 __all__ = ["RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
-           "decode_trace", "success_rate", "first_success", "RunError"]
+           "decode_trace", "success_rate", "first_success", "RunError", "check_seed"]
 
 
 class RunError(Error, ValueError):
@@ -89,37 +91,16 @@ class RunResult:
         return first_success([e.satisfied for e in self.evaluations])
 
 
-def success_rate(flags: list[bool]) -> float:
-    """SR: satisfying evaluations / evaluations of the run (design.md)."""
-    return float(np.mean(flags)) if flags else 0.0
+MAX_SEED = 2**31 - 1
 
 
-def first_success(flags: list[bool]) -> int | None:
-    """TS: the 1-based index of the first satisfying evaluation, None if none."""
-    return next((i + 1 for i, f in enumerate(flags) if f), None)
-
-
-def encode_trace(trace: Trace) -> bytes:
-    """Channels as float32 first differences, zlib-compressed (smooth paths shrink ~5x)."""
-    names = ",".join(trace.channels).encode()
-    arrays = [np.asarray(trace[c], dtype=np.float32) for c in trace.channels]
-    body = b"".join(np.concatenate([a[:1], np.diff(a)]).astype(np.float32).tobytes()
-                    for a in arrays)
-    head = np.array([trace.T, len(arrays)], dtype=np.int64).tobytes()
-    meta = np.array([trace.dt, trace.t0], dtype=np.float64).tobytes()
-    return zlib.compress(len(names).to_bytes(4, "little") + names + head + meta + body, 6)
-
-
-def decode_trace(blob: bytes) -> Trace:
-    raw = zlib.decompress(blob)
-    n = int.from_bytes(raw[:4], "little")
-    names = raw[4 : 4 + n].decode().split(",")
-    T, k = np.frombuffer(raw[4 + n : 20 + n], dtype=np.int64)
-    dt, t0 = np.frombuffer(raw[20 + n : 36 + n], dtype=np.float64)
-    body = np.frombuffer(raw[36 + n :], dtype=np.float32).reshape(int(k), int(T))
-    chans = {name: np.cumsum(row.astype(np.float64)) for name, row in zip(names, body,
-                                                                          strict=True)}
-    return Trace.from_arrays(dt=float(dt), t0=float(t0), **chans)
+def check_seed(seed: object) -> int:
+    """Seeds are integers in [0, 2^31 - 1] for every optimiser alike (pycma accepted
+    negative seeds that BO and random search refused)."""
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool) \
+            or not 0 <= int(seed) <= MAX_SEED:
+        raise RunError(f"a seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
+    return int(seed)
 
 
 def _noise_seed(seed: int, index: int) -> int:
@@ -127,10 +108,11 @@ def _noise_seed(seed: int, index: int) -> int:
 
 
 def _check(spec: RunSpec) -> None:
+    check_seed(spec.seed)
     METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
     info = OPTIMIZERS[spec.optimizer]
     info.resolve_options(spec.options)
-    if spec.budget < 1:
+    if not isinstance(spec.budget, int) or isinstance(spec.budget, bool) or spec.budget < 1:
         raise RunError(f"the budget must be at least 1 evaluation, got {spec.budget}")
     if spec.optimizer == "gradient":
         from ..optim.gradient import GRADIENT_METRICS
@@ -138,9 +120,12 @@ def _check(spec: RunSpec) -> None:
         if spec.metric not in GRADIENT_METRICS:
             raise RunError(f"the gradient optimiser needs a metric with gradients "
                            f"({', '.join(GRADIENT_METRICS)}); {spec.metric!r} has none")
-        if spec.env_name != "planar":
+        from ..envs import ENVIRONMENTS
+
+        if not ENVIRONMENTS[spec.env_name].differentiable:
+            able = [n for n, e in ENVIRONMENTS.items() if e.differentiable]
             raise RunError(f"the gradient optimiser needs a differentiable environment "
-                           f"(planar); {spec.env_name!r} runs in MuJoCo, without gradients")
+                           f"({', '.join(able)}); {spec.env_name!r} has no gradients")
 
 
 def _score(spec: RunSpec, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
@@ -194,7 +179,8 @@ def run_optimization(
                     raise RunError(f"resume: evaluation {i + 1} of the stored run does not "
                                    "match what the optimiser asks now (different code or "
                                    "settings?); start a fresh run")
-                grad = _gradient(spec, env, x)[1] if opt.needs_gradient else None
+                grad = (_gradient(spec, env, x, _noise_seed(spec.seed, i))[1]
+                        if opt.needs_gradient else None)
                 opt.tell(x, ev.value, grad=grad)
                 evaluations.append(ev)
                 continue
@@ -202,10 +188,16 @@ def run_optimization(
             params = task.from_unit(x)
             grad = None
             if opt.needs_gradient:
-                trace, grad = _gradient(spec, env, x)
+                trace, grad = _gradient(spec, env, x, seed=_noise_seed(spec.seed, i))
             else:
                 trace = env.run(params, seed=_noise_seed(spec.seed, i))
             value, values, sat = _score(spec, trace)
+            if not math.isfinite(value) or (grad is not None and not np.all(np.isfinite(grad))):
+                what = f"value {value}" if not math.isfinite(value) else "gradient"
+                at = dict(zip(task.param_names, params.round(6).tolist(), strict=True))
+                raise RunError(f"evaluation {i + 1}: the {spec.metric} robustness gave a "
+                               f"non-finite {what} at parameters {at}; an optimiser "
+                               "cannot use it")
             ev = Evaluation(i, np.asarray(x, dtype=float), params, value, values, sat,
                             time.perf_counter() - t0, encode_trace(trace))
             opt.tell(x, value, grad=grad)
@@ -215,14 +207,15 @@ def run_optimization(
     return RunResult(spec, evaluations, time.perf_counter() - start, opt.stop())
 
 
-def _gradient(spec: RunSpec, env: Any, x: np.ndarray) -> tuple[Trace, np.ndarray]:
+def _gradient(spec: RunSpec, env: Any, x: np.ndarray, seed: int | None
+              ) -> tuple[Trace, np.ndarray]:
     import torch
 
     task = spec.task
     xt = torch.tensor(x, dtype=torch.float64, requires_grad=True)
     lower = torch.tensor(task.lower)
     upper = torch.tensor(task.upper)
-    trace = env.run(lower + xt * (upper - lower), seed=None)
+    trace = env.run(lower + xt * (upper - lower), seed=seed)
     value = robustness(task.formula, trace, spec.metric, **spec.params_for(spec.metric))
     value.backward()
     grad = xt.grad.detach().numpy().copy()

@@ -1,38 +1,54 @@
-"""Running a study: every run of the grid, in parallel, resumable.
+"""Running a study: every run of the grid, in parallel, resumable, one experiment per name.
 
-The main process registers the study and its runs in the store, then hands the
-unfinished runs to an executor: a local process pool (default) or Ray. Each worker
-opens the store itself, replays the run's stored evaluations (a resumed run continues
-exactly where it stopped), and commits every new evaluation in its own transaction.
-The main process only watches the store to draw the progress bar, so killing any
-process at any moment loses at most the evaluations in flight.
-Workers run with one BLAS/torch thread each: parallelism is across runs.
+The main process takes the database's lock (one writing study per file), registers
+the study and its runs, refusing a study whose stored configuration differs from the
+file's (`identity.compare_studies`; ``extend=True`` admits added seeds or cells), then
+hands the unfinished runs to an executor: a local process pool (default) or Ray.
+Each worker opens the store itself, replays the run's stored evaluations (a resumed
+run continues exactly where it stopped), and commits every new evaluation in its own
+transaction. A run that raises is marked ``failed`` with its error; a worker that
+dies (killed, out of memory) costs its run one retry, then the run is marked failed,
+and the study goes on. Workers run with one BLAS/torch thread each (set before they
+import numpy): parallelism is across runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
+import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ..errors import Error
-from .run import RunSpec
+from .identity import StudyChangedError, compare_studies, study_identity
+from .run import RunResult, RunSpec, run_optimization
 from .spec import Study, study_from_toml
-from .store import Store
+from .store import Store, StoreLock, hold_worker_lock
 
-__all__ = ["run_study", "EXECUTORS"]
+__all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
+           "worker_threads"]
 
 EXECUTORS = ("local", "ray")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_RETRIES = 2  # a run whose worker dies is tried twice more, then marked failed
 
 
 def single_thread() -> None:
-    """One BLAS and torch thread in this process: parallelism is across runs."""
+    """One BLAS and torch thread in this process: parallelism is across runs. The
+    environment variables reach processes started from here (before they import
+    numpy); threadpoolctl limits the BLAS this process has already loaded."""
     for var in _THREAD_VARS:
         os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - a core dependency
+        pass
     try:
         import torch
 
@@ -41,14 +57,17 @@ def single_thread() -> None:
         pass
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Pool initializer: end this worker when the study's process is gone.
+def _worker_init(parent: int, db: str) -> None:
+    """Pool initializer: one thread, the workers' lock, and an end with the parent.
 
     Killed by a signal that only reaches it (``kill PID``, a scheduler's SIGTERM), the
     study process leaves its pool's workers running: they went on writing their runs
     into the store, even under a study resumed on the same database (seen). A daemon
     thread polls the parent once a second instead (portable, unlike prctl)."""
     import threading
+
+    single_thread()
+    hold_worker_lock(db)
 
     def watch() -> None:
         while True:
@@ -59,30 +78,103 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="stlopt-exit-with-parent", daemon=True).start()
 
 
-def _execute(db: str, study_text: str, source: str, base: str | None, key: str) -> str:
-    """One run in a worker: returns "done" or the error text (also stored)."""
-    single_thread()
-    from .run import run_optimization
+def worker_threads() -> dict[str, int]:
+    """The thread counts a process runs with (BLAS pools and torch): what a study's
+    worker reports, so a test can check that the limit holds where the work is done."""
+    import numpy as np
+    from threadpoolctl import threadpool_info
 
-    study = study_from_toml(study_text, source=source, base=None if base is None else Path(base))
-    spec = dict(study.runs())[key]
-    store = Store(db)
+    np.ones(2) @ np.ones(2)  # load the BLAS
+    out = {f"{i['internal_api']}": int(i["num_threads"]) for i in threadpool_info()}
     try:
-        run_id = _register(store, study, key, spec)
-        done = store.evaluations(run_id)
-        try:
-            run_optimization(spec, on_evaluation=lambda ev: store.add(run_id, ev), done=done)
-        except Error as exc:
-            store.finish(run_id, error=str(exc))
-            return f"{key}: {exc}"
-        store.finish(run_id)
+        import torch
+
+        out["torch"] = torch.get_num_threads()
+    except ImportError:
+        pass
+    return out
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, Error):
+        return str(exc)
+    frame = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    where = f" at {Path(frame[0].filename).name}:{frame[0].lineno}" if frame else ""
+    return f"internal error {type(exc).__name__}: {exc}{where} (please report it)"
+
+
+def execute_run(store: Store, run_id: int, spec: RunSpec,
+                on_evaluation: Callable[[Any], None] | None = None) -> RunResult:
+    """Carry out (or resume) one registered run into the store: the one function the
+    study workers and ``stlopt optimize --db`` share. An error marks the run failed
+    with its message; an interrupt leaves it resumable."""
+    done = store.evaluations(run_id)
+
+    def seen(ev: Any) -> None:
+        store.add(run_id, ev)
+        if on_evaluation is not None:
+            on_evaluation(ev)
+
+    try:
+        result = run_optimization(spec, on_evaluation=seen, done=done)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:
+        # the store itself may have failed (a full disk): the run then stays resumable
+        with contextlib.suppress(Error):
+            store.finish(run_id, error=_describe(exc))
+        raise
+    store.finish(run_id, stop=result.stop)
+    return result
+
+
+def _execute(db: str, study_text: str, source: str, base: str | None, name: str,
+             key: str) -> str:
+    """One run in a worker: returns "done" or the error text (also stored)."""
+    study = study_from_toml(study_text, source=source, base=None if base is None else Path(base))
+    study = study if study.name == name else study.renamed(name)
+    spec = dict(study.runs())[key]
+    try:
+        store = Store(db)
+    except Error as exc:
+        return f"{key}: {exc}"
+    try:
+        sid = store.study_id(study.name)
+        execute_run(store, store.run(sid, key, spec), spec)
         return "done"
+    except Exception as exc:  # recorded in the store by execute_run where it could be
+        return f"{key}: {_describe(exc)}"
     finally:
         store.close()
 
 
-def _register(store: Store, study: Study, key: str, spec: RunSpec) -> int:
-    return store.run(store.study(study.name, study.config), key, spec, study.task_toml)
+def register_study(store: Store, study: Study, *, extend: bool = False) -> int:
+    """The study's id, created if new; a stored study of that name must have the same
+    configuration (``extend``: or the same plus seeds, metrics or optimisers)."""
+    identity = study_identity(study)
+    config = {"identity": identity, "study_toml": study.source_text}
+    found = store.find_study(study.name)
+    if found is None:
+        return store.create_study(study.name, config)
+    sid, stored = found
+    old = stored.get("identity") if isinstance(stored, dict) else None
+    if not isinstance(old, dict):
+        raise StudyChangedError(f"{store.path}: study {study.name!r} has no recorded "
+                                "configuration; run it under another name or database")
+    changes, additions = compare_studies(old, identity)
+    if changes or (additions and not extend):
+        lines = [*(f"  {c}" for c in changes), *(f"  {a}  (allowed with --extend)"
+                                                 for a in additions)]
+        advice = ("run the changed study under a new name (--name NEW, or [study] name in "
+                  "the file) or into another --db")
+        if not changes:
+            advice = "re-run with --extend to add them to the study, or " + advice
+        raise StudyChangedError(
+            f"{store.path}: study {study.name!r} is stored with another configuration:\n"
+            + "\n".join(lines) + f"\nits stored runs would be mixed with new ones: {advice}")
+    if additions:
+        store.set_study_config(sid, config)
+    return sid
 
 
 def run_study(
@@ -95,46 +187,47 @@ def run_study(
     source: str = "<study>",
     base: Path | None = None,
     progress: bool = True,
+    extend: bool = False,
     on_progress: Callable[[int, int, int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every run of ``study`` into the store at ``db``."""
     if executor not in EXECUTORS:
         raise Error(f"unknown executor {executor!r}; executors: {', '.join(EXECUTORS)}")
     db = str(db)
-    store = Store(db)
-    sid = store.study(study.name, study.config)
-    grid = study.runs()
-    for key, spec in grid:
-        _register(store, study, key, spec)
-    states = {r["key"]: r["state"] for r in store.runs(sid)}
-    pending = [key for key, _ in grid if states.get(key) != "done"]
-    total_evals = len(grid) * study.budget
-    start = time.perf_counter()
-    bar = _bar(total_evals, progress)
-    errors: list[str] = []
-    args = (study.source_text, source, None if base is None else str(base))
-
-    def poll() -> None:
-        n_eval = store.db.execute(
-            "SELECT COUNT(*) FROM evaluations e JOIN runs r ON e.run_id = r.id "
-            "WHERE r.study_id=?", (sid,)).fetchone()[0]
-        n_done = store.db.execute("SELECT COUNT(*) FROM runs WHERE study_id=? AND state!="
-                                  "'running'", (sid,)).fetchone()[0]
-        bar.n = n_eval
-        bar.set_postfix_str(f"runs {n_done}/{len(grid)}")
-        bar.refresh()
-        if on_progress is not None:
-            on_progress(n_eval, total_evals, n_done, len(grid))
-
+    lock = StoreLock(db)
+    store = Store(db)  # checks the file before the lock file is made beside it
     try:
-        if executor == "local":
-            errors = _local(db, args, pending, workers, poll)
-        else:
-            errors = _ray(db, args, pending, address, poll)
-        poll()
+        lock.acquire()
+        sid = register_study(store, study, extend=extend)
+        grid = study.runs()
+        for key, spec in grid:
+            store.run(sid, key, spec)
+        states = {r["key"]: r["state"] for r in store.runs(sid)}
+        pending = [key for key, _ in grid if states.get(key) != "done"]
+        total_evals = len(grid) * study.budget
+        start = time.perf_counter()
+        bar = _bar(total_evals, progress)
+        args = (study.source_text, source, None if base is None else str(base), study.name)
+
+        def poll() -> None:
+            n_eval, n_done = store.progress(sid)
+            bar.n = n_eval
+            bar.set_postfix_str(f"runs {n_done}/{len(grid)}")
+            bar.refresh()
+            if on_progress is not None:
+                on_progress(n_eval, total_evals, n_done, len(grid))
+
+        try:
+            if executor == "local":
+                errors = _local(db, args, pending, workers, poll, store, sid)
+            else:
+                errors = _ray(db, args, pending, address, poll)
+            poll()
+        finally:
+            bar.close()
     finally:
-        bar.close()
         store.close()
+        lock.release()
     return {"study": study.name, "db": db, "runs": len(grid), "resumed_from": len(grid) -
             len(pending), "failed": errors, "wall_time": time.perf_counter() - start}
 
@@ -147,27 +240,56 @@ def _bar(total: int, enabled: bool) -> Any:
 
 
 def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
-           poll: Callable[[], None]) -> list[str]:
+           poll: Callable[[], None], store: Store, sid: int) -> list[str]:
     import concurrent.futures as cf
     import multiprocessing as mp
+    from concurrent.futures.process import BrokenProcessPool
 
     errors: list[str] = []
-    if not keys:
-        return errors
+    crashes: dict[str, int] = {}
     ctx = mp.get_context("spawn")  # no inherited torch / BLAS state
-    with cf.ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
-                                initializer=_exit_with_parent,
-                                initargs=(os.getpid(),)) as pool:
-        futures = {pool.submit(_execute, db, *args, key): key for key in keys}
-        remaining = set(futures)
-        while remaining:
-            finished, remaining = cf.wait(remaining, timeout=0.5)
-            for fut in finished:
-                result = fut.result()
-                if result != "done":
-                    errors.append(result)
-            poll()
+    single_thread()  # the variables reach the workers before they import numpy
+    todo = list(keys)
+    while todo:
+        lost: list[str] = []
+        started: set[str] = set()  # in a worker (or next in its queue) when the pool broke
+        with cf.ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
+                                    initializer=_worker_init,
+                                    initargs=(os.getpid(), db)) as pool:
+            futures = {pool.submit(_execute, db, *args, key): key for key in todo}
+            remaining = set(futures)
+            while remaining:
+                finished, remaining = cf.wait(remaining, timeout=0.5)
+                started |= {futures[f] for f in remaining if f.running()}
+                for fut in finished:
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
+                        lost.append(futures[fut])
+                        continue
+                    if result != "done":
+                        errors.append(result)
+                poll()
+        todo = []
+        for key in lost:
+            crashes[key] = crashes.get(key, 0) + (key in started)
+            if crashes[key] > _RETRIES:
+                message = (f"the worker process died while running it (killed, or out of "
+                           f"memory), {crashes[key]} times")
+                _mark_failed(store, sid, key, message)
+                errors.append(f"{key}: {message}")
+            else:
+                todo.append(key)
+        if todo:
+            print(f"stlopt study: a worker process died; {len(todo)} unfinished run(s) "
+                  "restart from their stored evaluations", file=sys.stderr)
     return errors
+
+
+def _mark_failed(store: Store, sid: int, key: str, message: str) -> None:
+    for run in store.runs(sid):
+        if run["key"] == key and run["state"] == "running":
+            store.finish(run["id"], error=message)
 
 
 def _ray(db: str, args: tuple[Any, ...], keys: list[str], address: str | None,
@@ -179,7 +301,7 @@ def _ray(db: str, args: tuple[Any, ...], keys: list[str], address: str | None,
                     "(pip install 'stlopt[dist]')") from None
     if not ray.is_initialized():
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(num_cpus=1)(_execute)
+    task = ray.remote(num_cpus=1)(_ray_execute)
     refs = [task.remote(db, *args, key) for key in keys]
     errors = []
     while refs:
@@ -187,3 +309,9 @@ def _ray(db: str, args: tuple[Any, ...], keys: list[str], address: str | None,
         errors += [r for r in ray.get(ready) if r != "done"]
         poll()
     return errors
+
+
+def _ray_execute(db: str, study_text: str, source: str, base: str | None, name: str,
+                 key: str) -> str:
+    single_thread()
+    return _execute(db, study_text, source, base, name, key)

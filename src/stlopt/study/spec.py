@@ -32,11 +32,18 @@ from ..optim import OPTIMIZERS
 from ..semantics import METRICS
 from ..tasks import ENVIRONMENTS, Task, load_task, paper_task
 from ..tasks.task import TaskError, _hint
-from .run import RunSpec
+from .run import RunError, RunSpec, check_seed
 
-__all__ = ["Study", "StudyError", "load_study", "study_from_toml"]
+__all__ = ["Study", "StudyError", "load_study", "study_from_toml", "run_key", "MAX_RUNS",
+           "check_seed"]
 
 _KEYS = ("name", "task", "environment", "budget", "seeds", "metrics", "optimizers")
+MAX_RUNS = 100_000  # a grid larger than this is a typo (seeds = 100000000), not a study
+
+
+def run_key(spec: RunSpec) -> str:
+    """A run's name within its study (its identity is its configuration's hash)."""
+    return f"{spec.metric}/{spec.optimizer}/seed={spec.seed}"
 
 
 class StudyError(Error, ValueError):
@@ -69,17 +76,16 @@ class Study:
                                    env=self.environment,
                                    metric_params=dict(self.metric_params.get(m, {})),
                                    options=dict(self.options.get(o, {})))
-                    out.append((f"{m}/{o}/seed={s}", spec))
+                    out.append((run_key(spec), spec))
         return out
 
-    @property
-    def config(self) -> dict[str, Any]:
-        return {"name": self.name, "task": self.task.name, "environment": self.environment,
-                "budget": self.budget, "seeds": list(self.seeds), "metrics": list(self.metrics),
-                "optimizers": list(self.optimizers),
-                "metric_params": {k: dict(v) for k, v in self.metric_params.items()},
-                "options": {k: dict(v) for k, v in self.options.items()},
-                "study_toml": self.source_text}
+    def renamed(self, name: str) -> Study:
+        """The same study under another name (``stlopt study --name``)."""
+        import dataclasses
+
+        if not name:
+            raise StudyError("a study name must be a non-empty string")
+        return dataclasses.replace(self, name=name)
 
 
 def load_study(path: str | Path) -> Study:
@@ -129,20 +135,32 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
     except TaskError as exc:
         raise fail("study.task", str(exc)) from None
     env = head.get("environment", task.environment)
-    if env not in ENVIRONMENTS:
+    if not isinstance(env, str) or env not in ENVIRONMENTS:
         hint = _hint(str(env), ENVIRONMENTS)
-        raise fail("study.environment", f"unknown environment {env!r}{hint}")
+        raise fail("study.environment", f"unknown environment {env!r}{hint}; environments: "
+                                        f"{', '.join(ENVIRONMENTS)}")
+    try:
+        env_info = task.env_info(env)
+    except TaskError as exc:
+        raise fail("study.environment", str(exc)) from None
     budget = head.get("budget", 60)
     if not isinstance(budget, int) or isinstance(budget, bool) or budget < 1:
         raise fail("study.budget", f"expected an integer >= 1, got {budget!r}")
     seeds_raw = head.get("seeds", 1)
     if isinstance(seeds_raw, int) and not isinstance(seeds_raw, bool) and seeds_raw >= 1:
+        if seeds_raw > MAX_RUNS:
+            raise fail("study.seeds", f"{seeds_raw} seeds: at most {MAX_RUNS} runs in a study")
         seeds = tuple(range(seeds_raw))
     elif (isinstance(seeds_raw, list) and seeds_raw
           and all(isinstance(s, int) and not isinstance(s, bool) for s in seeds_raw)):
         seeds = tuple(seeds_raw)
         if len(set(seeds)) != len(seeds):
             raise fail("study.seeds", f"duplicate seeds in {seeds_raw!r}")
+        for s in seeds:
+            try:
+                check_seed(s)
+            except RunError as exc:
+                raise fail("study.seeds", str(exc)) from None
     else:
         raise fail("study.seeds", f"expected a count >= 1 or a list of integers, got {seeds_raw!r}")
 
@@ -154,10 +172,17 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
             if v not in registry:
                 raise fail(f"study.{key}", f"unknown {registry.kind} {v!r}{_hint(v, registry)}; "
                                            f"available: {', '.join(registry)}")
+        twice = sorted({v for v in value if value.count(v) > 1})
+        if twice:
+            raise fail(f"study.{key}", f"listed twice: {', '.join(twice)}")
         return tuple(value)
 
     metrics = names("metrics", METRICS, list(METRICS))
     optimizers = names("optimizers", OPTIMIZERS, ["bo", "cma", "random"])
+    n_runs = len(seeds) * len(metrics) * len(optimizers)
+    if n_runs > MAX_RUNS:
+        raise fail("study", f"{n_runs} runs ({len(seeds)} seeds x {len(metrics)} metrics x "
+                            f"{len(optimizers)} optimizers): at most {MAX_RUNS} in a study")
     metric_params: dict[str, dict[str, Any]] = {}
     for m, table in data.get("metric", {}).items():
         if m not in METRICS or not isinstance(table, Mapping):
@@ -182,10 +207,10 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
         from ..optim.gradient import GRADIENT_METRICS
 
         bad = [m for m in metrics if m not in GRADIENT_METRICS]
-        if bad or env != "planar":
+        if bad or not env_info.differentiable:
             what = ", ".join(bad) or env
-            raise fail("study.optimizers", "the gradient optimiser needs the planar environment "
-                                           f"and metrics with gradients; not {what}")
+            raise fail("study.optimizers", "the gradient optimiser needs a differentiable "
+                                           f"environment and metrics with gradients; not {what}")
     return Study(name=name, task=task, task_toml=task_toml, environment=env, budget=budget,
                  seeds=seeds, metrics=metrics, optimizers=optimizers, metric_params=metric_params,
                  options=options, source_text=text)

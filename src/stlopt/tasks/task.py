@@ -19,13 +19,13 @@ from typing import Any
 
 import numpy as np
 
+from ..envs import ENVIRONMENTS
 from ..errors import Error, SpecError
 from ..spec import Formula, parse
 from ..spec.transforms import channels as formula_channels
 
 __all__ = ["Task", "TaskError", "load_task", "paper_task", "ENVIRONMENTS"]
 
-ENVIRONMENTS = ("planar", "panda")
 _TOP_KEYS = ("task", "parameter", "channels", "environments", "metrics")
 _TASK_KEYS = ("name", "description", "environment", "spec")
 _PARAM_KEYS = ("name", "lower", "upper", "nominal")
@@ -50,6 +50,7 @@ class Task:
     metric_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     description: str = ""
     source: str = "<task>"
+    text: str | None = None  # the task file's text: part of every run's identity
 
     @property
     def dim(self) -> int:
@@ -81,24 +82,38 @@ class Task:
     def make_env(self, name: str | None = None) -> Any:
         """The environment ``name`` (default: the task's) with the task's settings."""
         name = name or self.environment
+        info = self.env_info(name)
+        try:
+            return info.make(self.env_settings.get(name, {}), bounds=self.channel_bounds)
+        except Error as exc:
+            if isinstance(exc, TaskError) or type(exc).__name__ == "MissingExtraError":
+                raise
+            raise TaskError(f"{self.source}: environments.{name}: {exc}") from None
+
+    def env_info(self, name: str | None = None) -> Any:
+        """The registry entry of environment ``name`` (default: the task's), checked
+        against the task: it must take the task's parameters and produce its channels."""
+        name = name or self.environment
         if name not in ENVIRONMENTS:
             raise TaskError(f"unknown environment {name!r}{_hint(name, ENVIRONMENTS)}; "
                             f"environments: {', '.join(ENVIRONMENTS)}")
-        settings = dict(self.env_settings.get(name, {}))
-        if "home" in settings:
-            settings["home"] = tuple(settings["home"])
-        if name == "planar":
-            from ..envs.planar import PlanarEnv
+        info = ENVIRONMENTS[name]
+        problem = _mismatch(info, self.formula, self.dim)
+        if problem:
+            raise TaskError(f"{self.source}: {problem}")
+        return info
 
-            cls: Any = PlanarEnv
-        else:
-            from ..envs.panda import PandaEnv
 
-            cls = PandaEnv
-        try:
-            return cls(bounds=dict(self.channel_bounds), **settings)
-        except TypeError as exc:
-            raise TaskError(f"{self.source}: environments.{name}: {exc}") from None
+def _mismatch(info: Any, formula: Formula, dim: int) -> str | None:
+    """Why a task of ``dim`` parameters and this formula cannot run on ``info``."""
+    if info.n_params is not None and dim != info.n_params:
+        return (f"environment {info.name!r} takes {info.n_params} parameters, the task "
+                f"declares {dim}")
+    missing = sorted(formula_channels(formula) - set(info.channels))
+    if missing:
+        return (f"the specification reads channel(s) {', '.join(missing)}, which environment "
+                f"{info.name!r} does not produce ({', '.join(info.channels)})")
+    return None
 
 
 def _hint(key: str, options: Any) -> str:
@@ -214,8 +229,13 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
         bounds[ch] = (float(rng[0]), float(rng[1]))
 
     envs = r.table(data, "environments")
-    r.keys(envs, ENVIRONMENTS, "environments")
+    r.keys(envs, tuple(ENVIRONMENTS), "environments")
     settings = {k: dict(r.table(envs, k, "environments.")) for k in envs}
+    for k, table in settings.items():
+        try:
+            ENVIRONMENTS[k].resolve_settings(table)
+        except Error as exc:
+            raise r.fail(f"environments.{k}", str(exc)) from None
 
     from ..semantics.registry import METRICS
 
@@ -232,18 +252,15 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
             raise r.fail(f"metrics.{m}", str(exc)) from None
         metric_params[m] = dict(table)
 
-    env_channels = {"planar": {"x", "y"}, "panda": {"x", "y", "z"}}[env]
-    missing = sorted(formula_channels(formula) - env_channels)
-    if missing:
-        raise r.fail("task.spec", f"the specification reads channel(s) {', '.join(missing)}, "
-                                  f"which environment {env!r} does not produce "
-                                  f"({', '.join(sorted(env_channels))})")
+    problem = _mismatch(ENVIRONMENTS[env], formula, len(names))
+    if problem:
+        raise r.fail("task.spec" if "channel" in problem else "parameter", problem)
     return Task(name=name, spec=spec, formula=formula, param_names=tuple(names),
                 lower=np.array(lower), upper=np.array(upper), nominal=np.array(nominal),
                 environment=env, env_settings=settings, channel_bounds=bounds,
                 metric_params=metric_params, description=r.string(head, "description", "task",
                                                                    default=""),
-                source=source)
+                source=source, text=text)
 
 
 def paper_task() -> Task:

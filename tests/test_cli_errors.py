@@ -1,0 +1,120 @@
+"""Every probe of the hostile review that used to end in a traceback: one message,
+exit code 1 (2 for no verb at all), JSON under --json."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from stlopt.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+NOMINAL = str(ROOT / "examples" / "paper-nominal.csv")
+SPEC = str(ROOT / "examples" / "paper.stl")
+TASK = str(ROOT / "src" / "stlopt" / "tasks" / "paper.toml")
+
+
+def fails(capsys, argv, *needles):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert err.startswith("stlopt: error: ") and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+@pytest.mark.parametrize("at", ["nan", "inf", "-inf", "soon"])
+def test_eval_at_must_be_a_finite_time(capsys, at):
+    fails(capsys, ["eval", SPEC, NOMINAL, f"--at={at}"], "--at takes a finite time")
+
+
+def test_outputs_into_missing_folders_or_onto_the_wrong_kind(tmp_path, capsys):
+    missing = str(tmp_path / "no" / "such" / "sig.csv")
+    fails(capsys, ["eval", SPEC, NOMINAL, "--at", "all", "--out", missing],
+          "the folder", "does not exist")
+    fails(capsys, ["eval", SPEC, NOMINAL, "--at", "all", "--out", str(tmp_path)],
+          "is a folder; give a file name")
+    fails(capsys, ["simulate", TASK, "--out", missing], "does not exist")
+    fails(capsys, ["simulate", TASK, "--plot", str(tmp_path / "no" / "p.png")], "does not exist")
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    fails(capsys, ["report", str(tmp_path / "r.db"), "-o", str(afile)],
+          "exists and is not a folder")
+    fails(capsys, ["study", str(ROOT / "examples" / "demo-study.toml"), "--db", missing],
+          "does not exist")
+
+
+def test_spec_files_binary_missing_or_folders(tmp_path, capsys):
+    binary = tmp_path / "phi.stl"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\xff\xfe")
+    fails(capsys, ["eval", str(binary), NOMINAL], "not a text file")
+    fails(capsys, ["eval", str(tmp_path / "missing.stl"), NOMINAL],
+          "no specification file", "missing.stl")
+    fails(capsys, ["eval", str(tmp_path), NOMINAL], "is a folder")
+
+
+def test_no_verb_prints_usage(capsys):
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: stlopt") and "eval" in err
+
+
+def test_usage_errors_are_not_doubled(capsys):
+    err = fails(capsys, ["evall"])
+    assert "stlopt: error: stlopt" not in err and "invalid choice" in err
+
+
+def test_errors_under_json_are_json(capsys):
+    assert main(["eval", "F[0,1] x >", NOMINAL, "--json"]) == 1
+    out = capsys.readouterr().out
+    assert "expected" in json.loads(out)["error"]
+
+
+def test_metric_all_without_bounds_shows_agm_as_na(capsys):
+    assert main(["eval", SPEC, NOMINAL, "--metric", "all"]) == 0
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if line.startswith("agm"))
+    assert "n/a: AGM needs each channel's range: give --bounds CHANNEL=LO:HI" in row
+    assert next(line for line in out.splitlines() if line.startswith("space")).split()[1]
+
+
+def test_negative_seeds_are_refused_everywhere(capsys):
+    for optimizer in ("random", "cma", "bo"):
+        fails(capsys, ["optimize", TASK, "--optimizer", optimizer, "--seed", "-1", "--budget",
+                       "2", "--no-progress"], "a seed must be an integer from 0")
+    fails(capsys, ["simulate", TASK, "--seed", "-3"], "a seed must be an integer from 0")
+
+
+def test_summary_into_a_closed_pipe_is_quiet(tmp_path):
+    from stlopt.study.runner import run_study
+    from stlopt.study.spec import study_from_toml
+
+    db = tmp_path / "r.db"
+    run_study(study_from_toml('[study]\nname = "p"\nbudget = 2\nseeds = 3\nmetrics = ["space",'
+                              ' "lse", "new", "avg"]\noptimizers = ["random"]\n'), db,
+              workers=1, progress=False)
+    proc = subprocess.run(f"{sys.executable} -m stlopt.cli summary {db} --format csv | head -1",
+                          shell=True, capture_output=True, text=True, timeout=120)
+    assert proc.stdout.startswith("study,optimizer,metric")
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+
+
+def test_a_missing_extra_names_its_install_command(monkeypatch):
+    from stlopt.extras import MissingExtraError
+    from stlopt.optim import make_optimizer
+
+    monkeypatch.setitem(sys.modules, "botorch", None)  # import botorch now fails
+    with pytest.raises(MissingExtraError, match=r"pip install 'stlopt\[bo\]'"):
+        make_optimizer("bo", 3, seed=0)
+    monkeypatch.setitem(sys.modules, "cma", None)
+    with pytest.raises(MissingExtraError, match=r"pip install 'stlopt\[cma\]'"):
+        make_optimizer("cma", 3, seed=0)
+
+
+def test_report_properties_file_must_exist(tmp_path, capsys):
+    fails(capsys, ["report", str(tmp_path / "r.db"), "-o", str(tmp_path / "rep"),
+                   "--properties", str(tmp_path / "props.json")],
+          "no properties file", "stlopt properties --out")
