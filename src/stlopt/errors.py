@@ -7,6 +7,8 @@ against ``ValueError`` / ``KeyError`` keeps working.
 
 from __future__ import annotations
 
+import re
+
 __all__ = [
     "Error",
     "SpecError",
@@ -45,18 +47,44 @@ class SpecError(Error, ValueError):
         self.expected = expected
         self.source_line = None
         if text is not None and line is not None:
-            lines = text.splitlines() or [""]
+            # lines as the parser counts them: "\n" only (splitlines() would also split
+            # at form feeds and other separators and show the wrong line)
+            lines = text.split("\n")
             if 1 <= line <= len(lines):
-                self.source_line = lines[line - 1]
+                self.source_line = lines[line - 1].removesuffix("\r")
         full = message
         if expected:
             full += "; expected " + _one_of(expected)
         if line is not None and column is not None:
             full = f"{source}:{line}:{column}: {full}"
             if self.source_line is not None:
-                caret = " " * (column - 1) + "^"
-                full += f"\n  {self.source_line}\n  {caret}"
+                shown, offset = _window(_displayable(self.source_line), column - 1)
+                full += f"\n  {shown}\n  {' ' * offset}^"
         super().__init__(full)
+
+
+# control characters, surrogates (undecodable bytes) and U+FFFD: shown as '?' in the
+# quoted line so that the message prints anywhere; a tab as one space keeps the caret
+# under its column
+_UNPRINTABLE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\ud800-\udfff\ufffd]")
+
+
+def _displayable(line: str) -> str:
+    return _UNPRINTABLE.sub("?", line.replace("\t", " "))
+
+
+_WIDTH = 100  # the most of a long line a message quotes, around the caret
+
+
+def _window(line: str, index: int) -> tuple[str, int]:
+    """``line`` cut to about `_WIDTH` characters around ``index``, and the caret's offset."""
+    if len(line) <= _WIDTH:
+        return line, index
+    start = min(max(index - _WIDTH // 2, 0), len(line) - _WIDTH)
+    shown = line[start:start + _WIDTH]
+    lead = "..." if start > 0 else ""
+    tail = "..." if start + _WIDTH < len(line) else ""
+    return lead + shown + tail, index - start + len(lead)
 
 
 def _one_of(items: tuple[str, ...]) -> str:

@@ -11,6 +11,7 @@ for `resample`, so no interpolation ever happens silently.
 from __future__ import annotations
 
 import csv
+import difflib
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -24,18 +25,86 @@ from .errors import TraceError
 __all__ = ["Trace", "resample"]
 
 _UNIFORM_RTOL = 1e-6
+_MAX_SAMPLES = 10**9  # resample's grid: 8 GB per channel
 
 
 def _as_array(name: str, value: Any) -> Any:
+    """A channel's samples as a float array (torch tensors stay torch), or a `TraceError`."""
     if array_api_compat.is_torch_array(value):
+        if value.dtype.is_complex:
+            raise TraceError(f"channel {name!r} holds complex numbers; channels are real")
         if not value.dtype.is_floating_point:
             value = value.double()
         return value
+    if value is None:
+        raise TraceError(f"channel {name!r} is None, not an array of numbers")
+    if isinstance(value, (str, bytes, Mapping)):
+        raise TraceError(f"channel {name!r} is a {type(value).__name__}, not an array of "
+                         "numbers")
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise TraceError(f"channel {name!r} is not an array of numbers: {exc}") from None
+    if raw.dtype.kind == "c":
+        raise TraceError(f"channel {name!r} holds complex numbers; channels are real")
+    if raw.dtype.kind not in "biufO":
+        raise TraceError(f"channel {name!r} is not numeric: it holds {raw.dtype} values")
+    try:
+        return raw.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
         raise TraceError(f"channel {name!r} is not numeric: {exc}") from None
-    return arr
+
+
+def _number(what: str, value: Any) -> float:
+    """A scalar argument (``dt``, ``t0``, ``resample``, a bound) as a float, or a `TraceError`."""
+    if value is None:
+        raise TraceError(f"{what} must be a number, got None")
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise TraceError(f"{what} must be a number, got {type(value).__name__} {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise TraceError(f"{what} must be a number, got {type(value).__name__} "
+                         f"{value!r}") from None
+
+
+def _bounds(bounds: Any, names: Any) -> dict[str, tuple[float, float]]:
+    if bounds is None:
+        return {}
+    if not isinstance(bounds, Mapping):
+        raise TraceError("bounds must map channel names to (lo, hi) pairs, got "
+                         f"{type(bounds).__name__}")
+    out: dict[str, tuple[float, float]] = {}
+    for k, pair in bounds.items():
+        k = str(k)
+        if k not in names:
+            close = difflib.get_close_matches(k, list(names), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise TraceError(f"bounds given for channel {k!r}{hint}, which the trace does not "
+                             f"have; its channels are {', '.join(names)}")
+        if isinstance(pair, (str, bytes, Mapping)) or not hasattr(pair, "__len__"):
+            raise TraceError(f"bounds for channel {k!r} must be a (lo, hi) pair, got {pair!r}")
+        if len(pair) != 2:
+            raise TraceError(f"bounds for channel {k!r} must be a (lo, hi) pair, got "
+                             f"{len(pair)} values {tuple(pair)!r}")
+        lo = _number(f"the lower bound of channel {k!r}", pair[0])
+        hi = _number(f"the upper bound of channel {k!r}", pair[1])
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise TraceError(f"bounds for channel {k!r} must be finite, got ({lo}, {hi})")
+        if not lo < hi:
+            raise TraceError(f"bounds for channel {k!r} must satisfy lo < hi, got ({lo}, {hi})")
+        out[k] = (lo, hi)
+    return out
+
+
+def _time_stamps(t: Any, source: str) -> np.ndarray:
+    if t is None or isinstance(t, (str, bytes, Mapping)):
+        what = "None" if t is None else f"a {type(t).__name__}"
+        raise TraceError(f"{source} must be an array of numbers, got {what}")
+    try:
+        return np.asarray(_to_numpy(t), dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TraceError(f"{source} are not numbers: {exc}") from None
 
 
 class Trace:
@@ -56,15 +125,25 @@ class Trace:
         t0: float = 0.0,
         bounds: Mapping[str, tuple[float, float]] | None = None,
     ) -> None:
-        if not channels:
+        if channels is None or (isinstance(channels, Mapping) and not channels):
             raise TraceError("a trace needs at least one channel")
-        dt = float(dt)
+        if not isinstance(channels, Mapping):
+            raise TraceError("channels must be a mapping of names to arrays, got "
+                             f"{type(channels).__name__}")
+        dt = _number("dt", dt)
         if not (math.isfinite(dt) and dt > 0):
             raise TraceError(f"dt must be a positive finite number of seconds, got {dt}")
-        t0 = float(t0)
+        t0 = _number("t0", t0)
         if not math.isfinite(t0):
             raise TraceError(f"t0 must be finite, got {t0}")
-        arrays = {str(k): _as_array(str(k), v) for k, v in channels.items()}
+        arrays: dict[str, Any] = {}
+        for key, v in channels.items():
+            k = str(key)
+            if not k:
+                raise TraceError("a channel has an empty name")
+            if k in arrays:
+                raise TraceError(f"two channels are named {k!r}")
+            arrays[k] = _as_array(k, v)
         lengths = {k: (a.shape[-1] if a.ndim else None) for k, a in arrays.items()}
         for k, n in lengths.items():
             if n is None:
@@ -88,30 +167,31 @@ class Trace:
         self.dt, self.t0, self.T, self.batch_shape = dt, t0, int(T), tuple(batch)
         self._t: np.ndarray | None = None
         self.channels: dict[str, Any] = arrays
-        self.bounds: dict[str, tuple[float, float]] = {}
-        for k, (lo, hi) in (bounds or {}).items():
-            lo, hi = float(lo), float(hi)
-            if not lo < hi:
-                raise TraceError(f"bounds for channel {k!r} must satisfy lo < hi, got ({lo}, {hi})")
-            self.bounds[str(k)] = (lo, hi)
+        self.bounds: dict[str, tuple[float, float]] = _bounds(bounds, arrays)
 
     # ------------------------------------------------------------ constructors
     @classmethod
     def from_arrays(
         cls,
+        /,
         *,
         dt: float,
         t0: float = 0.0,
         bounds: Mapping[str, tuple[float, float]] | None = None,
         **channels: Any,
     ) -> Trace:
-        """Channels already on a uniform grid of step ``dt`` starting at ``t0``."""
+        """Channels already on a uniform grid of step ``dt`` starting at ``t0``.
+
+        Channels named ``dt``, ``t0`` or ``bounds`` cannot be keywords here: pass a
+        mapping to the constructor, ``Trace({"dt": ...}, dt=0.01)``.
+        """
         return cls(channels, dt=dt, t0=t0, bounds=bounds)
 
     @classmethod
     def from_samples(
         cls,
         t: Any,
+        /,
         *,
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -122,9 +202,22 @@ class Trace:
 
         Stamps must be uniform (relative tolerance 1e-6 of the step) unless
         ``resample=DT`` is given, which interpolates every channel linearly onto the
-        grid ``t[0], t[0] + DT, ...`` up to ``t[-1]``.
+        grid ``t[0], t[0] + DT, ...`` up to ``t[-1]``. A channel may be called ``t``;
+        channels named ``resample``, ``bounds`` or ``source`` need `from_dict`.
         """
-        t = np.asarray(t, dtype=np.float64)
+        return cls._from_samples(t, channels, resample=resample, bounds=bounds, source=source)
+
+    @classmethod
+    def _from_samples(
+        cls,
+        t: Any,
+        channels: Mapping[str, Any],
+        *,
+        resample: float | None = None,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        source: str = "the time stamps",
+    ) -> Trace:
+        t = _time_stamps(t, source)
         if t.ndim != 1:
             raise TraceError(f"{source} must be 1-D, got shape {t.shape}")
         if t.size == 0:
@@ -139,15 +232,17 @@ class Trace:
                 f"{source} are not strictly increasing: t[{i}] = {t[i]:g} is followed by "
                 f"t[{i + 1}] = {t[i + 1]:g}"
             )
+        channels = {str(k): _as_array(str(k), v) for k, v in channels.items()}
         for k, v in channels.items():
-            shape = tuple(v.shape) if hasattr(v, "shape") else np.shape(v)
-            n = shape[-1] if shape else None
+            n = v.shape[-1] if v.ndim else None
+            if n is None:
+                raise TraceError(f"channel {k!r} is a scalar; channels have shape [..., time]")
             if n != t.size:
                 raise TraceError(
                     f"channel {k!r} has {n} samples but there are {t.size} time stamps"
                 )
         if resample is not None:
-            return resample_samples(t, channels, float(resample), bounds=bounds)
+            return resample_samples(t, channels, _number("resample", resample), bounds=bounds)
         if t.size == 1:
             raise TraceError("one time stamp gives no time step; use from_arrays(dt=...)")
         dt = (t[-1] - t[0]) / (t.size - 1)
@@ -170,11 +265,14 @@ class Trace:
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
     ) -> Trace:
-        """``{"t": [...], "x": [...], ...}``: one time entry and one entry per channel."""
+        """``{"t": [...], "x": [...], ...}``: one time entry and one entry per channel
+        (channels may have any name)."""
+        if not isinstance(data, Mapping):
+            raise TraceError(f"from_dict takes a mapping, got {type(data).__name__}")
         if time_key not in data:
             raise TraceError(f"no time entry {time_key!r}; the entries are {', '.join(data)}")
         chans = {k: v for k, v in data.items() if k != time_key}
-        return cls.from_samples(data[time_key], resample=resample, bounds=bounds, **chans)
+        return cls._from_samples(data[time_key], chans, resample=resample, bounds=bounds)
 
     @classmethod
     def from_csv(
@@ -185,20 +283,50 @@ class Trace:
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
     ) -> Trace:
-        """A CSV file with a header row: a time column (``t``, ``time``, or the first)
-        and one column per channel."""
+        """A UTF-8 CSV file with a header row: a time column and one column per channel.
+
+        The time column is ``time_column`` if given, else the one column named ``t`` or
+        ``time`` (any case); a file with neither, or with both, needs ``time_column=``.
+        Every column needs a distinct, non-empty name (a leading byte-order mark is
+        dropped); channels may have any name, ``t`` included when another column is time.
+        """
         path = Path(path)
+        rows: list[list[str]] = []
         try:
-            with path.open(newline="") as fh:
-                rows = list(csv.reader(fh))
+            with path.open(newline="", encoding="utf-8-sig") as fh:
+                reader = csv.reader(fh)
+                try:
+                    rows = [r for r in reader if r and any(c.strip() for c in r)]
+                except csv.Error as exc:
+                    raise TraceError(f"{path}:{reader.line_num}: not a readable CSV row: "
+                                     f"{exc}") from None
         except OSError as exc:
             raise TraceError(f"cannot read trace file {str(path)!r}: {exc.strerror}") from None
-        rows = [r for r in rows if r and any(c.strip() for c in r)]
+        except UnicodeDecodeError as exc:
+            raise TraceError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                             "cannot be decoded); is it a binary file?") from None
         if not rows:
             raise TraceError(f"{path}: the file is empty")
         header = [h.strip() for h in rows[0]]
+        first: dict[str, int] = {}
+        for j, h in enumerate(header, start=1):
+            if not h:
+                raise TraceError(f"{path}:1: column {j} of the header has no name")
+            if not h.isprintable():
+                raise TraceError(f"{path}:1: the name of column {j}, {h!r}, holds a control "
+                                 "character; is it a binary file?")
+            if h in first:
+                raise TraceError(f"{path}:1: columns {first[h]} and {j} are both named {h!r}")
+            first[h] = j
         if time_column is None:
-            time_column = next((h for h in header if h.lower() in ("t", "time")), header[0])
+            named = [h for h in header if h.lower() in ("t", "time")]
+            if not named:
+                raise TraceError(f"{path}: no time column: name it 't' or 'time', or pass "
+                                 f"time_column= (the columns are {', '.join(header)})")
+            if len(named) > 1:
+                raise TraceError(f"{path}: columns {' and '.join(map(repr, named))} could each "
+                                 "be the time column; pass time_column= to choose")
+            time_column = named[0]
         if time_column not in header:
             raise TraceError(f"{path}: no column {time_column!r}; columns are {', '.join(header)}")
         if len(header) < 2:
@@ -219,8 +347,8 @@ class Trace:
         tcol = header.index(time_column)
         chans = {h: data[:, j] for j, h in enumerate(header) if j != tcol}
         try:
-            return cls.from_samples(data[:, tcol], resample=resample, bounds=bounds,
-                                    source=f"{path}: the time stamps", **chans)
+            return cls._from_samples(data[:, tcol], chans, resample=resample, bounds=bounds,
+                                     source=f"{path}: the time stamps")
         except TraceError as exc:
             msg = str(exc)
             raise TraceError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
@@ -234,13 +362,24 @@ class Trace:
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
     ) -> Trace:
-        """A DataFrame: time from ``time_column`` or, by default, a ``t``/``time``
-        column, else the index (numeric seconds or a DatetimeIndex)."""
+        """A DataFrame: time from ``time_column`` or, by default, the one ``t``/``time``
+        column (any case; both is an error), else the index (numeric seconds or a
+        DatetimeIndex)."""
         cols = [str(c) for c in df.columns]
+        dup = next((c for i, c in enumerate(cols) if c in cols[:i]), None)
+        if dup is not None:
+            raise TraceError(f"two columns are named {dup!r}")
         if time_column is None:
-            time_column = next((c for c in cols if c.lower() in ("t", "time")), None)
+            named = [c for c in cols if c.lower() in ("t", "time")]
+            if len(named) > 1:
+                raise TraceError(f"columns {' and '.join(map(repr, named))} could each be the "
+                                 "time column; pass time_column= to choose")
+            time_column = named[0] if named else None
         if time_column is not None:
-            t = df[time_column].to_numpy()
+            if time_column not in cols:
+                raise TraceError(f"no column {time_column!r}; columns are {', '.join(cols)}")
+            by_name = dict(zip(cols, df.columns, strict=True))
+            t = df[by_name[time_column]].to_numpy()
             chans = {str(c): df[c].to_numpy() for c in df.columns if str(c) != time_column}
         else:
             index = df.index
@@ -249,7 +388,7 @@ class Trace:
             else:
                 t = index.to_numpy()
             chans = {str(c): df[c].to_numpy() for c in df.columns}
-        return cls.from_samples(t, resample=resample, bounds=bounds, **chans)
+        return cls._from_samples(t, chans, resample=resample, bounds=bounds)
 
     # ------------------------------------------------------------ views
     @property
@@ -312,7 +451,11 @@ def resample_samples(
     """Linear interpolation of ``channels`` (stamped ``t``) onto a uniform grid of step ``dt``."""
     if not (math.isfinite(dt) and dt > 0):
         raise TraceError(f"resample step must be positive, got {dt}")
-    n = math.floor((t[-1] - t[0]) / dt + 1e-9) + 1
+    span = (t[-1] - t[0]) / dt
+    if span >= _MAX_SAMPLES:
+        raise TraceError(f"resample={dt:g} s over {t[-1] - t[0]:g} s would make {span:.3g} "
+                         f"samples (at most {_MAX_SAMPLES:.0e})")
+    n = math.floor(span + 1e-9) + 1
     grid = t[0] + dt * np.arange(n)
     out = {}
     for k, v in channels.items():
@@ -322,7 +465,7 @@ def resample_samples(
     return Trace(out, dt=dt, t0=float(t[0]), bounds=bounds)
 
 
-def resample(t: Any, *, dt: float, bounds: Mapping[str, tuple[float, float]] | None = None,
+def resample(t: Any, /, *, dt: float, bounds: Mapping[str, tuple[float, float]] | None = None,
              **channels: Any) -> Trace:
     """Public form of `Trace.from_samples(t, resample=dt, ...)`."""
-    return Trace.from_samples(t, resample=dt, bounds=bounds, **channels)
+    return Trace._from_samples(t, channels, resample=_number("dt", dt), bounds=bounds)

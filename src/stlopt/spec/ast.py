@@ -30,10 +30,18 @@ __all__ = [
     "Release",
     "COMPARISONS",
     "ARITH_OPS",
+    "MAX_DEPTH",
 ]
 
 COMPARISONS = (">", ">=", "<", "<=")
 ARITH_OPS = ("+", "-", "*", "/")
+
+#: The deepest nesting `parse` accepts (`stlopt.spec.transforms.depth`: every operator,
+#: comparison and ``abs`` inside another is one level; channels and numbers are none).
+#: The evaluator, the printer and the transforms recurse once per level, up to four
+#: Python frames each (the evaluator on an n-ary ``And`` under the time metric): 100
+#: levels take at most ~400 of Python's 1000 frames and leave the rest to the caller.
+MAX_DEPTH = 100
 
 
 class _Node:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 
+from ..errors import SpecError
 from .ast import (
+    MAX_DEPTH,
     Abs,
     Always,
     And,
@@ -27,6 +29,7 @@ from .ast import (
     Until,
     Var,
 )
+from .transforms import depth
 
 __all__ = ["to_text", "number"]
 
@@ -38,13 +41,22 @@ def number(value: float) -> str:
     """Shortest text that reads back as exactly ``value``."""
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError(f"cannot print the non-finite number {value} in a specification")
+        raise SpecError(f"cannot print the non-finite number {value} in a specification")
     if value.is_integer() and abs(value) < 1e16:
         return str(int(value))
     return repr(value)
 
 
 def to_text(node: Formula | Expr) -> str:
+    """The text of ``node`` (a `SpecError` if it nests deeper than `MAX_DEPTH`, which
+    `parse` would refuse and this recursive printer could not print safely)."""
+    try:
+        d = depth(node)
+    except TypeError as exc:
+        raise SpecError(f"cannot print {exc}") from None
+    if d > MAX_DEPTH:
+        raise SpecError(f"cannot print a formula nested {d} levels deep (deeper than "
+                        f"{MAX_DEPTH} levels, which parse refuses)")
     if isinstance(node, (Var, Const, BinOp, Neg, Abs)):
         return _expr(node, 0)
     return _formula(node, 0)

@@ -3,7 +3,8 @@
 `flatten` merges nested same-kind ``And``/``Or`` into one n-ary node (the parser
 already does this for unparenthesised chains); `nnf` pushes negations onto the
 predicates, which the smooth metric needs for soundness; `horizon` is the span of
-future time a formula reads (metrics.md section 1).
+future time a formula reads (metrics.md section 1); `depth` is the nesting that
+`parse` limits to `MAX_DEPTH` (the recursive walks here and in the evaluator rely on it).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from .ast import (
 )
 
 __all__ = ["flatten", "nnf", "horizon", "channels", "predicates", "negate_predicate",
-           "children", "is_temporal"]
+           "children", "is_temporal", "depth"]
 
 _FLIP = {">": "<=", ">=": "<", "<": ">=", "<=": ">"}
 
@@ -42,6 +43,45 @@ def children(f: Formula) -> tuple[Formula, ...]:
     if isinstance(f, (And, Or)):
         return f.children
     return (f.left, f.right)
+
+
+def _subnodes(n: Formula | Expr) -> tuple[Formula | Expr, ...]:
+    if isinstance(n, (Var, Const)):
+        return ()
+    if isinstance(n, BinOp):
+        return (n.left, n.right)
+    if isinstance(n, (Neg, Abs)):
+        return (n.operand,)
+    if isinstance(n, Predicate):
+        return (n.lhs, n.rhs)
+    if isinstance(n, (Not, And, Or, Always, Eventually, Until, Release)):
+        return children(n)
+    raise TypeError(f"not a formula or expression node: {n!r}")
+
+
+def depth(node: Formula | Expr) -> int:
+    """Nesting depth: the most operators on a path from ``node`` down to a channel or number.
+
+    Every formula operator, comparison, arithmetic operator, unary minus and ``abs``
+    counts one level; ``Var`` and ``Const`` count none (``x > 0`` is 1, ``!(x + 1 > 0)``
+    is 3). Iterative, and linear in the distinct nodes (shared subformulas, e.g. a
+    definition used twice, are counted once), so it is safe on any input.
+    """
+    memo: dict[int, int] = {}
+    stack: list[tuple[Formula | Expr, bool]] = [(node, False)]
+    while stack:
+        n, expanded = stack.pop()
+        if id(n) in memo:
+            continue
+        subs = _subnodes(n)
+        if not subs:
+            memo[id(n)] = 0
+        elif expanded:
+            memo[id(n)] = 1 + max(memo[id(c)] for c in subs)
+        else:
+            stack.append((n, True))
+            stack.extend((c, False) for c in subs if id(c) not in memo)
+    return memo[id(node)]
 
 
 def is_temporal(f: Formula) -> bool:
