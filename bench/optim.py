@@ -20,7 +20,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 from stlopt.optim import make_optimizer
-from stlopt.study import RunSpec, run_optimization
+from stlopt.study import RunConfig, run_optimization
 from stlopt.tasks import paper_task
 
 
@@ -57,7 +57,7 @@ def main() -> None:
     for name in ("random", "cma", "bo", "gradient"):
         bests, srs, tss, walls = [], [], [], []
         for seed in range(args.seeds):
-            r = run_optimization(RunSpec(task, args.metric, name, seed=seed, budget=args.budget))
+            r = run_optimization(RunConfig(task, args.metric, name, seed=seed, budget=args.budget))
             bests.append(r.best.value)
             srs.append(r.success_rate)
             tss.append(r.first_success)

@@ -8,8 +8,8 @@ import pytest
 
 from stlopt.cli import main
 from stlopt.report.html import ReportError, write_report
+from stlopt.study.config import study_from_toml
 from stlopt.study.runner import run_study
-from stlopt.study.spec import study_from_toml
 from stlopt.study.store import Store
 
 STUDY = """

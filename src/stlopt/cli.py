@@ -388,7 +388,7 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
-    from .study.run import RunSpec, check_seed, run_optimization
+    from .study.run import RunConfig, check_seed, run_optimization
     from .study.runner import execute_run, single_thread
     from .tasks import load_task
 
@@ -397,7 +397,7 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     check_seed(args.seed)
     if args.budget < 1:
         raise UsageError(f"--budget must be at least 1 evaluation, got {args.budget}")
-    spec = RunSpec(task=task, metric=args.metric, optimizer=args.optimizer, seed=args.seed,
+    spec = RunConfig(task=task, metric=args.metric, optimizer=args.optimizer, seed=args.seed,
                    budget=args.budget, env=args.env, metric_params=_parse_params(args.param),
                    options=_parse_params(args.option))
     if args.study and not args.db:
@@ -405,7 +405,7 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
     store = run_id = lock = None
     if args.db:
-        from .study.spec import run_key
+        from .study.config import run_key
         from .study.store import Store, StoreLock
 
         store = Store(args.db)
@@ -492,8 +492,8 @@ def _study_args(p: argparse.ArgumentParser) -> None:
 
 
 def _study_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .study.config import load_study
     from .study.runner import run_study
-    from .study.spec import load_study
     from .study.store import Store
     from .study.summary import format_summary, summarize
 

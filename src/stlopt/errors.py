@@ -8,8 +8,10 @@ against ``ValueError`` / ``KeyError`` keeps working.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 
 __all__ = [
+    "did_you_mean",
     "Error",
     "SpecError",
     "TraceError",
@@ -118,3 +120,12 @@ class UnknownNameError(Error, KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+def did_you_mean(name: object, options: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``options``, or nothing: the one
+    suggestion helper behind every "unknown name" message."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(o) for o in options], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -8,13 +8,13 @@ Python API report a mistake the same way.
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import Error
+from .errors import Error, did_you_mean
+from .registry import Registry  # kept importable from here
 
 __all__ = ["Param", "ParameterError", "positive", "optional_positive", "mapping", "choice",
            "integer", "resolve", "describe", "Registry"]
@@ -88,8 +88,7 @@ def resolve(owner: str, specs: tuple[Param, ...], given: Mapping[str, Any]) -> d
         if key not in by_name:
             if not by_name:
                 raise ParameterError(f"{owner} takes no parameters, got {key}={raw!r}")
-            close = difflib.get_close_matches(key, list(by_name), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, by_name)
             raise ParameterError(f"unknown parameter {key!r} for {owner}{hint}; "
                                  f"valid parameters: {describe(specs)}")
         spec = by_name[key]
@@ -103,39 +102,3 @@ def resolve(owner: str, specs: tuple[Param, ...], given: Mapping[str, Any]) -> d
                                  f"got {raw!r}")
         out[key] = value
     return out
-
-
-class Registry(Mapping[str, Any]):
-    """Name to entry; refuses duplicates, suggests on a misspelt name (Gymnasium-style)."""
-
-    kind = "entry"
-
-    def __init__(self) -> None:
-        self._entries: dict[str, Any] = {}
-
-    def register(self, entry: Any) -> None:
-        if entry.name in self._entries:
-            raise ValueError(f"{self.kind} {entry.name!r} is already registered")
-        self._entries[entry.name] = entry
-
-    def __getitem__(self, name: str) -> Any:
-        try:
-            return self._entries[name]
-        except KeyError:
-            from .errors import UnknownNameError
-
-            close = difflib.get_close_matches(str(name), list(self._entries), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise UnknownNameError(
-                f"unknown {self.kind} {name!r}{hint}; available {self.kind}s: "
-                f"{', '.join(self._entries)}"
-            ) from None
-
-    def __iter__(self) -> Any:
-        return iter(self._entries)
-
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({list(self._entries)})"

@@ -11,7 +11,6 @@ for `resample`, so no interpolation ever happens silently.
 from __future__ import annotations
 
 import csv
-import difflib
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,7 +19,7 @@ from typing import Any
 import array_api_compat
 import numpy as np
 
-from .errors import TraceError
+from .errors import TraceError, did_you_mean
 
 __all__ = ["Trace", "resample"]
 
@@ -78,8 +77,7 @@ def _bounds(bounds: Any, names: Any) -> dict[str, tuple[float, float]]:
     for k, pair in bounds.items():
         k = str(k)
         if k not in names:
-            close = difflib.get_close_matches(k, list(names), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(k, names)
             raise TraceError(f"bounds given for channel {k!r}{hint}, which the trace does not "
                              f"have; its channels are {', '.join(names)}")
         if isinstance(pair, (str, bytes, Mapping)) or not hasattr(pair, "__len__"):

@@ -5,7 +5,7 @@ import pytest
 
 import stlopt
 from stlopt.optim import OPTIMIZERS, make_optimizer
-from stlopt.study import RunSpec, run_optimization
+from stlopt.study import RunConfig, run_optimization
 from stlopt.study.run import RunError, first_success, success_rate
 from stlopt.tasks import paper_task
 
@@ -72,7 +72,7 @@ def test_bad_options_name_themselves():
 @pytest.mark.parametrize("name", list(OPTIMIZERS))
 def test_small_run_on_the_planar_paper_task_beats_nominal(name):
     task = paper_task()
-    result = run_optimization(RunSpec(task, "new", name, seed=1, budget=20,
+    result = run_optimization(RunConfig(task, "new", name, seed=1, budget=20,
                                       options=FAST.get(name, {})))
     nominal = stlopt.robustness(task.formula, task.make_env("planar").run(task.nominal), "new")
     assert result.best.value > nominal
@@ -91,7 +91,7 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
 
 def test_run_reproducible_and_trace_round_trip():
     task = paper_task()
-    spec = RunSpec(task, "smooth", "cma", seed=3, budget=12)
+    spec = RunConfig(task, "smooth", "cma", seed=3, budget=12)
     a, b = run_optimization(spec), run_optimization(spec)
     assert [e.value for e in a.evaluations] == [e.value for e in b.evaluations]
     from stlopt.study.run import decode_trace
@@ -104,11 +104,11 @@ def test_run_reproducible_and_trace_round_trip():
 def test_gradient_refusals():
     task = paper_task()
     with pytest.raises(RunError, match=r"needs a metric with gradients .*; 'avg' has none"):
-        run_optimization(RunSpec(task, "avg", "gradient", seed=0, budget=2))
+        run_optimization(RunConfig(task, "avg", "gradient", seed=0, budget=2))
     with pytest.raises(RunError, match="needs a differentiable environment"):
-        run_optimization(RunSpec(task, "smooth", "gradient", seed=0, budget=2, env="panda"))
+        run_optimization(RunConfig(task, "smooth", "gradient", seed=0, budget=2, env="panda"))
     with pytest.raises(RunError, match="budget must be at least 1"):
-        run_optimization(RunSpec(task, "smooth", "cma", seed=0, budget=0))
+        run_optimization(RunConfig(task, "smooth", "cma", seed=0, budget=0))
 
 
 def test_sr_and_ts():

@@ -6,10 +6,10 @@ import pytest
 
 import stlopt
 from stlopt.cli import main
-from stlopt.study import RunSpec, run_optimization
+from stlopt.study import RunConfig, run_optimization
+from stlopt.study.config import study_from_toml
 from stlopt.study.identity import StudyChangedError, compare_studies, run_config
 from stlopt.study.runner import run_study
-from stlopt.study.spec import study_from_toml
 from stlopt.study.store import Store, StoreError, StoreLock
 from stlopt.study.summary import summarize
 from stlopt.tasks import paper_task
@@ -29,14 +29,14 @@ k = 1
 
 def test_store_round_trip_and_resume(tmp_path):
     task = paper_task()
-    spec = RunSpec(task, "smooth", "cma", seed=2, budget=15)
+    spec = RunConfig(task, "smooth", "cma", seed=2, budget=15)
     full = run_optimization(spec)
 
     store = Store(tmp_path / "r.db")
     sid = store.create_study("s", {"a": 1})
     rid = store.run(sid, "k", spec)
     # first part of the run, as if killed after 7 evaluations
-    part = RunSpec(task, "smooth", "cma", seed=2, budget=7)
+    part = RunConfig(task, "smooth", "cma", seed=2, budget=7)
     run_optimization(part, on_evaluation=lambda ev: store.add(rid, ev))
     assert len(store.evaluations(rid)) == 7
     # resume: the stored evaluations are replayed, the rest computed
@@ -62,25 +62,25 @@ def test_a_run_made_with_another_configuration_is_refused(tmp_path):
     """Before: store.run returned the existing row whatever it was made with, so a
     changed budget, metric parameter or specification continued the old run."""
     task = paper_task()
-    spec = RunSpec(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1})
+    spec = RunConfig(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1})
     store = Store(tmp_path / "r.db")
     sid = store.create_study("s", {})
     store.run(sid, "k", spec)
     changed_text = task.text.replace("F[13, 15] C", "F[12, 15] C")
     changed_task = stlopt.tasks.task.task_from_toml(changed_text)
     for other, expect in [
-        (RunSpec(task, "lse", "random", seed=0, budget=6, metric_params={"k": 1}),
+        (RunConfig(task, "lse", "random", seed=0, budget=6, metric_params={"k": 1}),
          "budget: 3 -> 6"),
-        (RunSpec(task, "lse", "random", seed=0, budget=3, metric_params={"k": 50}),
+        (RunConfig(task, "lse", "random", seed=0, budget=3, metric_params={"k": 50}),
          "metric_params.k: 1.0 -> 50.0"),
-        (RunSpec(changed_task, "lse", "random", seed=0, budget=3, metric_params={"k": 1}),
+        (RunConfig(changed_task, "lse", "random", seed=0, budget=3, metric_params={"k": 1}),
          "+F[3, 4] A & F[8, 10] B & F[12, 15] C"),
     ]:
         with pytest.raises(StudyChangedError, match="another configuration") as info:
             store.run(sid, "k", other)
         assert expect in str(info.value), str(info.value)
     # k = 1 and k = 1.0 are the same parameter
-    same = RunSpec(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1.0})
+    same = RunConfig(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1.0})
     assert run_config(same) == run_config(spec)
     store.close()
 
@@ -227,7 +227,7 @@ def test_one_writing_study_per_database(tmp_path):
 
 
 def test_study_file_refuses_duplicates_and_huge_grids():
-    from stlopt.study.spec import StudyError
+    from stlopt.study.config import StudyError
 
     with pytest.raises(StudyError, match=r"study\.metrics: listed twice: lse"):
         study_from_toml(TINY.replace('"lse"]', '"lse", "lse"]'))
@@ -269,7 +269,7 @@ def test_optimizer_diagnostics_are_stored_and_shown(tmp_path):
     from stlopt.study.summary import format_summary
 
     task = paper_task()
-    spec = RunSpec(task, "space", "random", seed=0, budget=2)
+    spec = RunConfig(task, "space", "random", seed=0, budget=2)
     with Store(tmp_path / "r.db") as store:
         sid = store.create_study("s", {})
         rid = store.run(sid, "space/random/seed=0", spec)
@@ -285,7 +285,7 @@ def test_optimizer_diagnostics_are_stored_and_shown(tmp_path):
 def test_a_non_finite_value_never_reaches_the_optimizer(monkeypatch):
     from stlopt.study import run as run_module
 
-    spec = RunSpec(paper_task(), "space", "bo", seed=0, budget=3)
+    spec = RunConfig(paper_task(), "space", "bo", seed=0, budget=3)
     monkeypatch.setattr(run_module, "_score", lambda spec, trace: (float("inf"), {}, False))
     with pytest.raises(run_module.RunError, match="non-finite value inf at parameters"):
         run_optimization(spec)

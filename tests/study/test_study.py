@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from stlopt.study.config import StudyError, load_study, study_from_toml
 from stlopt.study.runner import run_study
-from stlopt.study.spec import StudyError, load_study, study_from_toml
 from stlopt.study.store import Store
 from stlopt.study.summary import format_summary, summarize
 
@@ -148,6 +148,8 @@ def _evaluations(db: Path) -> int:
     con = sqlite3.connect(db, timeout=30)
     try:
         return con.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+    except sqlite3.OperationalError:  # the study is still creating its tables
+        return 0
     finally:
         con.close()
 

@@ -8,7 +8,6 @@ comparisons, and reports every misuse as a `SpecError` with line, column and car
 
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import re
@@ -19,7 +18,7 @@ from importlib import resources
 
 import lark
 
-from ..errors import SpecError
+from ..errors import SpecError, did_you_mean
 from .ast import (
     ARITH_OPS,
     COMPARISONS,
@@ -351,14 +350,11 @@ class _Typer:
             except SpecError as exc:
                 raise SpecError(f"in definition {name!r}: {exc}") from None
         known = sorted({*self.local, *self.external})
-        hint = ""
-        close = difflib.get_close_matches(name, known, n=1)
-        if close:
-            hint = f"; did you mean {close[0]!r}?"
-        elif not known:
+        hint = did_you_mean(name, known).replace(" (", "; ").rstrip(")")
+        if not known:
             hint = ("; a bare name in a formula must be a definition (NAME := ...;)."
                     f" To test a channel, compare it: {name} > 0")
-        else:
+        elif not hint:
             hint = f"; defined names are {', '.join(known)}"
         raise self.error(f"undefined name {name!r}{hint}", tok)
 

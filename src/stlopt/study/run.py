@@ -27,7 +27,7 @@ from ..trace import Trace
 from .codec import decode_trace, encode_trace
 from .outcome import first_success, success_rate
 
-__all__ = ["RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
+__all__ = ["RunConfig", "RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
            "decode_trace", "success_rate", "first_success", "RunError", "check_seed"]
 
 
@@ -36,7 +36,10 @@ class RunError(Error, ValueError):
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class RunConfig:
+    """What one run is: task, metric, optimiser, seed, budget (and the environment,
+    metric parameters and optimiser options); `identity.run_config` makes it canonical."""
+
     task: Task
     metric: str
     optimizer: str
@@ -73,7 +76,7 @@ class Evaluation:
 
 @dataclass
 class RunResult:
-    spec: RunSpec
+    spec: RunConfig
     evaluations: list[Evaluation]
     wall_time: float = 0.0
     stop: dict[str, Any] = field(default_factory=dict)
@@ -107,7 +110,7 @@ def _noise_seed(seed: int, index: int) -> int:
     return (seed * 1_000_003 + index) % (2**32)
 
 
-def _check(spec: RunSpec) -> None:
+def _check(spec: RunConfig) -> None:
     check_seed(spec.seed)
     METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
     info = OPTIMIZERS[spec.optimizer]
@@ -128,7 +131,7 @@ def _check(spec: RunSpec) -> None:
                            f"({', '.join(able)}); {spec.env_name!r} has no gradients")
 
 
-def _score(spec: RunSpec, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
+def _score(spec: RunConfig, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
     """The value under every metric. AGM's clipping (the path left the channel bounds)
     is recorded per evaluation as ``values["agm_clipped"]`` instead of a warning each time."""
     from ..semantics.agm import NormalizationWarning
@@ -152,7 +155,7 @@ def _score(spec: RunSpec, trace: Trace) -> tuple[float, dict[str, float | None],
 
 
 def run_optimization(
-    spec: RunSpec,
+    spec: RunConfig,
     *,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     done: list[Evaluation] | None = None,
@@ -207,7 +210,7 @@ def run_optimization(
     return RunResult(spec, evaluations, time.perf_counter() - start, opt.stop())
 
 
-def _gradient(spec: RunSpec, env: Any, x: np.ndarray, seed: int | None
+def _gradient(spec: RunConfig, env: Any, x: np.ndarray, seed: int | None
               ) -> tuple[Trace, np.ndarray]:
     import torch
 
@@ -222,3 +225,6 @@ def _gradient(spec: RunSpec, env: Any, x: np.ndarray, seed: int | None
     detached = Trace.from_arrays(dt=trace.dt, bounds=trace.bounds,
                                  **{k: v.detach().numpy() for k, v in trace.channels.items()})
     return detached, grad
+
+
+RunSpec = RunConfig  # the name before 0.2, kept as an alias

@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import Error
+from .config import Study, study_from_toml
 from .identity import StudyChangedError, compare_studies, study_identity
-from .run import RunResult, RunSpec, run_optimization
-from .spec import Study, study_from_toml
+from .run import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
 
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
@@ -103,7 +103,7 @@ def _describe(exc: BaseException) -> str:
     return f"internal error {type(exc).__name__}: {exc}{where} (please report it)"
 
 
-def execute_run(store: Store, run_id: int, spec: RunSpec,
+def execute_run(store: Store, run_id: int, spec: RunConfig,
                 on_evaluation: Callable[[Any], None] | None = None) -> RunResult:
     """Carry out (or resume) one registered run into the store: the one function the
     study workers and ``stlopt optimize --db`` share. An error marks the run failed

@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import StoreError
 from .identity import StudyChangedError, config_hash, differences, run_config
-from .run import Evaluation, RunSpec
+from .run import Evaluation, RunConfig
 
 __all__ = ["Store", "StoreError", "SCHEMA_VERSION", "StoreLock"]
 
@@ -270,7 +270,7 @@ class Store:
         return found[0]
 
     # ------------------------------------------------------------ runs
-    def run(self, study_id: int, key: str, spec: RunSpec) -> int:
+    def run(self, study_id: int, key: str, spec: RunConfig) -> int:
         """The id of the run ``key`` of the study, created from ``spec`` if new. An
         existing run made with another configuration is refused with the differences."""
         config = run_config(spec)

@@ -8,9 +8,6 @@ physical parameters, and builds the environments it names.
 
 from __future__ import annotations
 
-import difflib
-import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -19,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from ..checked_toml import TomlReader, read_text
 from ..envs import ENVIRONMENTS
-from ..errors import Error, SpecError
+from ..errors import Error, SpecError, did_you_mean
 from ..spec import Formula, parse
 from ..spec.transforms import channels as formula_channels
 
@@ -117,68 +115,18 @@ def _mismatch(info: Any, formula: Formula, dim: int) -> str | None:
 
 
 def _hint(key: str, options: Any) -> str:
-    close = difflib.get_close_matches(key, list(options), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-class _Reader:
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, key: str, message: str) -> TaskError:
-        return TaskError(f"{self.source}: {key}: {message}")
-
-    def keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
-        for key in table:
-            if key not in allowed:
-                raise self.fail(f"{where}.{key}" if where else key,
-                                f"unknown key{_hint(key, allowed)}; expected one of "
-                                f"{', '.join(allowed)}")
-
-    def table(self, data: Mapping[str, Any], key: str, where: str = "") -> Mapping[str, Any]:
-        value = data.get(key, {})
-        if not isinstance(value, Mapping):
-            raise self.fail(f"{where}{key}", f"expected a table, got {type(value).__name__}")
-        return value
-
-    def number(self, data: Mapping[str, Any], key: str, where: str) -> float:
-        if key not in data:
-            raise self.fail(where, f"missing key {key!r} (a number)")
-        value = data[key]
-        numeric = isinstance(value, int | float) and not isinstance(value, bool)
-        if not numeric or not math.isfinite(value):
-            raise self.fail(f"{where}.{key}", f"expected a finite number, got {value!r}")
-        return float(value)
-
-    def string(self, data: Mapping[str, Any], key: str, where: str, default: str | None = None
-               ) -> str:
-        if key not in data:
-            if default is not None:
-                return default
-            raise self.fail(where, f"missing key {key!r} (a string)")
-        value = data[key]
-        if not isinstance(value, str):
-            raise self.fail(f"{where}.{key}", f"expected a string, got {value!r}")
-        return value
+    return did_you_mean(key, options)
 
 
 def load_task(path: str | Path) -> Task:
     """Read and check a task file (see ``src/stlopt/tasks/paper.toml`` for the format)."""
-    path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise TaskError(f"cannot read task file {source!r}: {exc.strerror}") from None
-    return task_from_toml(text, source=source)
+    text = read_text(path, TaskError, "task file")
+    return task_from_toml(text, source=str(path))
 
 
 def task_from_toml(text: str, *, source: str = "<task>") -> Task:
-    r = _Reader(source)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TaskError(f"{source}: invalid TOML: {exc}") from None
+    r = TomlReader(source, TaskError)
+    data = r.load(text)
     r.keys(data, _TOP_KEYS, "")
     head = r.table(data, "task")
     if not head:

@@ -1,0 +1,48 @@
+"""`Registry`: name -> entry, the one shape behind metrics, optimisers and environments.
+
+Gymnasium-style: entries are registered once (a duplicate is refused), looked up by
+name (a misspelt name is an `UnknownNameError` with a suggestion and the list of what
+exists), and iterated in registration order, which is the order tables show.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .errors import UnknownNameError, did_you_mean
+
+__all__ = ["Registry"]
+
+
+class Registry(Mapping[str, Any]):
+    """Name to entry; refuses duplicates, suggests on a misspelt name (Gymnasium-style)."""
+
+    kind = "entry"
+
+    def __init__(self) -> None:
+        self._entries: dict[str, Any] = {}
+
+    def register(self, entry: Any) -> None:
+        if entry.name in self._entries:
+            raise ValueError(f"{self.kind} {entry.name!r} is already registered")
+        self._entries[entry.name] = entry
+
+    def __getitem__(self, name: str) -> Any:
+        try:
+            return self._entries[name]
+        except KeyError:
+            hint = did_you_mean(name, self._entries)
+            raise UnknownNameError(
+                f"unknown {self.kind} {name!r}{hint}; available {self.kind}s: "
+                f"{', '.join(self._entries)}"
+            ) from None
+
+    def __iter__(self) -> Any:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({list(self._entries)})"
