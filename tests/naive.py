@@ -1,8 +1,13 @@
-"""A naive reference evaluator written straight from metrics.md, for differential tests.
+"""A naive reference evaluator written straight from docs/semantics.md (sections 3 and 5),
+for differential tests.
 
 Plain Python floats and loops, O(T * w) windows, every n-ary operator applied to the
 list of its arguments exactly as the formulas read. Deliberately shares no code with
 stlopt.semantics, so that agreement means something.
+
+``exact=True`` evaluates every operator in mpmath at 60 significant digits on the
+predicates' float64 values (computed in float, as stlopt computes them): a reference
+whose own rounding error is far below float64's, for precision tests.
 """
 
 from __future__ import annotations
@@ -28,28 +33,54 @@ from stlopt.spec.transforms import nnf
 INF = math.inf
 
 
-def _lse(vals):  # log sum exp, shifted by the max
-    m = max(vals)
-    if m in (INF, -INF):
-        return m
-    return m + math.log(sum(math.exp(v - m) for v in vals))
+class _Float:
+    exp, log, log1p, expm1 = math.exp, math.log, math.log1p, math.expm1
+
+    @staticmethod
+    def num(v):
+        return float(v)
+
+
+class _Exact:
+    def __init__(self):
+        import mpmath
+
+        self.mp = mpmath.MPContext()  # its own precision: the global context is untouched
+        self.mp.dps = 60
+        self.exp, self.log = self.mp.exp, self.mp.log
+        self.log1p, self.expm1 = self.mp.log1p, self.mp.expm1
+
+    def num(self, v):
+        return self.mp.mpf(float(v))
+
+
+def _smooth_k(p, new, old):
+    """smooth's sharpness by its role (``k_or`` / ``k_and``) or by its old alias."""
+    return p.get(new, p.get(old, 10.0))
 
 
 class Ops:
-    def __init__(self, metric: str, **p):
+    def __init__(self, metric: str, exact: bool = False, **p):
         self.metric, self.p = metric, p
+        self.m = _Exact() if exact else _Float()
+
+    def _lse(self, vals):  # log sum exp, shifted by the max
+        m = max(vals)
+        if m in (INF, -INF):
+            return m
+        return m + self.m.log(sum(self.m.exp(v - m) for v in vals))
 
     def AND(self, r):
         m = self.metric
         if m in ("space", "time", "avg"):
             return min(r)
         if m in ("lse", "smooth"):
-            k = self.p.get("k", self.p.get("k2", 10.0))
-            return -_lse([-k * v for v in r]) / k
+            k = self.p.get("k", 10.0) if m == "lse" else _smooth_k(self.p, "k_and", "k2")
+            return -self._lse([-k * v for v in r]) / k
         if m == "agm":
             if any(v <= 0 for v in r):
                 return sum(min(v, 0.0) for v in r) / len(r)
-            return math.exp(sum(math.log1p(v) for v in r) / len(r)) - 1
+            return self.m.exp(sum(self.m.log1p(v) for v in r) / len(r)) - 1
         if m == "new":
             nu = self.p.get("nu", 1.0)
             rmin = min(r)
@@ -59,10 +90,10 @@ class Ops:
                 return 0.0
             rt = [(v - rmin) / rmin if v != INF else (INF if rmin > 0 else -INF) for v in r]
             if rmin < 0:
-                num = sum(rmin * math.exp(t) * math.exp(nu * t) for t in rt)
-                den = sum(math.exp(nu * t) for t in rt)
+                num = sum(rmin * self.m.exp(t) * self.m.exp(nu * t) for t in rt)
+                den = sum(self.m.exp(nu * t) for t in rt)
             else:
-                ws = [math.exp(-nu * t) for t in rt]
+                ws = [self.m.exp(-nu * t) for t in rt]
                 num = sum(v * w for v, w in zip(r, ws, strict=True) if w > 0)
                 den = sum(ws)
             return num / den
@@ -74,18 +105,18 @@ class Ops:
             return max(r)
         if m == "lse":
             k = self.p.get("k", 10.0)
-            return _lse([k * v for v in r]) / k
+            return self._lse([k * v for v in r]) / k
         if m == "smooth":
-            k = self.p.get("k1", 10.0)
+            k = _smooth_k(self.p, "k_or", "k1")
             top = max(r)
             if top in (INF, -INF):
                 return top
-            ws = [math.exp(k * (v - top)) for v in r]
+            ws = [self.m.exp(k * (v - top)) for v in r]
             return sum(v * w for v, w in zip(r, ws, strict=True) if w > 0) / sum(ws)
         if m == "agm":
             if any(v > 0 for v in r):
                 return sum(max(v, 0.0) for v in r) / len(r)
-            return 1 - math.exp(sum(math.log1p(-v) for v in r) / len(r))
+            return 1 - self.m.exp(sum(self.m.log1p(-v) for v in r) / len(r))
         if m == "new":
             return -self.AND([-v for v in r])
         raise ValueError(m)
@@ -115,9 +146,10 @@ def _holds(p, ch, k):
 
 
 def naive_signal(f, ch: dict, dt: float, metric: str, *, scale: float = 1.0, side="right",
-                 **params) -> list[float]:
-    """The robustness signal (clipped windows) of ``f`` under ``metric``."""
-    ops = Ops(metric, **params)
+                 exact: bool = False, **params) -> list:
+    """The robustness signal (clipped windows) of ``f`` under ``metric`` (mpmath
+    numbers with ``exact``)."""
+    ops = Ops(metric, exact=exact, **params)
     T = len(next(iter(ch.values())))
     if metric == "smooth":
         f = nnf(f)
@@ -137,7 +169,7 @@ def naive_signal(f, ch: dict, dt: float, metric: str, *, scale: float = 1.0, sid
                     nxt += step
                 return chi * dt * j
             v = _raw(g, ch, k)
-            return max(-1.0, min(1.0, v / scale)) if metric == "agm" else v
+            return ops.m.num(max(-1.0, min(1.0, v / scale)) if metric == "agm" else v)
         if isinstance(g, Not):
             return -rho(g.child, k)
         if isinstance(g, And):

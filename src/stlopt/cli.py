@@ -166,7 +166,8 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
                            bounds=_parse_bounds(args.bounds))
     params = _parse_params(args.param)
     names = _metric_names(args.metric)
-    known = {p.name for n in names for p in METRICS[n].param_specs}
+    known = {p.name for n in names for p in METRICS[n].param_specs} | {
+        a for n in names for a in METRICS[n].aliases}
     stray = sorted(set(params) - known)
     if len(names) > 1 and stray:
         raise UsageError(f"no metric takes the parameter(s) {', '.join(stray)}"
@@ -250,7 +251,7 @@ def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, An
     with --metric all, each metric takes only the parameters it knows."""
     if single:
         return params
-    specs = {p.name for p in METRICS[name].param_specs}
+    specs = {p.name for p in METRICS[name].param_specs} | set(METRICS[name].aliases)
     return {k: v for k, v in params.items() if k in specs}
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import random
 import warnings
+import zlib
 
 import numpy as np
 import pytest
@@ -26,14 +27,14 @@ E = {
     "E5": "G[0,2] F[0,2](x >= 2)",
     "E6": "!F[0,4](x >= 2)",
 }
-TABLE = {  # metrics.md section 10
+TABLE = {  # docs/semantics.md section 7
     "E1": {"lse": -2.131983, "smooth": -2.131983, "new": -1.390294, "avg": -1.2},
     "E2": {"lse": 2.371800, "smooth": 1.560239, "new": 1.412748, "avg": 1.2},
     "E4": {"lse": -0.104131, "smooth": -0.104131, "new": 0.682427, "avg": 0.5},
     "E5": {"lse": 0.594339, "smooth": 0.209165, "new": 1.246174},
     "E6": {"lse": -2.371800, "smooth": -2.371800, "new": -1.412748, "avg": -1.2},
 }
-PARAMS = {"lse": {"k": 1}, "smooth": {"k1": 1, "k2": 1}, "new": {"nu": 1}, "avg": {}}
+PARAMS = {"lse": {"k": 1}, "smooth": {"k_or": 1, "k_and": 1}, "new": {"nu": 1}, "avg": {}}
 
 
 @pytest.mark.parametrize("name", list(E))
@@ -99,7 +100,7 @@ def test_until_example_every_metric():
 METRIC_PARAMS = {
     "time": [{}, {"side": "left"}],
     "lse": [{"k": 0.7}, {"k": 5.0}],
-    "smooth": [{"k1": 0.8, "k2": 3.0}, {"k1": 6.0, "k2": 0.5}],
+    "smooth": [{"k_or": 0.8, "k_and": 3.0}, {"k_or": 6.0, "k_and": 0.5}],
     "agm": [{}],
     "avg": [{}],
     "new": [{"nu": 1.0}, {"nu": 3.5}],
@@ -113,7 +114,7 @@ def _bounded(data):
 
 @pytest.mark.parametrize("metric", list(METRIC_PARAMS))
 def test_fast_kernels_match_naive_reference(metric):
-    rng = random.Random(hash(metric) % 1000)
+    rng = random.Random(zlib.crc32(metric.encode()) % 1000)  # stable across processes
     nrng = np.random.default_rng(len(metric))
     checked = 0
     while checked < 60:
@@ -227,7 +228,8 @@ def test_numpy_equals_torch(metric):
     np.testing.assert_allclose(got.numpy(), ref, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize(("metric", "kw"), [("lse", {"k": 3.0}), ("smooth", {"k1": 2.0, "k2": 4.0}),
+@pytest.mark.parametrize(("metric", "kw"), [("lse", {"k": 3.0}),
+                                            ("smooth", {"k_or": 2.0, "k_and": 4.0}),
                                             ("new", {"nu": 2.0}), ("agm", {"scale": 3.0})])
 def test_gradients_match_finite_differences(metric, kw):
     rng = np.random.default_rng(9)
@@ -250,7 +252,7 @@ def test_soft_windows_far_from_zero_and_across_their_fast_route_limit(metric):
     nrng = np.random.default_rng(5)
     x = -100 + np.round(nrng.normal(size=300), 2)
     for k in (10.0, 30.0, 2000.0):
-        kw = {"k1": k, "k2": k} if metric == "smooth" else {"k": k}
+        kw = {"k_or": k, "k_and": k} if metric == "smooth" else {"k": k}
         for spec in ("F[0,20] x > 0", "F[3,45] x > -100", "G[0,30] x < -99"):
             got = robustness(spec, Trace.from_arrays(dt=0.5, x=x), metric, at="all",
                              **kw).values
@@ -291,8 +293,8 @@ def test_avg_on_torch_gives_values_but_refuses_gradients():
 def test_smooth_uses_negation_normal_form():
     tr = Trace.from_arrays(dt=1.0, x=S1)
     # !F(x >= 2) is evaluated as G(x < 2): the soft min of 2 - x, not minus a Boltzmann mean
-    direct = robustness("G[0,4](x < 2)", tr, "smooth", k1=1, k2=1)
-    assert robustness("!F[0,4](x >= 2)", tr, "smooth", k1=1, k2=1) == direct
+    direct = robustness("G[0,4](x < 2)", tr, "smooth", k_or=1, k_and=1)
+    assert robustness("!F[0,4](x >= 2)", tr, "smooth", k_or=1, k_and=1) == direct
     # sound on a violated spec: negative, where -Boltzmann would be the weaker -1.56
     assert direct == pytest.approx(-2.371800, abs=1e-6)
 
@@ -350,11 +352,12 @@ def test_registry_lists_seven_metrics_with_claims():
     assert stlopt.METRICS["lse"].claims["sound"] is False
     assert stlopt.METRICS["agm"].claims["scale_invariant"] is False
     assert stlopt.METRICS["new"].params == {"nu": 1.0}
-    assert stlopt.METRICS["smooth"].params == {"k1": 10.0, "k2": 10.0}
+    assert stlopt.METRICS["smooth"].params == {"k_or": 10.0, "k_and": 10.0}
 
 
 # ------------------------------------------------------------------ numerics
-@pytest.mark.parametrize(("metric", "kw"), [("lse", {"k": 1e4}), ("smooth", {"k1": 1e4, "k2": 1e4}),
+@pytest.mark.parametrize(("metric", "kw"), [("lse", {"k": 1e4}),
+                                            ("smooth", {"k_or": 1e4, "k_and": 1e4}),
                                             ("new", {"nu": 1e4})])
 def test_no_overflow_for_large_k_times_robustness(metric, kw):
     x = np.array([1.0, -1.0, 0.5, 2.0, -0.25] * 20)
@@ -371,7 +374,7 @@ def test_windows_of_a_million_samples():
     x = rng.normal(size=1_000_001)
     tr = Trace.from_arrays(dt=1e-5, x=x)
     space = robustness("F[0,10] x > 0", tr)
-    for metric, kw in [("lse", {"k": 50.0}), ("smooth", {"k1": 50.0, "k2": 50.0}),
+    for metric, kw in [("lse", {"k": 50.0}), ("smooth", {"k_or": 50.0, "k_and": 50.0}),
                        ("agm", {"scale": 10.0})]:
         value = robustness("F[0,10] x > 0", tr, metric, **kw)
         assert math.isfinite(value)
@@ -453,3 +456,15 @@ def test_cli_metric_all_prints_seven_rows(tmp_path, capsys):
     assert main(["eval", spec, str(path), "--metric", "new", "--param", "nu=2"]) == 0
     assert main(["eval", spec, str(path), "--metric", "agm"]) == 1
     assert "has no bounds" in capsys.readouterr().err
+
+
+def test_new_on_torch_keeps_float64_parameters():
+    """nu = 0.3 is not a float32: torch's weights must use it at double precision (a
+    `where` of two Python scalars is float32 on torch)."""
+    rng = np.random.default_rng(12)
+    x = rng.normal(size=(2, 200))
+    spec = "G[0,1] x > -1 & F[0,2] x > 0.5 | x > 0.2 & x < 0.9"
+    ref = robustness(spec, Trace.from_arrays(dt=0.05, x=x), "new", at="all", nu=0.3).values
+    got = robustness(spec, Trace.from_arrays(dt=0.05, x=torch.tensor(x)), "new", at="all",
+                     nu=0.3).values
+    np.testing.assert_allclose(got.numpy(), ref, rtol=1e-13, atol=1e-15)

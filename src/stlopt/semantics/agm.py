@@ -8,7 +8,7 @@ in [-1, 1]). ``scale=`` sets one scale for every predicate, ``scales=`` a scale 
 predicate (keyed by its text, as printed). Values still outside [-1, 1] are clipped
 and counted: a `NormalizationWarning` says how many, never silently.
 
-With ``[r]- = min(r, 0)``, ``[r]+ = max(r, 0)`` and m arguments (metrics.md section 6):
+With ``[r]- = min(r, 0)``, ``[r]+ = max(r, 0)`` and m arguments (docs/semantics.md section 5.5):
 ``AND(r) = (1/m) sum [r_i]-`` if some r_i <= 0, else ``(prod (1 + r_i))^(1/m) - 1``;
 ``OR(r) = (1/m) sum [r_i]+`` if some r_i > 0, else ``1 - (prod (1 - r_i))^(1/m)``.
 Both are additive: an n-ary node and a window need the count of arguments, whether
@@ -21,6 +21,18 @@ sliding min, OR's from the clipped sum itself (a sum of [r]+ is > 0 exactly when
 some r > 0) and the two sums from O(T) sliding sums. Until and release carry the
 same quantities as a monoid state (`_SUMS`). Geometric means as
 ``expm1(mean(log1p(.)))``.
+Arguments of exactly 0 (a decision): the branch conditions are kept as the paper
+writes them, AND's arithmetic branch on "some r_i <= 0", OR's on "some r_i > 0". With
+negation ``-`` the two operators are then not De Morgan duals where an argument is
+exactly 0 (everywhere else they are), and the formula as written decides the value:
+``a | b`` at (0, -0.5) takes OR's geometric branch, ``1 - sqrt(1.5) = -0.2247``, while
+``!(!a & !b)`` is ``-AND(0, 0.5) = 0`` (AND's arithmetic branch); ``a & b`` at (0, 0.5)
+is 0, while ``!(!a | !b)`` is ``sqrt(1.5) - 1 = +0.2247``. Rewriting one form into the
+other would change the value, so the evaluator does none (no NNF for AGM); every
+route of one operator (n-ary node, window, until / release, NumPy and torch) follows
+that operator's definition at 0 (tested). A consequence, also the paper's: at an
+argument exactly 0 the sign can contradict Boolean satisfaction (``x > 0`` is false at
+0, ``x >= 0`` true), the soundness counter-examples of Table I at a predicate of 0.
 Claims (seed paper Table I): weakly smooth, sound, shadow-lifting; not convergent,
 not scale-invariant. (Measured: discontinuous where an argument crosses 0.)
 """
@@ -62,10 +74,19 @@ def _and_lift(xp: Any, r: Any) -> tuple[Any, ...]:
     return (one, xp.astype(r <= 0, r.dtype), xp.minimum(r, 0.0), xp.log1p(xp.maximum(r, 0.0)))
 
 
+def _expm1(xp: Any, z: Any) -> Any:
+    """``expm1(z)``, +inf at +inf without an infinite local derivative: the backward
+    pass of ``where`` would multiply it by the zero gradient of an unselected branch
+    (NaN). The log1p sums are +inf exactly when an argument is infinite (a clipped
+    window's identity at the trace end)."""
+    finite = xp.isfinite(z)
+    return xp.where(finite, xp.expm1(xp.where(finite, z, 0.0)), z)
+
+
 def _and_finish(xp: Any, s: tuple[Any, ...]) -> Any:
     count, nonpos, neg, logs = s
     m = xp.maximum(count, 1.0)
-    value = xp.where(nonpos > 0, neg / m, xp.expm1(logs / m))
+    value = xp.where(nonpos > 0, neg / m, _expm1(xp, logs / m))
     return xp.where(count == 0, math.inf, value)
 
 
@@ -77,7 +98,7 @@ def _or_lift(xp: Any, r: Any) -> tuple[Any, ...]:
 def _or_finish(xp: Any, s: tuple[Any, ...]) -> Any:
     count, pos, total, logs = s
     m = xp.maximum(count, 1.0)
-    value = xp.where(pos > 0, total / m, -xp.expm1(logs / m))
+    value = xp.where(pos > 0, total / m, -_expm1(xp, logs / m))
     return xp.where(count == 0, -math.inf, value)
 
 
@@ -85,8 +106,8 @@ def _agm_value(xp: Any, is_and: bool, count: Any, extreme: Any, clipped: Any, lo
                ) -> Any:
     m = xp.maximum(count, 1.0) if not isinstance(count, int) else count
     if is_and:
-        return xp.where(extreme <= 0, clipped / m, xp.expm1(logs / m))
-    return xp.where(extreme > 0, clipped / m, -xp.expm1(logs / m))
+        return xp.where(extreme <= 0, clipped / m, _expm1(xp, logs / m))
+    return xp.where(extreme > 0, clipped / m, -_expm1(xp, logs / m))
 
 
 def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:

@@ -1,7 +1,7 @@
 """Averaged temporal robustness (Akazaki & Hasuo 2015, AvSTL), non-nested fragment.
 
 Eventually and always average their running extremum over the window r_0..r_{N-1}
-(metrics.md section 7): with ``M_j = max(r_0..r_j)``, ``F = (1/N) sum_j [M_j]+`` if
+(docs/semantics.md section 5.6): with ``M_j = max(r_0..r_j)``, ``F = (1/N) sum_j [M_j]+`` if
 ``M_{N-1} > 0`` else ``M_{N-1}``; with ``m_j = min(r_0..r_j)``, ``G = m_{N-1}`` if
 ``m_{N-1} > 0`` else ``(1/N) sum_j [m_j]-``. Satisfying an eventually early, or
 violating an always late, scores better; N = 1 is space robustness. Boolean operators
@@ -29,7 +29,7 @@ from ..spec.ast import Formula, Release, Until
 from ..spec.printer import to_text
 from ..spec.transforms import children, is_temporal
 from .backend import is_torch
-from .base import MinMaxSemantics
+from .base import MinMaxSemantics, position
 from .running import running_max_sums
 from .windows import sliding_max, sliding_min
 
@@ -56,16 +56,6 @@ def _violation(f: Formula, inside: Formula | None = None
 def in_fragment(f: Formula) -> bool:
     """Whether avg can evaluate ``f`` (what `Avg.check` enforces, as a yes / no)."""
     return _violation(f) is None
-
-
-def _path(f: Formula, target: Formula, trail: tuple[str, ...] = ()) -> tuple[str, ...] | None:
-    if f is target:
-        return trail
-    for i, c in enumerate(children(f)):
-        found = _path(c, target, (*trail, f"{type(f).__name__}[{i}]"))
-        if found is not None:
-            return found
-    return None
 
 
 class Avg(MinMaxSemantics):
@@ -128,5 +118,4 @@ class Avg(MinMaxSemantics):
 
 
 def _where(root: Formula, node: Formula) -> str:
-    trail = _path(root, node)
-    return "the top" if not trail else " > ".join(trail)
+    return position(root, node)

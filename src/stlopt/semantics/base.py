@@ -26,7 +26,25 @@ import numpy as np
 from .windows import MAX, MIN, Monoid, State, pad_to, sliding, sliding_max, sliding_min
 
 __all__ = ["Semantics", "Aggregator", "AggregatorSemantics", "MinMaxSemantics",
-           "PredicateContext"]
+           "PredicateContext", "position"]
+
+
+def position(root: Any, node: Any) -> str:
+    """Where ``node`` sits in ``root``, for messages: ``"the top"`` or the path of
+    ``Class[child index]`` steps from the root, e.g. ``"Eventually[0] > Or[1]"``."""
+    from ..spec.transforms import children
+
+    def path(f: Any, trail: tuple[str, ...]) -> tuple[str, ...] | None:
+        if f is node:
+            return trail
+        for i, c in enumerate(children(f)):
+            found = path(c, (*trail, f"{type(f).__name__}[{i}]"))
+            if found is not None:
+                return found
+        return None
+
+    trail = path(root, ())
+    return "the top" if not trail else " > ".join(trail)
 
 
 class PredicateContext:
@@ -82,7 +100,7 @@ class Semantics:
         """``left`` holds child values from sample 0 of the output, ``right`` from sample ``a``.
 
         Output ``i``: OR over ``j in [a, b]`` of AND(right[i + j - a], AND of left[i .. i+j-1]),
-        the inner AND skipped at ``j = 0`` (strict until, metrics.md section 1); offsets
+        the inner AND skipped at ``j = 0`` (strict until, docs/semantics.md section 3); offsets
         past the end of ``right`` are left out of the OR.
         """
         raise NotImplementedError

@@ -6,12 +6,22 @@ and nothing else), so a value at one time costs what its windows cover, not the 
 length. The robustness *signal* is the same walk with ``[0, T)``; windows that run
 past the trace end are clipped and filled with the operator's identity, and the
 result says which samples saw their full horizon.
+
+Rules checked before any work (`evaluate`): every operator's interval ``[a, b]``
+holds some sample offset ``k dt`` at the trace's dt (tolerance 1e-9 dt, as the
+windows'), else `EvaluationError` naming the operator, its interval, the dt and its
+position; ``at`` is None, ``"all"`` or a finite number; the trace is a `Trace`.
+Cost bounded by the trace: a window (or an until / release offset range) longer
+than the samples it can reach is cut to them, which leaves every value unchanged
+(a clipped window counts the samples it has), so ``F[0, 1e7]`` costs what
+``F[0, T dt]`` costs.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -19,7 +29,7 @@ from typing import Any
 import array_api_compat
 import numpy as np
 
-from ..errors import EvaluationError, HorizonError, UnknownChannelError
+from ..errors import EvaluationError, HorizonError, SpecError, TraceError, UnknownChannelError
 from ..spec.ast import (
     Abs,
     Always,
@@ -39,11 +49,11 @@ from ..spec.ast import (
     Var,
 )
 from ..spec.parser import parse
-from ..spec.printer import to_text
+from ..spec.printer import number, to_text
 from ..spec.transforms import channels, children, horizon, nnf
 from ..trace import Trace
 from .backend import namespace
-from .base import PredicateContext, Semantics
+from .base import PredicateContext, Semantics, position
 from .registry import METRICS
 from .space import Boolean
 
@@ -59,7 +69,7 @@ class RobustnessSignal:
     ``values`` has layout ``batch_shape x T``; ``complete[k]`` is True where the window
     of every operator fitted inside the trace, i.e. ``t[k] + horizon <= t_end``: the
     first ``n_complete`` samples. Values at incomplete samples are computed on
-    clipped windows (metrics.md section 1).
+    clipped windows (docs/semantics.md section 1.5).
     """
 
     t: np.ndarray
@@ -76,11 +86,35 @@ class RobustnessSignal:
         return int(self.t.shape[0])
 
 
+# Offsets beyond any trace (2^62 samples): where a / dt or b / dt overflow to inf
+# (F[0, 1e300] at dt = 1e-10), the count is this instead, which clips the same way.
+_MAX_OFFSET = 2**62
+
+
 def sample_offsets(interval: Interval, dt: float) -> tuple[int, int]:
     """``[a, b]`` seconds to the sample offsets ``a_k..b_k`` it covers (tolerance 1e-9 dt)."""
-    a = math.ceil(interval.a / dt - _TOL)
-    b = math.floor(interval.b / dt + _TOL)
+    a = math.ceil(min(interval.a / dt - _TOL, _MAX_OFFSET))
+    b = math.floor(min(interval.b / dt + _TOL, _MAX_OFFSET))
     return a, b
+
+
+_SYMBOL = {Always: "G", Eventually: "F", Until: "U", Release: "R"}
+
+
+def _check_intervals(root: Formula, dt: float) -> None:
+    """Every temporal operator's interval must hold a sample offset at ``dt``."""
+    stack = [root]
+    while stack:
+        f = stack.pop()
+        if isinstance(f, (Always, Eventually, Until, Release)):
+            a, b = sample_offsets(f.interval, dt)
+            if a > b:
+                op = f"{_SYMBOL[type(f)]}[{number(f.interval.a)}, {number(f.interval.b)}]"
+                raise EvaluationError(
+                    f"{op} holds no sample at dt = {dt:g} s: widen the interval or resample "
+                    f"(the operator at {position(root, f)}: {to_text(f)!r})"
+                )
+        stack.extend(reversed(children(f)))
 
 
 def _horizon_samples(f: Formula, dt: float) -> int:
@@ -166,19 +200,28 @@ class _Walker:
         if isinstance(f, Or):
             return sem.or_(xp, (self.run(c, lo, hi) for c in f.children))
         if isinstance(f, (Always, Eventually)):
-            a, b = sample_offsets(f.interval, self.dt)
+            a, b = sample_offsets(f.interval, self.dt)  # a <= b: `_check_intervals`
             n = hi - lo
-            if a > b:  # the interval holds no sample: every window is empty
-                child = self.run(f.child, lo, lo)
-                return (sem.always if isinstance(f, Always) else sem.eventually)(xp, child, 0, n)
-            child = self.run(f.child, min(lo + a, T), min(hi + b, T))
+            start, stop = min(lo + a, T), min(hi + b, T)
+            child = self.run(f.child, start, stop)
+            # a window longer than the samples it can reach is those samples: the same
+            # values (clipped windows count what they have), a cost bounded by the trace
+            w = min(b - a + 1, max(stop - start, 1))
             op = sem.always if isinstance(f, Always) else sem.eventually
-            return op(xp, child, b - a + 1, n)
+            return op(xp, child, w, n)
         if isinstance(f, (Until, Release)):
             a, b = sample_offsets(f.interval, self.dt)
             n = hi - lo
+            reach = min(hi + b, T) - min(lo + a, T)  # samples of psi the offsets reach
+            if reach <= 0:  # no offset inside the trace: every output is the identity
+                a, b = 0, 0
+            else:  # offsets past the last sample of psi add nothing: leave them out
+                b = min(b, a + reach - 1)
             left = self.run(f.left, lo, min(hi + b, T))
-            right = self.run(f.right, min(lo + a, T), min(hi + b, T))
+            if reach <= 0:  # psi is needed nowhere: its values on no sample
+                right = self.run(f.right, lo, lo)
+            else:
+                right = self.run(f.right, min(lo + a, T), min(hi + b, T))
             op = sem.until if isinstance(f, Until) else sem.release
             return op(xp, left, right, a, b, n)
         raise TypeError(f"not a formula node: {f!r}")  # pragma: no cover
@@ -208,6 +251,18 @@ def _check_channels(f: Formula, trace: Trace) -> None:
 
 
 def _time_index(trace: Trace, at: float) -> int:
+    if isinstance(at, bool) or not (isinstance(at, numbers.Real)
+                                    or getattr(at, "shape", None) == ()):
+        raise EvaluationError(
+            f"at= takes a time in seconds (a number), None (the first sample) or 'all' (the "
+            f"signal), got {at!r} ({type(at).__name__})"
+        )
+    try:
+        at = float(at)
+    except (TypeError, ValueError):
+        raise EvaluationError(f"at= takes a time in seconds, got {at!r}") from None
+    if not math.isfinite(at):
+        raise EvaluationError(f"at= must be a finite time in seconds, got {at}")
     k = (float(at) - trace.t0) / trace.dt
     idx = round(k)
     if abs(k - idx) > 1e-6 or not 0 <= idx < trace.T:
@@ -227,7 +282,13 @@ def evaluate(
     metric_name: str = "?",
 ) -> Any:
     """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls)."""
+    if not isinstance(trace, Trace):
+        raise TraceError(
+            f"the trace must be a stlopt.Trace (Trace.from_arrays, Trace.from_csv, ...), got "
+            f"{type(trace).__name__}"
+        )
     _check_channels(formula, trace)
+    _check_intervals(formula, trace.dt)
     sem.check(formula, trace)
     if sem.needs_nnf:
         formula = nnf(formula)
@@ -266,6 +327,15 @@ def _semantics(metric: str, params: Mapping[str, Any]) -> Semantics:
     return METRICS[metric].build(**params)
 
 
+def _formula(formula: Any) -> Formula:
+    if not isinstance(formula, (str, Formula)):
+        raise SpecError(
+            f"the specification must be text or a stlopt.Formula (stlopt.parse), got "
+            f"{type(formula).__name__}"
+        )
+    return parse(formula)
+
+
 def robustness(
     formula: str | Formula,
     trace: Trace,
@@ -281,13 +351,13 @@ def robustness(
     scalar or a torch tensor); ``at="all"`` a `RobustnessSignal` with a value at every
     sample. Metric parameters are keywords (``k=20``), validated against the metric.
     """
-    f = parse(formula)
+    f = _formula(formula)
     return evaluate(f, trace, _semantics(metric, params), at=at, metric_name=metric)
 
 
 def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = None) -> Any:
     """Boolean satisfaction (strict ``>`` / ``<`` respected), shaped like `robustness`."""
-    f = parse(formula)
+    f = _formula(formula)
     out = evaluate(f, trace, Boolean(), at=at, metric_name="boolean")
     if isinstance(out, RobustnessSignal):
         return RobustnessSignal(out.t, out.values > 0, out.n_complete, "boolean", out.horizon)

@@ -1,7 +1,7 @@
 """LSE robustness: log-sum-exp soft max and min (Pant, Abbas & Mangharam 2017).
 
 ``OR(r) = (1/k) log sum exp(k r_i)``, ``AND(r) = -(1/k) log sum exp(-k r_i)``,
-negation ``-`` (metrics.md section 4). Computed with ``logaddexp`` (stable: no
+negation ``-`` (docs/semantics.md section 5.3). Computed with ``logaddexp`` (stable: no
 overflow for |k r| far beyond 1e4), windows by the O(T) block scheme with a
 log-cumulative-sum (on NumPy, where the signal allows, by shifted running sums:
 `windows.exp_weighted_windows`). n-ary nodes over finite NumPy arrays are reduced
@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from .backend import chunked, same_numpy
+from .backend import chunked, is_torch, same_numpy
 from .base import Aggregator, AggregatorSemantics
-from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, exp_weighted_windows
+from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, exp_weighted_windows, logsumexp_windows
 
 __all__ = ["LSE", "soft_max", "soft_min"]
 
@@ -71,6 +71,9 @@ class _SoftExtremum(Aggregator):
             fast = exp_weighted_windows(self.sign * x, self.k, w, n, mean=False)
             if fast is not None:
                 return fast / (self.sign * self.k)
+        if is_torch(x):  # finite gradients at the infinities of clipped windows
+            scale = self.sign * self.k
+            return logsumexp_windows(xp, scale * x, w, n) / scale
         return super().window(xp, x, w, n)
 
 

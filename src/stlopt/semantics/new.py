@@ -2,7 +2,7 @@
 STL tasks"), parameter ``nu > 0``.
 
 AND of r_1..r_m with ``r_min = min r_i`` and ``rt_i = (r_i - r_min) / r_min``
-(metrics.md section 8):
+(docs/semantics.md section 5.7):
 ``r_min < 0``: ``sum r_min exp(rt_i) exp(nu rt_i) / sum exp(nu rt_i)``;
 ``r_min > 0``: ``sum r_i exp(-nu rt_i) / sum exp(-nu rt_i)``; ``r_min = 0``: 0.
 ``OR(r) = -AND(-r)``. Every weight is <= 1 (rt_i <= 0 in the first case, >= 0 in the
@@ -50,16 +50,23 @@ _UNSHIFTED_MAX_NU = 600.0
 def _and_axis(xp: Any, X: Any, nu: float) -> Any:
     """NEW's AND over the last axis of ``X`` (``... x m``); +inf entries are neutral.
     The guarded form, written for autograd and infinities (torch, and NumPy windows
-    clipped at the trace end)."""
+    clipped at the trace end): no infinity (a +inf entry, an infinite or zero
+    minimum) enters the arithmetic, whose backward pass would turn ``0 * inf`` into
+    NaN; those cases are selected by `where`, whose unselected branch gets a zero
+    gradient."""
     rmin = xp.min(X, axis=-1)
     r = rmin[..., None]
     neg = r < 0
+    live_r = xp.isfinite(r) & (r != 0)
     with np.errstate(invalid="ignore", over="ignore"):
-        safe = xp.where((r == 0) | ~xp.isfinite(r), 1.0, r)
-        rt = (X - r) / safe  # <= 0 where r_min < 0, >= 0 where r_min > 0
-        e = xp.exp(xp.where(neg, nu, -nu) * rt)  # every weight <= 1
-        # the clamp only keeps the unselected branch finite (for autograd)
-        term = xp.where(neg, xp.exp(xp.minimum(rt, 0.0)) * e, xp.where(e == 0, 0.0, X * e))
+        rs = xp.where(live_r, r, 1.0)
+        live = xp.isfinite(X) & live_r  # entries with a weight
+        Xs = xp.where(live, X, rs)
+        rt = (Xs - rs) / rs  # <= 0 where r_min < 0, >= 0 where r_min > 0; 0 if not live
+        sign = xp.where(neg, xp.ones_like(rs), -xp.ones_like(rs))  # (two Python scalars
+        # would make torch's `where` float32, and nu = 0.3 lose its digits)
+        e = xp.where(live, xp.exp((nu * sign) * rt), 0.0)  # every weight <= 1
+        term = xp.where(neg, xp.exp(xp.minimum(rt, 0.0)) * e, Xs * e)
         num, den = xp.sum(term, axis=-1), xp.sum(e, axis=-1)
         ratio = num / xp.where(den == 0, 1.0, den)
         value = xp.where(rmin < 0, rmin * ratio, ratio)

@@ -1,14 +1,18 @@
 """`METRICS`: the registry of robustness metrics.
 
 Each entry is a `MetricInfo`: its parameters with defaults and valid ranges, the
-properties the seed paper claims for it (metrics.md section 9), its source, and a
+properties the seed paper claims for it (docs/semantics.md section 6), its source, and a
 factory that builds its `Semantics` from validated parameters. Entries are lazy
 ("module:Class"), so importing stlopt imports no metric module it does not use.
 A misspelt name or parameter gets a "did you mean" and the list of valid ones.
+A parameter may have old names (``aliases``: smooth's ``k1`` / ``k2`` for ``k_or`` /
+``k_and``): accepted with the same checks and the same effect, resolved to the
+current name; giving an alias and its name together is an error.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,14 +43,42 @@ class MetricInfo:
     source: str
     param_specs: tuple[Param, ...] = ()
     claims: Mapping[str, bool | None] = field(default_factory=dict)
+    aliases: Mapping[str, str] = field(default_factory=dict)  # old name -> parameter name
 
     @property
     def params(self) -> dict[str, Any]:
-        """Parameter defaults."""
+        """Parameter defaults, by their current names (not the aliases)."""
         return {p.name: p.default for p in self.param_specs}
 
+    def current_names(self, given: Mapping[str, Any]) -> dict[str, Any]:
+        """``given`` with old names replaced by the current ones (unchecked), so that two
+        layers of parameters (a task's, a study's) merge whatever names each uses."""
+        return {self.aliases.get(k, k): v for k, v in given.items()}
+
     def resolve_params(self, given: Mapping[str, Any]) -> dict[str, Any]:
-        return resolve(f"metric {self.name!r}", self.param_specs, given)
+        """Defaults overlaid with ``given``, each value checked, keyed by the current
+        names: an alias is checked under its own name (so an error names what was
+        written) and resolved to its parameter; an alias beside its parameter, or a
+        bool for a number, is a `ParameterError`."""
+        owner = f"metric {self.name!r}"
+        by_name = {p.name: p for p in self.param_specs}
+        renamed: dict[str, Any] = {}
+        for key, raw in given.items():
+            spec = by_name.get(self.aliases.get(key, key))
+            if spec is not None and isinstance(raw, bool) and "number" in spec.requirement:
+                raise ParameterError(f"parameter {key!r} of {owner} must be "
+                                     f"{spec.requirement}, got {raw!r}")
+            new = self.aliases.get(key)
+            if new is None:
+                renamed[key] = raw
+                continue
+            if new in given:
+                raise ParameterError(
+                    f"parameter {key!r} of {owner} is the old name of {new!r}: give one of "
+                    f"them, not both (got {key}={raw!r} and {new}={given[new]!r})")
+            resolve(owner, (dataclasses.replace(by_name[new], name=key),), {key: raw})
+            renamed[new] = raw
+        return resolve(owner, self.param_specs, renamed)
 
     def build(self, **params: Any) -> Semantics:
         """The metric's `Semantics` with validated parameters (defaults filled in)."""
@@ -71,7 +103,7 @@ class MetricRegistry(Registry):
 METRICS = MetricRegistry()
 
 
-_TABLE_I = {  # metrics.md section 9: weakly smooth, sound, converges, shadow, scale
+_TABLE_I = {  # docs/semantics.md section 6: weakly smooth, sound, converges, shadow, scale
     "space": (False, True, False, False, True),
     "lse": (True, False, True, False, True),
     "smooth": (True, True, True, False, True),
@@ -121,9 +153,12 @@ METRICS.register(
         target="stlopt.semantics.smooth:Smooth",
         summary="Boltzmann mean for OR, log-sum-exp for AND, on the negation normal form",
         source="Gilpin, Kurtz & Lin 2020",
-        param_specs=(positive("k1", 10.0, "sharpness of the max (Boltzmann mean)"),
-                     positive("k2", 10.0, "sharpness of the min (log-sum-exp)")),
+        param_specs=(positive("k_or", 10.0, "sharpness of OR / eventually, the soft max "
+                              "(Boltzmann mean); old name k1"),
+                     positive("k_and", 10.0, "sharpness of AND / always, the soft min "
+                              "(log-sum-exp); old name k2")),
         claims=_claims("smooth"),
+        aliases={"k1": "k_or", "k2": "k_and"},
     )
 )
 METRICS.register(

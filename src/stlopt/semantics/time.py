@@ -2,7 +2,7 @@
 
 Right time robustness theta+ (``side="right"``, default) measures how far the current
 truth value of a predicate extends into the future; theta- (``side="left"``) how far
-into the past (metrics.md section 3):
+into the past (docs/semantics.md section 5.2):
 ``theta+(mu, k) = chi(k) * dt * max{j >= 0 : chi(k..k+j) all equal chi(k)}``,
 chi = +1 where the predicate holds (its own strictness) and -1 elsewhere. Composite
 formulas use the space recursion. Values are multiples of dt; 0 is inconclusive.

@@ -4,7 +4,7 @@ A window operator of a metric is a monoid: states (tuples of arrays) with an
 associative ``combine`` and an identity state. The windowed value at sample ``i`` is
 the combination of the states at ``i .. i + w - 1``; positions past the end of the
 data hold the identity state, which is exactly how the robustness *signal* clips
-windows at the trace end (metrics.md section 1): an empty window finishes to the
+windows at the trace end (docs/semantics.md section 1.5): an empty window finishes to the
 operator's identity, and a clipped window counts only the samples it has (AGM's mean
 divides by that count, not by ``w``).
 
@@ -21,8 +21,11 @@ next block's prefix. How the running combinations are taken depends on the case:
 - exponentially weighted windows (LSE's log-sum-exp, smooth's Boltzmann mean) on
   NumPy where every block spans at most 300/k: weights shifted by the block's
   largest value, plain cumulative sums (`exp_weighted_windows`).
-Monoids whose state is not component-wise (smooth's (L, m) pairs) bring their own
-window (smooth: three log-sum-exp windows); every path here is O(T).
+Monoids whose state is not component-wise (smooth's (M, S, D) states) bring their
+own window (smooth: the block scheme in the log domain, `smooth._log_windows`);
+every path here is O(T). On torch, log-sum-exp kernels see finite values only
+(`logsumexp_windows`, `LOG0`), so gradients stay finite at the infinities that
+clipped windows hold.
 """
 
 from __future__ import annotations
@@ -38,7 +41,14 @@ import numpy as np
 from .backend import is_torch
 
 __all__ = ["Op", "MAX", "MIN", "LOGADDEXP", "ADD", "Monoid", "sliding", "sliding_max",
-           "sliding_min", "pad_to", "window_view", "logsumexp", "exp_weighted_windows"]
+           "sliding_min", "pad_to", "window_view", "logsumexp", "logsumexp_windows",
+           "exp_weighted_windows", "LOG0"]
+
+# A finite stand-in for log(0) = -inf inside torch's log-sum-exp kernels: exp of it
+# underflows to 0 next to any real term, and unlike -inf (whose backward pass is
+# exp(-inf - -inf) = NaN, even under a zero upstream gradient) it keeps gradients
+# finite. Results are mapped back to +-inf by `where`, which cuts their gradient.
+LOG0 = -1e300
 
 # Across-blocks costs ~3w ufunc calls of T/w elements: worth it only when both the
 # call count is bounded and each call has enough elements to amortise its overhead.
@@ -97,11 +107,16 @@ class Op:
 
 
 def logsumexp(xp: Any, x: Any) -> Any:
-    """``log(sum(exp(x)))`` over the last axis, stable, exact for infinite entries."""
+    """``log(sum(exp(x)))`` over the last axis, stable, exact for infinite entries
+    (on torch with finite gradients: see `LOG0`)."""
     if is_torch(x):
         import torch
 
-        return torch.logsumexp(x, dim=-1)
+        if x.shape[-1] == 0:
+            return torch.full(x.shape[:-1], -math.inf, dtype=x.dtype, device=x.device)
+        top = torch.amax(x.detach(), dim=-1)
+        safe = torch.where(torch.isfinite(x), x, LOG0)
+        return torch.where(torch.isfinite(top), torch.logsumexp(safe, dim=-1), top)
     if x.shape[-1] == 0:
         return np.full(x.shape[:-1], -math.inf)
     m = np.max(x, axis=-1, keepdims=True)
@@ -129,8 +144,21 @@ def _torch_cum(name: str) -> Callable[[Any], Any]:
     return call
 
 
+def _torch_logaddexp(a: Any, b: Any) -> Any:
+    """``logaddexp`` whose backward pass stays finite at infinite arguments (torch's
+    gives NaN at two -inf): there the value is the larger argument, and so is the
+    gradient's path."""
+    import torch
+
+    fin = torch.isfinite(a) & torch.isfinite(b)
+    if bool(fin.all()):  # the common case (no clipped window): one kernel
+        return torch.logaddexp(a, b)
+    both = torch.logaddexp(torch.where(fin, a, 0.0), torch.where(fin, b, 0.0))
+    return torch.where(fin, both, torch.maximum(a, b))
+
+
 _TORCH_COMBINE = {"max": _torch("maximum"), "min": _torch("minimum"),
-                  "logaddexp": _torch("logaddexp"), "add": _torch("add")}
+                  "logaddexp": _torch_logaddexp, "add": _torch("add")}
 
 MAX = Op("max", -math.inf, np.maximum, _torch_cum("cummax"))
 MIN = Op("min", math.inf, np.minimum, _torch_cum("cummin"))
@@ -251,6 +279,25 @@ def sliding_op(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     return _along_blocks(xp, x, w, n, op)
 
 
+def logsumexp_windows(xp: Any, t: Any, w: int, n: int) -> Any:
+    """``log sum exp`` of ``t`` over each window of ``w`` samples (``n`` windows,
+    clipped at the end of ``t``): -inf for a window without a finite or +inf value,
+    +inf for one that holds +inf. On torch the kernels see finite values only (±inf
+    replaced by `LOG0`, the result mapped back by the window maximum), so gradients
+    are finite everywhere; on NumPy, `sliding_op` (exact for infinite values)."""
+    if not is_torch(t):
+        return sliding_op(xp, t, w, n, LOGADDEXP)
+    import torch
+
+    if t.shape[-1] >= n + w - 1 and bool(torch.isfinite(t).all()):
+        return sliding_op(xp, t, w, n, LOGADDEXP)  # no window clipped, no infinity
+    top = sliding_max(xp, t.detach(), w, n)  # +-inf and NaN decide the value there
+    _, length = _blocks(n, max(w, 1))
+    safe = pad_to(xp, torch.where(torch.isfinite(t), t, LOG0), max(length, n + w - 1), LOG0)
+    L = sliding_op(xp, safe, w, n, LOGADDEXP)
+    return torch.where(torch.isfinite(top), L, top)
+
+
 def sliding_max(xp: Any, x: Any, w: int, n: int) -> Any:
     """Max over each window of ``w`` samples, ``n`` windows, -inf past the end."""
     return sliding_op(xp, x, w, n, MAX)
@@ -273,12 +320,14 @@ def exp_weighted_windows(x: np.ndarray, k: float, w: int, n: int, *, mean: bool
     with ``mean`` the Boltzmann mean ``m = sum x exp(k x) / sum exp(k x)`` (-inf for
     an empty window). None when some block of ``w`` samples spans
     more than `_MAX_BLOCK_SPAN` / k, or holds +inf or NaN: the caller then takes its
-    monoid (LSE's logaddexp, smooth's (L, m) pairs), exact for any values.
+    exact route (LSE's logaddexp scan, smooth's log-domain blocks).
 
     Inside a block shifted by its largest value, the weights ``exp(k (x - top))`` lie
     in (exp(-300), 1]: plain running sums (cumulative sums, in cache-sized groups of
     blocks), and one rescaling per pair of blocks, give every window, about a third of
-    the logaddexp scan's work. NumPy only (autograd takes the monoid)."""
+    the logaddexp scan's work. The mean sums ``(x - top) exp(k (x - top))``, never
+    ``x exp(...)`` (see `_block_windows`): its error is a few ulps of the value
+    whatever constant the values sit at. NumPy only (autograd takes the other routes)."""
     blocks, length = _blocks(n, w)
     m = min(x.shape[-1], length)
     X = np.full((*x.shape[:-1], length), -math.inf)
@@ -321,25 +370,32 @@ def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, f
     they end the signal; ``fa``, ``fb`` for each block that has its successor). Window
     ``j w + p`` (p >= 1) is block j from p, then block j+1 up to p-1, rescaled by
     ``fa`` and ``fb`` to the larger of the two blocks' shifts; window ``j w`` is
-    block j."""
-    E = X - shift[..., None]
-    E *= k
-    np.exp(E, out=E)  # in (exp(-300), 1]; 0 for -inf
+    block j.
+
+    The mean is ``ref + sum (x - ref) E / sum E`` with ``ref`` the window's shift (its
+    block's, or the larger of its two blocks'): each term ``(x - shift) E`` lies in
+    [-1/(k e), 0], and moving a block's sums to the other reference adds ``(shift -
+    ref) fa`` times its weight sum, of the same sign and bound. So no sum holds an
+    offset-sized term that cancels (``sum x E / sum E`` at x near -1e30 would)."""
+    Y = X - shift[..., None]  # <= 0; -inf for -inf
+    Y *= k  # k (x - shift)
+    E = np.exp(Y)  # in (exp(-300), 1]; 0 for -inf
     nxt = X.shape[-2] - 1  # blocks with a successor in X (g, or g - 1 at the end)
     a, b = fa[..., :nxt, None], fb[..., :nxt, None]
 
-    def windows(Z: np.ndarray) -> np.ndarray:
-        total = np.cumsum(Z[..., :g, ::-1], axis=-1)[..., ::-1]  # block j from p
+    def parts(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        suffix = np.cumsum(Z[..., :g, ::-1], axis=-1)[..., ::-1]  # block j from p
         prefix = np.cumsum(Z[..., 1:, :-1], axis=-1)  # block j+1 up to p-1, for p >= 1
-        total[..., :nxt, 1:] *= a
-        total[..., :nxt, 1:] += b * prefix
-        if nxt < g:
-            total[..., nxt:, 1:] = 0.0  # the last block's later windows start past n
-        return total
+        return suffix, prefix
 
-    den = windows(E)
-    empty = den == 0  # no weight: every value -inf, or past the end
     if not mean:
+        den, pE = parts(E)
+        den[..., :nxt, 1:] *= a
+        pE *= b
+        den[..., :nxt, 1:] += pE
+        if nxt < g:
+            den[..., nxt:, 1:] = 0.0  # the last block's later windows start past n
+        empty = den == 0  # no weight: every value -inf, or past the end
         ref = np.broadcast_to(shift[..., :g, None], den.shape).copy()  # den's unit: exp(k ref)
         ref[..., :nxt, 1:] = both[..., :nxt, None]
         with np.errstate(divide="ignore"):
@@ -348,11 +404,33 @@ def _block_windows(X: np.ndarray, shift: np.ndarray, k: float, fa: np.ndarray, f
         L[empty] = -math.inf
         return L
     with np.errstate(invalid="ignore"):
-        R = X * E
+        R = np.multiply(Y, E, out=Y)  # k (x - shift) E, each in [-1/e, 0]
     if has_neginf:
         R[E == 0] = 0.0  # -inf * 0
+    sE, pE = parts(E)
+    num, pR = parts(R)  # k times the sums
+    body = (..., slice(0, nxt), slice(1, None))  # windows over two blocks
+    num[body] *= a
+    tmp = sE[body] * ((k * (shift[..., :nxt, None] - both[..., :nxt, None])) * a)  # <= 0
+    num[body] += tmp
+    pR *= b
+    num[body] += pR
+    np.multiply(pE, (k * (shift[..., 1 : nxt + 1, None] - both[..., :nxt, None])) * b,
+                out=tmp)
+    num[body] += tmp
+    den = sE
+    den[body] *= a
+    pE *= b
+    den[body] += pE
+    if nxt < g:
+        num[..., nxt:, 1:] = 0.0  # the last block's later windows start past n
+        den[..., nxt:, 1:] = 0.0
+    empty = den == 0  # no weight: every value -inf, or past the end
+    den *= k
     with np.errstate(invalid="ignore", divide="ignore"):
-        m = windows(R) / den
+        m = np.divide(num, den, out=num)
+    m[..., :, 0] += shift[..., :g]
+    m[body] += both[..., :nxt, None]
     m[empty] = -math.inf
     return m
 

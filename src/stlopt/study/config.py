@@ -130,7 +130,9 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
                               f"{len(optimizers)} optimizers): at most {MAX_RUNS} in a study")
     metric_params = _option_tables(
         r, r.table(data, "metric"), "metric", METRICS,
-        lambda m, t: METRICS[m].resolve_params({**task.metric_params.get(m, {}), **t}))
+        lambda m, t: METRICS[m].resolve_params({
+            **METRICS[m].current_names(task.metric_params.get(m, {})),
+            **METRICS[m].current_names(t)}))
     options = _option_tables(r, r.table(data, "optimizer"), "optimizer", OPTIMIZERS,
                              lambda o, t: OPTIMIZERS[o].resolve_options(t))
     if "gradient" in optimizers:

@@ -93,9 +93,9 @@ def study_identity(study: Any) -> dict[str, Any]:
         "environment": study.environment,
         "budget": study.budget,
         "seeds": list(study.seeds),
-        "metrics": {m: METRICS[m].resolve_params({**task.metric_params.get(m, {}),
-                                                  **study.metric_params.get(m, {})})
-                    for m in study.metrics},
+        "metrics": {m: METRICS[m].resolve_params({
+            **METRICS[m].current_names(task.metric_params.get(m, {})),
+            **METRICS[m].current_names(study.metric_params.get(m, {}))}) for m in study.metrics},
         "optimizers": {o: OPTIMIZERS[o].resolve_options(study.options.get(o, {}))
                        for o in study.optimizers},
     })

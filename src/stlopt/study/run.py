@@ -55,9 +55,10 @@ class RunConfig:
 
     def params_for(self, metric: str) -> dict[str, Any]:
         """Task defaults overlaid with the run's own (for the optimised metric)."""
-        out = dict(self.task.metric_params.get(metric, {}))
+        info = METRICS[metric]
+        out = info.current_names(self.task.metric_params.get(metric, {}))
         if metric == self.metric:
-            out.update(self.metric_params)
+            out.update(info.current_names(self.metric_params))
         return out
 
 
