@@ -70,14 +70,20 @@ def main() -> None:
             times.append(time.perf_counter() - start)
         tp = min(times)
         rows.append(("panda (MuJoCo, 500 Hz control), one episode", tp, 16.0 / tp))
-        err = max(panda.tracking_error(task.nominal), panda.tracking_error(P[0]))
+        from stlopt.demo import SATISFYING
+
+        errs = {"nominal": panda.tracking_error(task.nominal),
+                "satisfying set": panda.tracking_error(task.params_from(SATISFYING)),
+                f"worst of {args.panda_episodes} random sets":
+                    max(panda.tracking_error(P[i]) for i in range(args.panda_episodes))}
     except Exception as exc:  # the sim extra may be missing
         rows.append((f"panda: {exc}", float("nan"), float("nan")))
-        err = float("nan")
+        errs = {}
     print(f"{'environment':<48}{'s / episode':>14}{'real-time x':>14}")
     for name, secs, rtf in rows:
         print(f"{name:<48}{secs:>14.6f}{rtf:>14.1f}")
-    print(f"panda tracking error (max over nominal and a random set): {1000 * err:.2f} mm")
+    for what, err in errs.items():
+        print(f"panda tracking error, {what}: {1000 * err:.2f} mm")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 Layout, fixed once for the whole library: each channel is an array of shape
 ``batch_shape x T`` (``[..., time]``), NumPy or torch; channels may have different
 but broadcastable batch shapes (a constant obstacle beside a batch of robots, say).
-A uniform grid is required because every window of metrics.md section 1 becomes a
+A uniform grid is required because every window (docs/semantics.md section 1.2) becomes a
 fixed offset range in samples; non-uniform data is refused unless the caller asks
 for `resample`, so no interpolation ever happens silently.
 """

@@ -54,6 +54,26 @@ def test_matches_a_fine_euler_integration():
     assert np.abs(out - np.stack([tr["x"], tr["y"]])).max() < 2e-5
 
 
+def test_within_a_micrometre_of_the_ode():
+    """The README's "within 1 um": against an adaptive high-order solver of the same ODE
+    (DOP853, rtol 1e-11) with the continuous reference, over the whole 16 s episode."""
+    from scipy.integrate import solve_ivp
+
+    p = paper_task().params_from(SATISFYING)
+    tr = PlanarEnv().run(p)
+    home, waypoints, durations = np.array([0.5, 0.0]), p[3:].reshape(3, 2), p[:3]
+
+    def rhs(t, s):
+        r = waypoint_profile(home, waypoints, durations, np.array([t]))[:, 0]
+        return np.concatenate([s[2:], 64.0 * (r - s[:2]) - 2 * 0.7 * 8.0 * s[2:]])
+
+    sol = solve_ivp(rhs, (0.0, 16.0), np.array([0.5, 0.0, 0.0, 0.0]), t_eval=tr.t,
+                    method="DOP853", rtol=1e-11, atol=1e-13, max_step=0.01)
+    assert sol.success
+    err = np.abs(sol.y[:2] - np.stack([tr["x"], tr["y"]])).max()
+    assert 0 < err < 1e-6, err
+
+
 def test_batch_equals_loop_and_seeded_noise():
     env = PlanarEnv(noise=0.5)
     rng = np.random.default_rng(0)

@@ -12,7 +12,8 @@ def rngs(seed=0):
 
 
 def test_planted_lse_unsoundness_is_found():
-    # metrics.md: OR(-0.1, -0.1) at k = 1 is +0.5931 although both disjuncts are false
+    # docs/semantics.md section 5.3: OR(-0.1, -0.1) at k = 1 is +0.5931 although both
+    # disjuncts are false
     tr = stlopt.Trace.from_arrays(dt=1.0, a=[-0.1], b=[-0.1])
     assert stlopt.robustness("a > 0 | b > 0", tr, "lse", k=1) > 0.59
     cell = check_sound("lse", 60, *rngs())

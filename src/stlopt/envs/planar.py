@@ -2,7 +2,8 @@
 through second-order dynamics.
 
 ``p'' = wn^2 (r - p) - 2 zeta wn p' + a`` per axis (natural frequency ``wn`` = 8
-rad/s, damping ratio ``zeta`` = 0.7, design.md), starting at rest at home; ``a`` is
+rad/s, damping ratio ``zeta`` = 0.7, docs/semantics.md section 8), starting at rest at
+home; ``a`` is
 optional Gaussian execution noise (an acceleration, std ``noise`` m/s^2, piecewise
 constant at the simulation rate), drawn from ``seed``. The system is linear and
 time-invariant, so an episode is a convolution of the input with the exact

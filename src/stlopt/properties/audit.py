@@ -1,4 +1,4 @@
-"""The measured audit of the seed paper's Table I (metrics.md section 9).
+"""The measured audit of the seed paper's Table I (docs/semantics.md section 6).
 
 Each property is a search for counter-examples; a cell holds the verdict, the cases
 tried, the counter-examples found and the worst one (small and printable). A "yes"

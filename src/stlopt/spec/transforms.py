@@ -3,7 +3,7 @@
 `flatten` merges nested same-kind ``And``/``Or`` into one n-ary node (the parser
 already does this for unparenthesised chains); `nnf` pushes negations onto the
 predicates, which the smooth metric needs for soundness; `horizon` is the span of
-future time a formula reads (metrics.md section 1); `depth` is the nesting that
+future time a formula reads (docs/semantics.md section 1.4); `depth` is the nesting that
 `parse` limits to `MAX_DEPTH` (the recursive walks here and in the evaluator rely on it).
 """
 
@@ -145,7 +145,8 @@ def nnf(f: Formula, *, negated: bool = False) -> Formula:
 
 
 def horizon(f: Formula) -> float:
-    """Seconds of future a formula reads beyond the evaluation time (metrics.md section 1)."""
+    """Seconds of future a formula reads beyond the evaluation time (docs/semantics.md
+    section 1.4)."""
     if isinstance(f, Predicate):
         return 0.0
     if isinstance(f, (Always, Eventually, Until, Release)):
