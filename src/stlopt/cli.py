@@ -482,7 +482,8 @@ def _optimize_show(r: dict[str, Any]) -> str:
 def _study_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", help="a study file (TOML), e.g. examples/paper-study.toml")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-    p.add_argument("--executor", default="local", help="local (process pool) or ray")
+    p.add_argument("--executor", default="local", help="local (process pool), ray, or inline "
+                   "(serial, in this process)")
     p.add_argument("--address", default=None, help="with --executor ray: the cluster address")
     p.add_argument("--db", default="results.db", help="the SQLite store (default results.db)")
     p.add_argument("--name", default=None, help="store the study under this name instead of "
@@ -601,10 +602,10 @@ def _properties_args(p: argparse.ArgumentParser) -> None:
 
 
 def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
-    from .properties.audit import AUDITED_METRICS, audit
+    from .properties.audit import audit
     from .properties.table import counterexamples, format_table
 
-    metrics = tuple(args.metric) if args.metric else AUDITED_METRICS
+    metrics = tuple(args.metric) if args.metric else METRICS.audited()
     for m in metrics:
         METRICS[m]
     if args.samples < 1:

@@ -12,7 +12,27 @@ from typing import Any
 
 from .errors import UnknownNameError, did_you_mean
 
-__all__ = ["Registry"]
+__all__ = ["Registry", "load"]
+
+
+def load(target: Any) -> Any:
+    """A registry entry's implementation: ``"package.module:attr"`` is imported on
+    first use (importing stlopt imports no metric, optimiser or environment it does not
+    use); anything else (a class, a function: a plug-in registered from code) is
+    itself. A missing optional dependency names the extra that installs it."""
+    if not isinstance(target, str):
+        return target
+    import importlib
+
+    module, _, attr = target.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except ModuleNotFoundError as exc:
+        if exc.name and module.startswith(exc.name.split(".")[0] + "."):
+            raise  # a module of the target's own package is missing: a real bug
+        from .extras import missing_extra
+
+        raise missing_extra(exc, f"{attr} ({module})") from None
 
 
 class Registry(Mapping[str, Any]):
@@ -27,6 +47,11 @@ class Registry(Mapping[str, Any]):
         if entry.name in self._entries:
             raise ValueError(f"{self.kind} {entry.name!r} is already registered")
         self._entries[entry.name] = entry
+
+    def unregister(self, name: str) -> None:
+        """Remove an entry (a plug-in's, a test's); unknown names are an error."""
+        self[name]  # raises with suggestions
+        del self._entries[name]
 
     def __getitem__(self, name: str) -> Any:
         try:

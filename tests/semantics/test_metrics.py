@@ -15,7 +15,6 @@ import stlopt
 from stlopt import Trace, robustness
 from stlopt.properties.generate import random_formula, random_trace_arrays
 from stlopt.semantics.agm import NormalizationWarning
-from stlopt.semantics.avg import in_fragment
 
 from naive import Ops, naive_signal
 
@@ -119,7 +118,7 @@ def test_fast_kernels_match_naive_reference(metric):
     checked = 0
     while checked < 60:
         f = random_formula(rng, depth=3, dt=0.5)
-        if metric == "avg" and not in_fragment(f):
+        if not stlopt.METRICS[metric].accepts(f):
             continue
         T = int(nrng.integers(2, 40))
         data = random_trace_arrays(nrng, T)

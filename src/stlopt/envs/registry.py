@@ -10,14 +10,14 @@ list environment names or channel sets by hand reads these entries.
 
 from __future__ import annotations
 
-import importlib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from ..errors import Error
-from ..options import Param, Registry, resolve
+from ..options import Param, resolve
+from ..registry import Registry, load
 
 __all__ = ["EnvInfo", "ENVIRONMENTS", "EnvSettingsError", "point", "number", "MAX_SAMPLES"]
 
@@ -57,7 +57,7 @@ def point(name: str, default: tuple[float, ...], doc: str = "") -> Param:
 @dataclass(frozen=True)
 class EnvInfo:
     name: str
-    target: str  # "module:Class"
+    target: Any  # "module:Class", or the class / factory itself (registered from code)
     summary: str
     channels: tuple[str, ...]
     n_params: int | None  # parameters the environment takes (None: any number)
@@ -78,14 +78,8 @@ class EnvInfo:
         return out
 
     def make(self, settings: Mapping[str, Any], *, bounds: Mapping[str, Any]) -> Any:
-        module, _, attr = self.target.partition(":")
         resolved = self.resolve_settings(settings)
-        try:
-            cls = getattr(importlib.import_module(module), attr)
-        except ModuleNotFoundError as exc:
-            from ..extras import missing_extra
-
-            raise missing_extra(exc, f"environment {self.name!r}") from None
+        cls = load(self.target)
         # bounds of channels this environment does not produce (a task's z on the
         # planar environment) would be refused by its traces
         return cls(bounds={k: v for k, v in bounds.items() if k in self.channels}, **resolved)

@@ -19,6 +19,6 @@ OPTIMIZERS.register(OptimizerInfo(
 OPTIMIZERS.register(OptimizerInfo(
     "gradient", "stlopt.optim.gradient:Adam",
     "Adam through the differentiable planar environment (torch)",
-    (positive("lr", 0.02, "learning rate, in unit-box units"),)))
+    (positive("lr", 0.02, "learning rate, in unit-box units"),), needs_gradient=True))
 
 __all__ = ["OPTIMIZERS", "Optimizer", "OptimizerInfo", "make_optimizer"]

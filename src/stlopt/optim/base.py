@@ -10,14 +10,14 @@ The run loop, the study runner and the CLI use only these methods.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..options import Param, Registry, resolve
+from ..options import Param, resolve
+from ..registry import Registry, load
 
 __all__ = ["Optimizer", "OptimizerInfo", "OPTIMIZERS", "make_optimizer"]
 
@@ -57,9 +57,10 @@ class OptimizerBase:
 @dataclass(frozen=True)
 class OptimizerInfo:
     name: str
-    target: str  # "module:Class"
+    target: Any  # "module:Class", or the class itself (a plug-in registered from code)
     summary: str
     option_specs: tuple[Param, ...] = ()
+    needs_gradient: bool = False  # told d value / d x: a differentiable environment and metric
 
     @property
     def options(self) -> dict[str, Any]:
@@ -81,9 +82,8 @@ def make_optimizer(name: str, dim: int, *, seed: int, x0: np.ndarray | None = No
     """A fresh optimiser ``name`` on ``[0, 1]^dim`` with validated options."""
     info = OPTIMIZERS[name]
     resolved = info.resolve_options(options)
-    module, _, attr = info.target.partition(":")
     try:
-        cls = getattr(importlib.import_module(module), attr)
+        cls = load(info.target)
         return cls(dim, seed=seed, x0=x0, **resolved)
     except ModuleNotFoundError as exc:
         from ..extras import missing_extra

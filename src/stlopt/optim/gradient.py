@@ -15,9 +15,7 @@ import numpy as np
 
 from .base import OptimizerBase
 
-__all__ = ["Adam", "GRADIENT_METRICS"]
-
-GRADIENT_METRICS = ("space", "lse", "smooth", "agm", "new")
+__all__ = ["Adam"]
 
 
 class Adam(OptimizerBase):

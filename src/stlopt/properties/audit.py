@@ -34,7 +34,6 @@ import numpy as np
 
 from ..errors import Error
 from ..semantics import METRICS, robustness, satisfied
-from ..semantics.avg import in_fragment
 from ..spec.ast import And, BinOp, Const, Formula, Or, Predicate, Var
 from ..spec.printer import to_text
 from ..tasks import paper_task
@@ -44,8 +43,8 @@ from .generate import random_formula, random_trace_arrays
 __all__ = ["Cell", "PROPERTIES", "audit", "AUDITED_METRICS"]
 
 PROPERTIES = ("weakly_smooth", "sound", "converges", "shadow_lifting", "scale_invariant")
-AUDITED_METRICS = ("space", "lse", "smooth", "agm", "avg", "new")
-_PARAMS: dict[str, dict[str, Any]] = {"agm": {"scale": 4.0}}  # random traces: a fixed scale
+# the metrics the seed paper makes claims for (a metric entry with claims is audited)
+AUDITED_METRICS = METRICS.audited()
 
 
 @dataclass
@@ -74,7 +73,7 @@ class Cell:
 def _value(f: Formula, tr: Trace, metric: str, **kw: Any) -> float:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return float(robustness(f, tr, metric, **{**_PARAMS.get(metric, {}), **kw}))
+        return float(robustness(f, tr, metric, **{**METRICS[metric].audit_params, **kw}))
 
 
 def _cases(rng: random.Random, nrng: np.random.Generator, metric: str, n: int, *,
@@ -82,7 +81,7 @@ def _cases(rng: random.Random, nrng: np.random.Generator, metric: str, n: int, *
     out = []
     while len(out) < n:
         f = random_formula(rng, depth=2, dt=1.0, smooth=smooth)
-        if metric == "avg" and not in_fragment(f):
+        if not METRICS[metric].accepts(f):
             continue
         data = random_trace_arrays(nrng, 30)
         data = {k: v / (2 * max(1e-9, np.abs(v).max())) for k, v in data.items()}
@@ -192,7 +191,7 @@ def check_shadow(metric: str, n: int, rng: random.Random, nrng: np.random.Genera
                 continue
             moved = vals.copy()
             moved[k] += delta if up else -delta
-            if metric == "agm" and abs(moved[k]) < 1e-9:
+            if abs(moved[k]) < 1e-9:  # not onto a branch point (AGM switches at 0)
                 continue
             before = Trace.from_arrays(dt=1.0, **{names[i]: [vals[i]] for i in range(m)})
             after = Trace.from_arrays(dt=1.0, **{names[i]: [moved[i]] for i in range(m)})
@@ -238,8 +237,8 @@ def _segment_values(f: Formula, A: dict[str, np.ndarray], B: dict[str, np.ndarra
     tr = Trace.from_arrays(dt=1.0, **chans)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        v = np.asarray(robustness(f, tr, metric, **_PARAMS.get(metric, {})), dtype=float)
-    if metric in ("avg", "time"):
+        v = np.asarray(robustness(f, tr, metric, **METRICS[metric].audit_params), dtype=float)
+    if not METRICS[metric].differentiable:
         return v, None
     import torch
 
@@ -249,7 +248,7 @@ def _segment_values(f: Formula, A: dict[str, np.ndarray], B: dict[str, np.ndarra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out = robustness(f, Trace.from_arrays(dt=1.0, **tchans), metric,
-                         **_PARAMS.get(metric, {}))
+                         **METRICS[metric].audit_params)
     if not out.requires_grad:  # predicates over constants only: a constant value
         return v, np.zeros_like(s)
     (g,) = torch.autograd.grad(out.sum(), st)
@@ -310,10 +309,10 @@ def check_smooth(metric: str, n: int, rng: random.Random, nrng: np.random.Genera
 # ------------------------------------------------------------------ convergence
 def check_converges(metric: str, n: int, rng: random.Random, nrng: np.random.Generator,
                     steps: int = 60) -> Cell:
-    from ..optim.gradient import GRADIENT_METRICS, Adam
+    from ..optim.gradient import Adam
 
     cell = Cell(metric, "converges", None)
-    if metric not in GRADIENT_METRICS:  # not measured, and shown so (n/a), never as a "no"
+    if not METRICS[metric].differentiable:  # not measured, and shown so (n/a), never as a "no"
         cell.note = "not measured: the metric has no gradient, so gradient ascent cannot run"
         return cell
     import torch
@@ -361,12 +360,13 @@ CHECKS = {"weakly_smooth": check_smooth, "sound": check_sound, "converges": chec
           "shadow_lifting": check_shadow, "scale_invariant": check_scale}
 
 
-def audit(metrics: tuple[str, ...] = AUDITED_METRICS, *, samples: int = 100, seed: int = 0,
+def audit(metrics: tuple[str, ...] | None = None, *, samples: int = 100, seed: int = 0,
           properties: tuple[str, ...] = PROPERTIES,
           progress: Callable[[str, str], None] | None = None) -> list[Cell]:
     """Every (metric, property) cell; ``samples`` random cases per cell (fewer gradient
     ascents: ``max(4, samples // 10)`` starts)."""
     cells = []
+    metrics = METRICS.audited() if metrics is None else metrics
     for metric in metrics:
         METRICS[metric]  # unknown names fail here, with suggestions
         for prop in properties:

@@ -13,7 +13,6 @@ current name; giving an alias and its name together is an error.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,6 +27,7 @@ from ..options import (
     positive,
     resolve,
 )
+from ..registry import load
 from .base import Semantics
 
 __all__ = ["Param", "MetricInfo", "MetricRegistry", "METRICS", "ParameterError"]
@@ -44,6 +44,21 @@ class MetricInfo:
     param_specs: tuple[Param, ...] = ()
     claims: Mapping[str, bool | None] = field(default_factory=dict)
     aliases: Mapping[str, str] = field(default_factory=dict)  # old name -> parameter name
+    # capabilities, read by the optimisers, the audit, the CLI and the tests instead of
+    # lists of metric names:
+    differentiable: bool = True  # torch gives useful gradients (time, avg: no)
+    fragment: Any = None  # "module:function" / function: formula -> bool, None: every formula
+    reference: Any = None  # "module:Class" / class: plain AND / OR for the naive reference
+    audit_params: Mapping[str, Any] = field(default_factory=dict)  # on unbounded traces
+
+    @property
+    def audited(self) -> bool:
+        """In the measured Table I: the metrics the seed paper makes claims for."""
+        return bool(self.claims)
+
+    def accepts(self, formula: Any) -> bool:
+        """Whether the metric evaluates ``formula`` (its fragment)."""
+        return True if self.fragment is None else bool(load(self.fragment)(formula))
 
     @property
     def params(self) -> dict[str, Any]:
@@ -82,16 +97,19 @@ class MetricInfo:
 
     def build(self, **params: Any) -> Semantics:
         """The metric's `Semantics` with validated parameters (defaults filled in)."""
-        resolved = self.resolve_params(params)
-        module, _, attr = self.target.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
-        return cls(**resolved)
+        return load(self.target)(**self.resolve_params(params))
 
 
 class MetricRegistry(Registry):
     """Name to `MetricInfo`; checks the claim names on registration."""
 
     kind = "metric"
+
+    def differentiable(self) -> tuple[str, ...]:
+        return tuple(n for n, m in self.items() if m.differentiable)
+
+    def audited(self) -> tuple[str, ...]:
+        return tuple(n for n, m in self.items() if m.audited)
 
     def register(self, info: MetricInfo) -> None:
         unknown = set(info.claims) - set(CLAIM_NAMES)
@@ -124,6 +142,7 @@ METRICS.register(
         summary="classical space robustness: AND = min, OR = max",
         source="Donzé & Maler 2010; Fainekos & Pappas 2009",
         claims=_claims("space"),
+        reference="stlopt.semantics.reference:MinMax",
     )
 )
 METRICS.register(
@@ -135,6 +154,8 @@ METRICS.register(
         param_specs=(choice("side", "right", ("right", "left"),
                             "right: theta+ (looks forward), left: theta- (looks back)"),),
         claims=_claims("time"),
+        differentiable=False,
+        reference="stlopt.semantics.reference:Time",
     )
 )
 METRICS.register(
@@ -145,6 +166,7 @@ METRICS.register(
         source="Pant, Abbas & Mangharam 2017",
         param_specs=(positive("k", 10.0, "sharpness: LSE tends to space robustness as k grows"),),
         claims=_claims("lse"),
+        reference="stlopt.semantics.reference:LSE",
     )
 )
 METRICS.register(
@@ -158,6 +180,7 @@ METRICS.register(
                      positive("k_and", 10.0, "sharpness of AND / always, the soft min "
                               "(log-sum-exp); old name k2")),
         claims=_claims("smooth"),
+        reference="stlopt.semantics.reference:Smooth",
         aliases={"k1": "k_or", "k2": "k_and"},
     )
 )
@@ -172,6 +195,8 @@ METRICS.register(
             mapping("scales", "a scale per predicate, keyed by its printed text"),
         ),
         claims=_claims("agm"),
+        reference="stlopt.semantics.reference:AGM",
+        audit_params={"scale": 4.0},
     )
 )
 METRICS.register(
@@ -181,6 +206,9 @@ METRICS.register(
         summary="averaged eventually / always (no nested temporal operators, no until)",
         source="Akazaki & Hasuo 2015",
         claims=_claims("avg"),
+        differentiable=False,
+        fragment="stlopt.semantics.avg:in_fragment",
+        reference="stlopt.semantics.reference:Avg",
     )
 )
 METRICS.register(
@@ -191,5 +219,6 @@ METRICS.register(
         source="Varnai & Dimarogonas 2020",
         param_specs=(positive("nu", 1.0, "sharpness: tends to space robustness as nu grows"),),
         claims=_claims("new"),
+        reference="stlopt.semantics.reference:NEW",
     )
 )

@@ -135,13 +135,11 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
             **METRICS[m].current_names(t)}))
     options = _option_tables(r, r.table(data, "optimizer"), "optimizer", OPTIMIZERS,
                              lambda o, t: OPTIMIZERS[o].resolve_options(t))
-    if "gradient" in optimizers:
-        from ..optim.gradient import GRADIENT_METRICS
-
-        bad = [m for m in metrics if m not in GRADIENT_METRICS]
+    for o in (o for o in optimizers if OPTIMIZERS[o].needs_gradient):
+        bad = [m for m in metrics if not METRICS[m].differentiable]
         if bad or not env_info.differentiable:
             what = ", ".join(bad) or env
-            raise r.fail("study.optimizers", "the gradient optimiser needs a differentiable "
+            raise r.fail("study.optimizers", f"optimizer {o!r} needs a differentiable "
                                              f"environment and metrics with gradients; not {what}")
     return Study(name=name, task=task, task_toml=task.text or "", environment=env, budget=budget,
                  seeds=seeds, metrics=metrics, optimizers=optimizers, metric_params=metric_params,

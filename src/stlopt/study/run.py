@@ -118,17 +118,16 @@ def _check(spec: RunConfig) -> None:
     info.resolve_options(spec.options)
     if not isinstance(spec.budget, int) or isinstance(spec.budget, bool) or spec.budget < 1:
         raise RunError(f"the budget must be at least 1 evaluation, got {spec.budget}")
-    if spec.optimizer == "gradient":
-        from ..optim.gradient import GRADIENT_METRICS
-
-        if spec.metric not in GRADIENT_METRICS:
-            raise RunError(f"the gradient optimiser needs a metric with gradients "
-                           f"({', '.join(GRADIENT_METRICS)}); {spec.metric!r} has none")
+    if info.needs_gradient:
+        able = METRICS.differentiable()
+        if spec.metric not in able:
+            raise RunError(f"optimizer {spec.optimizer!r} needs a metric with gradients "
+                           f"({', '.join(able)}); {spec.metric!r} has none")
         from ..envs import ENVIRONMENTS
 
         if not ENVIRONMENTS[spec.env_name].differentiable:
             able = [n for n, e in ENVIRONMENTS.items() if e.differentiable]
-            raise RunError(f"the gradient optimiser needs a differentiable environment "
+            raise RunError(f"optimizer {spec.optimizer!r} needs a differentiable environment "
                            f"({', '.join(able)}); {spec.env_name!r} has no gradients")
 
 

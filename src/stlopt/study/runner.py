@@ -32,7 +32,8 @@ from .store import Store, StoreLock, hold_worker_lock
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
            "worker_threads"]
 
-EXECUTORS = ("local", "ray")
+EXECUTORS = ("local", "ray", "inline")  # inline: serial, in this process (plug-ins
+# registered from code, debugging)
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _RETRIES = 2  # a run whose worker dies is tried twice more, then marked failed
 
@@ -220,6 +221,8 @@ def run_study(
         try:
             if executor == "local":
                 errors = _local(db, args, pending, workers, poll, store, sid)
+            elif executor == "inline":
+                errors = _inline(store, dict(grid), pending, sid, poll)
             else:
                 errors = _ray(db, args, pending, address, poll)
             poll()
@@ -283,6 +286,20 @@ def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
         if todo:
             print(f"stlopt study: a worker process died; {len(todo)} unfinished run(s) "
                   "restart from their stored evaluations", file=sys.stderr)
+    return errors
+
+
+def _inline(store: Store, grid: dict[str, RunConfig], keys: list[str], sid: int,
+            poll: Callable[[], None]) -> list[str]:
+    """Every run in this process, one after the other: what sees metrics, optimisers
+    and environments registered from code (spawned workers import only stlopt)."""
+    errors = []
+    for key in keys:
+        try:
+            execute_run(store, store.run(sid, key, grid[key]), grid[key],
+                        on_evaluation=lambda ev: poll())
+        except Exception as exc:  # recorded in the store by execute_run
+            errors.append(f"{key}: {_describe(exc)}")
     return errors
 
 
