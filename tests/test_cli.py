@@ -70,8 +70,10 @@ def test_eval_errors_exit_1_with_one_message(csv, capsys, argv, message):
     assert "Traceback" not in captured.err and captured.out == ""
 
 
-def test_demo_prints_the_paper_table(capsys):
-    assert main(["demo"]) == 0
+def test_episodes_prints_the_paper_table(capsys):
+    assert main(["demo"]) == 0  # the old name still works, and says it is the old name
+    assert "now `stlopt episodes`" in capsys.readouterr().err
+    assert main(["episodes"]) == 0
     lines = capsys.readouterr().out.splitlines()
     space = next(line for line in lines if line.startswith("space"))
     nominal, satisfying = map(float, space.split()[1:])

@@ -310,6 +310,7 @@ def _parse_assignments(text: str) -> dict[str, float]:
 def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     import time as _time
 
+    from .scoring import score
     from .tasks import load_task
 
     task = load_task(args.task)
@@ -335,15 +336,12 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
         "params": dict(zip(task.param_names, map(float, params), strict=True)),
         "seed": args.seed, "samples": trace.T, "duration": trace.t_end,
         "sim_seconds": sim_seconds,
-        "satisfied": bool(satisfied(task.formula, trace)),
         "metrics": {},
     }
-    for name in METRICS:
-        try:
-            value = robustness(task.formula, trace, name, **task.metric_params.get(name, {}))
-            result["metrics"][name] = float(value)
-        except Error as exc:  # a metric that cannot score this task says why
-            result["metrics"][name] = f"n/a: {exc}"
+    scores = score(task.formula, trace, task.metric_params)
+    result["satisfied"] = scores.satisfied
+    for name, value in scores.values.items():  # a metric that cannot score says why
+        result["metrics"][name] = value if value is not None else f"n/a: {scores.reasons[name]}"
     if args.plot:
         from .report.episode import plot_episode
 
@@ -629,18 +627,21 @@ def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
             "details": "" if fmt == "json" else counterexamples(cells)}
 
 
-# ------------------------------------------------------------------- demo
-def _demo_args(p: argparse.ArgumentParser) -> None:
+# ------------------------------------------------------------------- episodes
+def _episodes_args(p: argparse.ArgumentParser) -> None:
     pass
 
 
-def _demo_run(args: argparse.Namespace) -> dict[str, Any]:
-    from .demo import paper_demo
+def _episodes_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .episodes import paper_episodes
 
-    return paper_demo()
+    if args.command == "demo":
+        print("stlopt demo is now `stlopt episodes` (`make demo` runs a study); the old name "
+              "will go", file=sys.stderr)
+    return paper_episodes()
 
 
-def _demo_show(result: dict[str, Any]) -> str:
+def _episodes_show(result: dict[str, Any]) -> str:
     headers = ["metric", *result["traces"]]
     rows = [(m, *vals) for m, vals in result["table"].items()]
     rows.append(("satisfied", *result["satisfied"]))
@@ -668,8 +669,9 @@ COMMANDS: dict[str, Command] = {
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
-    "demo": ("two episodes of the paper task (planar), scored under every metric", _demo_args,
-             _demo_run, _demo_show),
+    "episodes": ("two episodes of the paper task (planar), scored under every metric",
+                 _episodes_args, _episodes_run, _episodes_show),
+    "demo": ("deprecated name of `episodes`", _episodes_args, _episodes_run, _episodes_show),
 }
 
 

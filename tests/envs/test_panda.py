@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import stlopt
-from stlopt.demo import SATISFYING
+from stlopt.episodes import SATISFYING
 from stlopt.tasks import paper_task
 
 

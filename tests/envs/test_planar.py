@@ -3,10 +3,10 @@ import pytest
 import torch
 
 import stlopt
-from stlopt.demo import SATISFYING
 from stlopt.envs import Environment
 from stlopt.envs.planar import PlanarEnv
 from stlopt.envs.profile import waypoint_profile
+from stlopt.episodes import SATISFYING
 from stlopt.tasks import paper_task
 
 

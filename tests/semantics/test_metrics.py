@@ -265,7 +265,7 @@ def test_soft_windows_far_from_zero_and_across_their_fast_route_limit(metric):
 def test_avg_kernel_error_is_relative_to_the_window():
     """Huge values just outside a window must not cost the window's tiny values
     their digits (the prefix-sum differences are local to the window)."""
-    from stlopt.semantics.running import running_max_sums
+    from stlopt.semantics.kernels.compiled import running_max_sums
 
     rng = np.random.default_rng(3)
     p = rng.uniform(0, 1e-6, size=300)

@@ -30,7 +30,7 @@ from ..spec.printer import to_text
 from ..spec.transforms import children, is_temporal
 from .backend import is_torch
 from .base import MinMaxSemantics, position
-from .running import running_max_sums
+from .kernels.compiled import running_max_sums
 from .windows import sliding_max, sliding_min
 
 __all__ = ["Avg", "in_fragment"]

@@ -266,7 +266,7 @@ class MinMaxSemantics(AggregatorSemantics):
         if (not isinstance(left, np.ndarray) or not isinstance(right, np.ndarray)
                 or np.isnan(left).any() or np.isnan(right).any()):
             return super().until(xp, left, right, a, b, n)
-        from .running import unbounded_until
+        from .kernels.compiled import unbounded_until
 
         width = right.shape[-1]  # right[k] is psi at output k + a
         phi = pad_to(np, left, max(n, width) + a, math.inf)

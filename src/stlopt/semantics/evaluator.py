@@ -54,8 +54,8 @@ from ..spec.transforms import channels, children, horizon, nnf
 from ..trace import Trace
 from .backend import namespace
 from .base import PredicateContext, Semantics, position
+from .boolean import Boolean
 from .registry import METRICS
-from .space import Boolean
 
 __all__ = ["robustness", "satisfied", "RobustnessSignal", "evaluate", "sample_offsets"]
 

@@ -4,7 +4,7 @@
 negation ``-`` (docs/semantics.md section 5.3). Computed with ``logaddexp`` (stable: no
 overflow for |k r| far beyond 1e4), windows by the O(T) block scheme with a
 log-cumulative-sum (on NumPy, where the signal allows, by shifted running sums:
-`windows.exp_weighted_windows`). n-ary nodes over finite NumPy arrays are reduced
+`kernels.soft_windows`). n-ary nodes over finite NumPy arrays are reduced
 in one go (`_SoftExtremum.reduce`: the extremum, then the shifted sum of
 exponentials, in cache-sized column chunks) rather than pairwise. Over-approximates
 max and under-approximates min by up to ``log(m)/k``, so it is not sound:
@@ -24,7 +24,8 @@ import numpy as np
 
 from .backend import chunked, is_torch, same_numpy
 from .base import Aggregator, AggregatorSemantics
-from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, exp_weighted_windows, logsumexp_windows
+from .kernels.soft_windows import exp_weighted_windows
+from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, logsumexp_windows
 
 __all__ = ["LSE", "soft_max", "soft_min"]
 

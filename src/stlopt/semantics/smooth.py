@@ -22,7 +22,7 @@ sit at (``r`` near -1e30 gives -1e30, not -1). The routes:
   (r - M) w``), rescaled on combination by ``exp(k (M_i - M))`` (`_combine`);
 - a value at one time (few windows): each window directly over its maximum;
 - NumPy signals whose blocks of ``w`` samples span at most 300/k: shifted running
-  sums in blocks (`windows.exp_weighted_windows`);
+  sums in blocks (`kernels.soft_windows`);
 - elsewhere, and on torch: the block scheme in the log domain with each block's
   maximum as its reference (`_log_windows`), O(T).
 
@@ -45,13 +45,13 @@ import numpy as np
 
 from .backend import chunked, is_torch, same_numpy
 from .base import Aggregator, AggregatorSemantics
+from .kernels.soft_windows import exp_weighted_windows
 from .lse import soft_min
 from .windows import (
     _DIRECT_MAX_N,
     LOG0,
     Monoid,
     State,
-    exp_weighted_windows,
     pad_to,
     sliding_max,
     window_view,

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,7 +20,8 @@ import numpy as np
 
 from ..errors import Error
 from ..optim import OPTIMIZERS, make_optimizer
-from ..semantics import METRICS, robustness, satisfied
+from ..scoring import score
+from ..semantics import METRICS, robustness
 from ..tasks import Task
 from ..trace import Trace
 from .codec import decode_trace, encode_trace
@@ -132,26 +132,12 @@ def _check(spec: RunConfig) -> None:
 
 
 def _score(spec: RunConfig, trace: Trace) -> tuple[float, dict[str, float | None], bool]:
-    """The value under every metric. AGM's clipping (the path left the channel bounds)
-    is recorded per evaluation as ``values["agm_clipped"]`` instead of a warning each time."""
-    from ..semantics.agm import NormalizationWarning
-
-    values: dict[str, float | None] = {}
-    for m in METRICS:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", NormalizationWarning)
-            try:
-                values[m] = float(robustness(spec.task.formula, trace, m, **spec.params_for(m)))
-            except Error:
-                values[m] = None
-        clipped = sum(w.message.count for w in caught
-                      if isinstance(w.message, NormalizationWarning))
-        if clipped:
-            values[f"{m}_clipped"] = float(clipped)
-    value = values[spec.metric]
+    """The optimised value, the stored values under every metric, and satisfaction."""
+    scores = score(spec.task.formula, trace, {m: spec.params_for(m) for m in METRICS})
+    value = scores.values[spec.metric]
     if value is None:  # the optimised metric must score: raise its own error
         robustness(spec.task.formula, trace, spec.metric, **spec.params_for(spec.metric))
-    return float(value), values, bool(satisfied(spec.task.formula, trace))
+    return float(value), scores.record(), scores.satisfied
 
 
 def run_optimization(
