@@ -70,7 +70,7 @@ def main() -> None:
             times.append(time.perf_counter() - start)
         tp = min(times)
         rows.append(("panda (MuJoCo, 500 Hz control), one episode", tp, 16.0 / tp))
-        from stlopt.demo import SATISFYING
+        from stlopt.episodes import SATISFYING
 
         errs = {"nominal": panda.tracking_error(task.nominal),
                 "satisfying set": panda.tracking_error(task.params_from(SATISFYING)),

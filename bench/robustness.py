@@ -36,7 +36,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 import stlopt
-from stlopt.demo import paper_spec_text
+from stlopt.episodes import paper_spec_text
 from stlopt.tasks import paper_task
 
 BOUNDS = dict(paper_task().channel_bounds)
