@@ -24,7 +24,14 @@ from .errors import TraceError, did_you_mean
 __all__ = ["Trace", "resample"]
 
 _UNIFORM_RTOL = 1e-6
-_MAX_SAMPLES = 10**9  # resample's grid: 8 GB per channel
+_MAX_SAMPLES = 10**8  # resample's grid: 800 MB per channel, already more than most machines
+# spare for several channels (10^9 asked for 8 GB each and died of a MemoryError)
+
+
+def _torch_float64() -> Any:
+    import torch
+
+    return torch.float64
 
 
 def _as_array(name: str, value: Any) -> Any:
@@ -32,7 +39,10 @@ def _as_array(name: str, value: Any) -> Any:
     if array_api_compat.is_torch_array(value):
         if value.dtype.is_complex:
             raise TraceError(f"channel {name!r} holds complex numbers; channels are real")
-        if not value.dtype.is_floating_point:
+        # float64 whatever came in: the kernels' identities and paddings (and their
+        # precision guarantees) are float64's; the cast is differentiable, so gradients
+        # still reach a float32 leaf (float32 / float16 traces crashed LSE and smooth)
+        if value.dtype != _torch_float64():
             value = value.double()
         return value
     if value is None:

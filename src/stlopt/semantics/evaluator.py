@@ -158,7 +158,17 @@ class _Walker:
             return left - right
         if e.op == "*":
             return left * right
-        return left / right
+        if isinstance(right, float) and right == 0.0 and isinstance(left, float):
+            raise EvaluationError(f"{to_text(e)!r} divides by zero")  # a formula built in code
+        out = left / right
+        # a division that is not finite anywhere makes the predicate meaningless even when
+        # a later operation hides it (z / (z / 0) = -0, with NaN gradients): refuse it here
+        finite = math.isfinite(out) if isinstance(out, float) else bool(
+            self.xp.all(self.xp.isfinite(out)))
+        if not finite:
+            raise EvaluationError(f"{to_text(e)!r} is not finite on the trace (division by "
+                                  "zero?)")
+        return out
 
     def raw(self, p: Predicate, lo: int, hi: int) -> Any:
         """The predicate's signed distance ``lhs - rhs`` (or ``rhs - lhs``) on ``[lo, hi)``."""

@@ -8,6 +8,7 @@ physical parameters, and builds the environments it names.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -170,8 +171,9 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
     bounds = {}
     for ch, rng in r.table(data, "channels").items():
         if (not isinstance(rng, list) or len(rng) != 2
-                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in rng)):
-            raise r.fail(f"channels.{ch}", f"expected [lo, hi], got {rng!r}")
+                or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                           and math.isfinite(v) for v in rng)):
+            raise r.fail(f"channels.{ch}", f"expected [lo, hi] of finite numbers, got {rng!r}")
         if not rng[0] < rng[1]:
             raise r.fail(f"channels.{ch}", f"expected lo < hi, got {rng!r}")
         bounds[ch] = (float(rng[0]), float(rng[1]))

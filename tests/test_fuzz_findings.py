@@ -1,0 +1,63 @@
+"""Defects the fuzzer (bench/fuzz.py) found, each pinned by its reproducer."""
+
+import numpy as np
+import pytest
+import torch
+
+import stlopt
+from stlopt.spec.ast import BinOp, Const, Predicate, Var
+from stlopt.tasks import paper_task
+from stlopt.tasks.task import TaskError, task_from_toml
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+@pytest.mark.parametrize("metric", ["space", "lse", "smooth", "agm", "new", "time"])
+def test_low_precision_torch_traces_evaluate_in_float64(dtype, metric):
+    """Before: float32 / float16 traces crashed LSE and smooth (a padding value that the
+    dtype cannot hold) and constants beyond their range."""
+    x = torch.tensor([0.0, 1.0, 0.5], dtype=dtype, requires_grad=metric != "time")
+    tr = stlopt.Trace({"x": x}, dt=1.0, bounds={"x": (-2.0, 2.0)})
+    sig = stlopt.robustness("F[0,1] x > 0.25 & G[0,5] x < 2", tr, metric, at="all")
+    ref = stlopt.robustness("F[0,1] x > 0.25 & G[0,5] x < 2",
+                            stlopt.Trace({"x": x.detach().double()}, dt=1.0,
+                                         bounds={"x": (-2.0, 2.0)}), metric, at="all")
+    assert sig.values.dtype == torch.float64
+    torch.testing.assert_close(sig.values.detach(), ref.values)
+    if metric != "time":
+        sig.values.sum().backward()
+        assert x.grad is not None and torch.isfinite(x.grad).all()
+    assert stlopt.robustness("1e39 > 2", tr) == pytest.approx(1e39)
+
+
+def test_a_formula_built_in_code_that_divides_by_zero_is_an_error():
+    phi = Predicate(Var("x"), ">", BinOp("/", Const(1.0), Const(0.0)))
+    tr = stlopt.Trace({"x": np.array([0.0])}, dt=1.0)
+    for metric in stlopt.METRICS:
+        with pytest.raises(stlopt.EvaluationError, match="divides by zero"):
+            stlopt.robustness(phi, tr, metric, scale=1.0) if metric == "agm" else \
+                stlopt.robustness(phi, tr, metric)
+    with pytest.raises(stlopt.EvaluationError, match="divides by zero"):
+        stlopt.satisfied(phi, tr)
+
+
+def test_a_hidden_infinite_division_is_refused_not_differentiated_into_nan():
+    """``z / (z / w)`` at w = 0 is -0: finite, but its gradients were NaN."""
+    z = torch.tensor([-0.39], dtype=torch.float64, requires_grad=True)
+    w = torch.tensor([0.0], dtype=torch.float64, requires_grad=True)
+    with pytest.raises(stlopt.EvaluationError, match="'z / w' is not finite on the trace"):
+        stlopt.robustness("z / (z / w) > 0", stlopt.Trace({"z": z, "w": w}, dt=1.0), "lse")
+    ok = stlopt.robustness("z / (z / w) > 0", stlopt.Trace({"z": z, "w": w + 2}, dt=1.0))
+    assert float(ok) == pytest.approx(2.0)
+
+
+def test_infinite_channel_bounds_are_refused_at_load():
+    text = paper_task().text.replace("y = [-0.35, 0.35]", "y = [-0.35, inf]")
+    with pytest.raises(TaskError, match=r"channels\.y: expected \[lo, hi\] of finite numbers"):
+        task_from_toml(text, source="t.toml")
+
+
+def test_resampling_onto_a_huge_grid_is_refused_before_allocating(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("t,x\n0,1\n0.5,2\n")
+    with pytest.raises(stlopt.TraceError, match="samples"):
+        stlopt.Trace.from_csv(path, resample=1e-9)
