@@ -61,3 +61,16 @@ def test_resampling_onto_a_huge_grid_is_refused_before_allocating(tmp_path):
     path.write_text("t,x\n0,1\n0.5,2\n")
     with pytest.raises(stlopt.TraceError, match="samples"):
         stlopt.Trace.from_csv(path, resample=1e-9)
+
+
+def test_values_beyond_a_metrics_range_are_refused_not_overflowed():
+    """Before: LSE on torch was off by a factor k at 1e300 (k r overflowed), NEW gave inf
+    on NumPy, and an overflowing predicate gave -inf under space but an error under avg."""
+    tr = stlopt.Trace({"x": np.array([0.0, 1.0])}, dt=1.0)
+    for metric, limit in (("lse", "1e+299"), ("new", "1e+150")):
+        with pytest.raises(stlopt.EvaluationError, match=f"beyond the {limit} that"):
+            stlopt.robustness("F[0, 1] x > 1e+300", tr, metric, at="all")
+    assert stlopt.robustness("F[0, 1] x > 1e+300", tr) == pytest.approx(-1e300 + 1)
+    for metric in ("space", "avg"):
+        with pytest.raises(stlopt.EvaluationError, match="overflows float64"):
+            stlopt.robustness("F[0, 1] x * 1e300 * 1e300 > 0", tr, metric)

@@ -72,6 +72,9 @@ class Semantics:
 
     name: ClassVar[str] = "?"
     needs_nnf: ClassVar[bool] = False
+    # the largest |predicate value| the metric's arithmetic represents (k r must not
+    # overflow in LSE, say); beyond it the evaluator refuses instead of returning inf
+    max_magnitude: float = math.inf
 
     def check(self, formula: Any, trace: Any) -> None:
         """Refuse formulas or traces the metric cannot evaluate (before any work)."""

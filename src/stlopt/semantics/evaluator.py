@@ -181,10 +181,16 @@ class _Walker:
                             dtype=self._dtype(), device=self._device())
         elif tuple(value.shape[:-1]) != self.trace.batch_shape:
             value = xp.broadcast_to(value, (*self.trace.batch_shape, hi - lo))
-        if _has_division(p) and not bool(xp.all(xp.isfinite(value))):
+        if not bool(xp.all(xp.isfinite(value))):  # the channels are finite: an overflow
+            why = "division by zero?" if _has_division(p) else "it overflows float64"
+            raise EvaluationError(f"predicate {to_text(p)!r} is not finite on the trace ({why})")
+        limit = self.sem.max_magnitude
+        if limit < math.inf and bool(xp.any(xp.abs(value) > limit)):
+            top = float(xp.max(xp.abs(value)))
             raise EvaluationError(
-                f"predicate {to_text(p)!r} is not finite on the trace (division by zero?)"
-            )
+                f"predicate {to_text(p)!r} reaches {top:.3g} on the trace, beyond the "
+                f"{limit:.3g} that {self.sem!r} represents without overflow: rescale the "
+                "predicate (e.g. divide it by a constant), or use space robustness")
         return value
 
     def predicate(self, p: Predicate, lo: int, hi: int) -> Any:

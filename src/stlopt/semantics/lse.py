@@ -92,6 +92,7 @@ class LSE(AggregatorSemantics):
 
     def __init__(self, k: float = 10.0) -> None:
         self.k = k
+        self.max_magnitude = 1e300 / max(k, 1.0)  # exp(k r) is taken as k r - shift
         self.conj = soft_min(k)
         self.disj = soft_max(k)
 

@@ -216,6 +216,8 @@ class NEW(Semantics):
 
     def __init__(self, nu: float = 1.0) -> None:
         self.nu = nu
+        # ratios (r - r_min) / r_min and their products with nu stay finite
+        self.max_magnitude = 1e150 / max(nu, 1.0)
 
     def __repr__(self) -> str:
         return f"NEW(nu={self.nu})"
