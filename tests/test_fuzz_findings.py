@@ -1,5 +1,7 @@
 """Defects the fuzzer (bench/fuzz.py) found, each pinned by its reproducer."""
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -68,7 +70,7 @@ def test_values_beyond_a_metrics_range_are_refused_not_overflowed():
     on NumPy, and an overflowing predicate gave -inf under space but an error under avg."""
     tr = stlopt.Trace({"x": np.array([0.0, 1.0])}, dt=1.0)
     for metric, limit in (("lse", "1e+299"), ("new", "1e+150")):
-        with pytest.raises(stlopt.EvaluationError, match=f"beyond the {limit} that"):
+        with pytest.raises(stlopt.EvaluationError, match=f"beyond the {re.escape(limit)} that"):
             stlopt.robustness("F[0, 1] x > 1e+300", tr, metric, at="all")
     assert stlopt.robustness("F[0, 1] x > 1e+300", tr) == pytest.approx(-1e300 + 1)
     for metric in ("space", "avg"):
