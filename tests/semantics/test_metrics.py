@@ -187,11 +187,11 @@ def _agm_friendly(f):
     from stlopt.spec.ast import BinOp, Const, Predicate
 
     def walk(g):
-        from stlopt.spec.transforms import _rebuild
+        from stlopt.spec.transforms import map_children
 
         if isinstance(g, Predicate):
             return Predicate(BinOp("+", g.lhs, Const(0.0123)), g.op, g.rhs)
-        return _rebuild(g, walk)
+        return map_children(g, walk)
 
     return walk(f)
 

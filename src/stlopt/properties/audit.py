@@ -146,12 +146,12 @@ def check_sound(metric: str, n: int, rng: random.Random, nrng: np.random.Generat
 # ------------------------------------------------------------------ scale invariance
 def _scaled(f: Formula, c: float) -> Formula:
     """Every predicate ``lhs op rhs`` as ``c * lhs op c * rhs`` (robustness times c)."""
-    from ..spec.transforms import _rebuild
+    from ..spec.transforms import map_children
 
     def walk(g: Formula) -> Formula:
         if isinstance(g, Predicate):
             return Predicate(BinOp("*", Const(c), g.lhs), g.op, BinOp("*", Const(c), g.rhs))
-        return _rebuild(g, walk)
+        return map_children(g, walk)
 
     return walk(f)
 

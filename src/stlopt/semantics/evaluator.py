@@ -91,6 +91,10 @@ class RobustnessSignal:
 _MAX_OFFSET = 2**62
 
 
+class _NotFinite(Exception):
+    """Raised inside a predicate's arithmetic; reported with the predicate's text."""
+
+
 def sample_offsets(interval: Interval, dt: float) -> tuple[int, int]:
     """``[a, b]`` seconds to the sample offsets ``a_k..b_k`` it covers (tolerance 1e-9 dt)."""
     a = math.ceil(min(interval.a / dt - _TOL, _MAX_OFFSET))
@@ -159,22 +163,25 @@ class _Walker:
         if e.op == "*":
             return left * right
         if isinstance(right, float) and right == 0.0 and isinstance(left, float):
-            raise EvaluationError(f"{to_text(e)!r} divides by zero")  # a formula built in code
+            raise _NotFinite(f"{to_text(e)!r} divides by zero")  # a formula built in code
         out = left / right
         # a division that is not finite anywhere makes the predicate meaningless even when
         # a later operation hides it (z / (z / 0) = -0, with NaN gradients): refuse it here
         finite = math.isfinite(out) if isinstance(out, float) else bool(
             self.xp.all(self.xp.isfinite(out)))
         if not finite:
-            raise EvaluationError(f"{to_text(e)!r} is not finite on the trace (division by "
-                                  "zero?)")
+            raise _NotFinite(f"{to_text(e)!r} is not finite on the trace (division by zero?)")
         return out
 
     def raw(self, p: Predicate, lo: int, hi: int) -> Any:
         """The predicate's signed distance ``lhs - rhs`` (or ``rhs - lhs``) on ``[lo, hi)``."""
         xp = self.xp
         with np.errstate(all="ignore"):  # non-finite results are reported below, not warned
-            lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
+            try:
+                lhs, rhs = self.expr(p.lhs, lo, hi), self.expr(p.rhs, lo, hi)
+            except _NotFinite as exc:
+                raise EvaluationError(f"predicate {to_text(p)!r} is not finite on the trace: "
+                                      f"{exc}") from None
             value = lhs - rhs if p.op in (">", ">=") else rhs - lhs
         if isinstance(value, float):  # a predicate over constants only
             value = xp.full((*self.trace.batch_shape, hi - lo), value,

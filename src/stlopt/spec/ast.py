@@ -9,7 +9,9 @@ are not associative, so ``a & b & c`` must stay one node with three children.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 __all__ = [
     "Expr",
@@ -31,6 +33,10 @@ __all__ = [
     "COMPARISONS",
     "ARITH_OPS",
     "MAX_DEPTH",
+    "children",
+    "with_children",
+    "map_children",
+    "fold",
 ]
 
 COMPARISONS = (">", ">=", "<", "<=")
@@ -152,3 +158,57 @@ class Release(_Node):
 
 
 Formula = Predicate | Not | And | Or | Always | Eventually | Until | Release
+
+
+T = TypeVar("T")
+
+
+# ---------------------------------------------------------------- traversal
+# Functions, not methods: And / Or already have a field called ``children``. Every
+# walker over formulas (transforms, the audit's rewrites, tests) goes through these
+# instead of its own chain of isinstance checks.
+def children(f: Formula) -> tuple[Formula, ...]:
+    """The sub-formulas of ``f`` in order (a predicate has none)."""
+    if isinstance(f, Predicate):
+        return ()
+    if isinstance(f, (Not, Always, Eventually)):
+        return (f.child,)
+    if isinstance(f, (And, Or)):
+        return f.children
+    return (f.left, f.right)
+
+
+def with_children(f: Formula, new: tuple[Formula, ...]) -> Formula:
+    """``f`` with its sub-formulas replaced by ``new`` (same operator and interval)."""
+    if isinstance(f, Predicate):
+        return f
+    if isinstance(f, Not):
+        return Not(new[0])
+    if isinstance(f, (And, Or)):
+        return type(f)(tuple(new))
+    if isinstance(f, (Always, Eventually)):
+        return type(f)(f.interval, new[0])
+    return type(f)(f.interval, new[0], new[1])
+
+
+def map_children(f: Formula, fn: Callable[[Formula], Formula]) -> Formula:
+    """``f`` with ``fn`` applied to each sub-formula (one level: ``fn`` recurses itself)."""
+    return with_children(f, tuple(fn(c) for c in children(f)))
+
+
+def fold(f: Formula, fn: Callable[[Formula, tuple[T, ...]], T]) -> T:
+    """Bottom-up: ``fn(node, results of its children)``, iteratively (no recursion
+    limit), each shared sub-formula once."""
+    done: dict[int, T] = {}
+    stack: list[tuple[Formula, bool]] = [(f, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if id(node) in done:
+            continue
+        kids = children(node)
+        if expanded or not kids:
+            done[id(node)] = fn(node, tuple(done[id(c)] for c in kids))
+        else:
+            stack.append((node, True))
+            stack.extend((c, False) for c in reversed(kids) if id(c) not in done)
+    return done[id(f)]

@@ -27,22 +27,16 @@ from .ast import (
     Release,
     Until,
     Var,
+    children,
+    fold,
+    map_children,
+    with_children,
 )
 
 __all__ = ["flatten", "nnf", "horizon", "channels", "predicates", "negate_predicate",
-           "children", "is_temporal", "depth"]
+           "children", "with_children", "map_children", "fold", "is_temporal", "depth"]
 
 _FLIP = {">": "<=", ">=": "<", "<": ">=", "<=": ">"}
-
-
-def children(f: Formula) -> tuple[Formula, ...]:
-    if isinstance(f, Predicate):
-        return ()
-    if isinstance(f, (Not, Always, Eventually)):
-        return (f.child,)
-    if isinstance(f, (And, Or)):
-        return f.children
-    return (f.left, f.right)
 
 
 def _subnodes(n: Formula | Expr) -> tuple[Formula | Expr, ...]:
@@ -97,19 +91,7 @@ def flatten(f: Formula) -> Formula:
             c = flatten(c)
             merged.extend(c.children if isinstance(c, kind) else (c,))
         return kind(tuple(merged))
-    return _rebuild(f, flatten)
-
-
-def _rebuild(f: Formula, fn) -> Formula:  # type: ignore[no-untyped-def]
-    if isinstance(f, Predicate):
-        return f
-    if isinstance(f, Not):
-        return Not(fn(f.child))
-    if isinstance(f, (And, Or)):
-        return type(f)(tuple(fn(c) for c in f.children))
-    if isinstance(f, (Always, Eventually)):
-        return type(f)(f.interval, fn(f.child))
-    return type(f)(f.interval, fn(f.left), fn(f.right))
+    return map_children(f, flatten)
 
 
 def negate_predicate(p: Predicate) -> Predicate:
@@ -147,11 +129,11 @@ def nnf(f: Formula, *, negated: bool = False) -> Formula:
 def horizon(f: Formula) -> float:
     """Seconds of future a formula reads beyond the evaluation time (docs/semantics.md
     section 1.4)."""
-    if isinstance(f, Predicate):
-        return 0.0
-    if isinstance(f, (Always, Eventually, Until, Release)):
-        return f.interval.b + max(horizon(c) for c in children(f))
-    return max(horizon(c) for c in children(f))
+    def step(g: Formula, below: tuple[float, ...]) -> float:
+        own = g.interval.b if is_temporal(g) else 0.0
+        return own + max(below, default=0.0)
+
+    return fold(f, step)
 
 
 @singledispatch
@@ -182,9 +164,8 @@ def _(e: Neg | Abs) -> set[str]:
 
 def predicates(f: Formula) -> list[Predicate]:
     """Every predicate, left to right (duplicates kept)."""
-    if isinstance(f, Predicate):
-        return [f]
-    return [p for c in children(f) for p in predicates(c)]
+    return fold(f, lambda g, below: [g] if isinstance(g, Predicate) else
+                [p for ps in below for p in ps])
 
 
 def channels(f: Formula | Expr) -> set[str]:
