@@ -73,13 +73,15 @@ def best_of(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
-def time_rtamt(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
+def time_rtamt(x: np.ndarray, y: np.ndarray, text: str | None = None
+               ) -> tuple[float, np.ndarray]:
+    """RTAMT's discrete-time offline monitor on ``text`` (default: the paper spec)."""
     import rtamt
 
     spec = rtamt.StlDiscreteTimeOfflineSpecification()
     spec.declare_var("x", "float")
     spec.declare_var("y", "float")
-    spec.spec = rtamt_spec_text()
+    spec.spec = rtamt_spec_text() if text is None else text
     spec.parse()
     data = {"time": list(range(len(x))), "x": x.tolist(), "y": y.tolist()}
     start = time.perf_counter()
@@ -224,7 +226,7 @@ def part4(args: argparse.Namespace) -> None:
             same = np.array_equal(sig.values, ref.values)
             cell = "skipped"
             if size <= args.until_rtamt_max:
-                secs, values = time_rtamt_spec(x, y, theirs)
+                secs, values = time_rtamt(x, y, theirs)
                 agree = np.allclose(values, sig.values, rtol=0, atol=1e-12)
                 cell = f"{secs:.3f}{'' if agree else ' (DIFFERS)'}"
             rows.append(f"{spec:<22}{f'{size:.0e}':>8}{fast:>12.4f}{loop:>12.4f}{cell:>14}"
@@ -234,20 +236,6 @@ def part4(args: argparse.Namespace) -> None:
           f"{args.repeat}; its offset loop and RTAMT once)")
     print(f"{'formula':<22}{'T':>8}{'stlopt':>12}{'loop':>12}{'RTAMT':>14}{'equal':>8}")
     print("\n".join(rows))
-
-
-def time_rtamt_spec(x: np.ndarray, y: np.ndarray, text: str) -> tuple[float, np.ndarray]:
-    import rtamt
-
-    spec = rtamt.StlDiscreteTimeOfflineSpecification()
-    spec.declare_var("x", "float")
-    spec.declare_var("y", "float")
-    spec.spec = text
-    spec.parse()
-    data = {"time": list(range(len(x))), "x": x.tolist(), "y": y.tolist()}
-    start = time.perf_counter()
-    out = spec.evaluate(data)
-    return time.perf_counter() - start, np.array([v for _, v in out])
 
 
 def stljax_bench(x: np.ndarray, y: np.ndarray, repeat: int) -> list[tuple[str, float]]:
