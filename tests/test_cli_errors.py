@@ -118,3 +118,39 @@ def test_report_properties_file_must_exist(tmp_path, capsys):
     fails(capsys, ["report", str(tmp_path / "r.db"), "-o", str(tmp_path / "rep"),
                    "--properties", str(tmp_path / "props.json")],
           "no properties file", "stlopt properties --out")
+
+
+def test_red_team_round_two(tmp_path, capsys):
+    """Found by the second hostile pass: a long inline formula read as a file name, a plot
+    of an unsupported kind, duplicated options, outputs checked only after the work."""
+    long_spec = " & ".join(["x > 0"] * 60)
+    csv = tmp_path / "t.csv"
+    csv.write_text("t,x\n0,1\n1,2\n")
+    assert main(["eval", long_spec, str(csv)]) == 0
+    capsys.readouterr()
+    fails(capsys, ["eval", "!" * 330 + "x > 0", str(csv)], "nesting deeper than 100 levels")
+    fails(capsys, ["simulate", TASK, "--plot", str(tmp_path / "p.txt")], "ending in .png")
+    fails(capsys, ["simulate", TASK, "--params", "d1=1,d1=2"], "gives d1 twice")
+    fails(capsys, ["eval", SPEC, NOMINAL, "--bounds", "x=0:1", "--bounds", "x=0:2"],
+          "channel 'x' twice")
+    fails(capsys, ["properties", "--samples", "1", "--out", str(tmp_path)], "is a folder")
+    from stlopt.report.html import ReportError, _table_one
+
+    bad = tmp_path / "props.json"
+    for text in ('{"a": 1}', '[{"metric": "x"}]', "not json"):
+        bad.write_text(text)
+        with pytest.raises(ReportError, match="not a properties file"):
+            _table_one(bad)
+
+
+def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys):
+    task = tmp_path / "u.toml"
+    from stlopt.tasks import paper_task
+
+    task.write_text(paper_task().text.replace("F[13, 15] C", "(x > 0 U[0, 1] y > 0)"))
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nname = "f"\ntask = "u.toml"\nbudget = 2\nseeds = 1\n'
+                     'metrics = ["avg"]\noptimizers = ["random"]\n')
+    assert main(["study", str(study), "--db", str(tmp_path / "r.db"), "--no-progress"]) == 1
+    out = capsys.readouterr().out
+    assert "1 run(s) failed" in out and "until" in out

@@ -53,6 +53,10 @@ def _read_spec(spec: str) -> tuple[str, str]:
         if path.is_dir():
             raise UsageError(f"{path} is a folder, not a specification file")
     except OSError as exc:
+        import errno
+
+        if exc.errno == errno.ENAMETOOLONG:  # too long for a file name: the formula itself
+            return spec, "spec"
         raise UsageError(f"cannot read {spec!r}: {exc.strerror}") from None
     if "\n" not in spec and path.suffix.lower() in _SPEC_SUFFIXES:
         raise UsageError(f"no specification file {spec!r} (to give the specification as "
@@ -95,6 +99,8 @@ def _parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
     out = {}
     for item in items:
         name, sep, rng = item.partition("=")
+        if name.strip() in out:
+            raise UsageError(f"--bounds gives channel {name.strip()!r} twice")
         lo, sep2, hi = rng.partition(":")
         try:
             if not (sep and sep2):
@@ -301,6 +307,8 @@ def _parse_assignments(text: str) -> dict[str, float]:
         try:
             if not sep:
                 raise ValueError
+            if key.strip() in out:
+                raise UsageError(f"--params gives {key.strip()} twice")
             out[key.strip()] = float(value)
         except ValueError:
             raise UsageError(f"--params takes NAME=VALUE,NAME=VALUE,..., got {item!r}") from None
@@ -321,6 +329,10 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
         check_seed(args.seed)
     outputs = {k: _output(getattr(args, k)) for k in ("plot", "render", "out")
                if getattr(args, k)}
+    for k in ("plot", "render"):
+        if k in outputs and outputs[k].suffix.lower() != ".png":
+            raise UsageError(f"--{k} writes a PNG image: give a file name ending in .png, "
+                             f"not {str(outputs[k])!r}")
     if "render" in outputs and not task.env_info(args.env).renders:
         from .envs import ENVIRONMENTS
 
@@ -608,6 +620,8 @@ def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
         METRICS[m]
     if args.samples < 1:
         raise UsageError(f"--samples must be at least 1, got {args.samples}")
+    if args.out:
+        _output(args.out)  # before the work, not after it
     total = len(metrics) * 5
     bar = _progress(total, initial=0, disable=args.json)
     bar.set_description("properties")
@@ -715,6 +729,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             text = show(result)
         print(text)
         sys.stdout.flush()
+        if args.command == "study" and result.get("failed"):
+            return 1  # the table is printed; the failed runs are listed and stored
     except Error as exc:
         return _fail(str(exc), as_json)
     except ModuleNotFoundError as exc:

@@ -298,6 +298,8 @@ class Trace:
         Every column needs a distinct, non-empty name (a leading byte-order mark is
         dropped); channels may have any name, ``t`` included when another column is time.
         """
+        if not isinstance(path, str | Path):
+            raise TraceError(f"from_csv takes a file path, got {type(path).__name__}")
         path = Path(path)
         rows: list[list[str]] = []
         try:

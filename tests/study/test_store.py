@@ -289,3 +289,39 @@ def test_a_non_finite_value_never_reaches_the_optimizer(monkeypatch):
     monkeypatch.setattr(run_module, "_score", lambda spec, trace: (float("inf"), {}, False))
     with pytest.raises(run_module.RunError, match="non-finite value inf at parameters"):
         run_optimization(spec)
+
+
+def test_damaged_values_are_named_not_crashed_on(tmp_path):
+    """Found by the second hostile pass: valid JSON of the wrong shape, a satisfied flag
+    of 7, an unknown state, a wrong-length point replayed on resume."""
+    db = tmp_path / "r.db"
+    run_study(study_from_toml(TINY), db, workers=1, progress=False)
+
+    def broken(sql):
+        copy = tmp_path / "c.db"
+        copy.write_bytes(db.read_bytes())
+        con = sqlite3.connect(copy)
+        con.executescript(sql)
+        con.commit()
+        con.close()
+        with pytest.raises(StoreError) as info, Store(copy, readonly=True) as store:
+            for run in store.runs():
+                store.evaluations(run["id"])
+        copy.unlink()
+        return str(info.value)
+
+    assert "values must map metric names to numbers" in broken(
+        "UPDATE evaluations SET \"values\"='[1,2]' WHERE idx=1")
+    assert "satisfied is 7" in broken("UPDATE evaluations SET satisfied=7 WHERE idx=0")
+    assert "x and params must be lists of one length" in broken(
+        "UPDATE evaluations SET x='[1,2]' WHERE idx=0")
+    assert "has the state 'weird'" in broken("UPDATE runs SET state='weird'")
+
+
+def test_a_study_file_refuses_an_alias_beside_its_name():
+    from stlopt.study.config import StudyError
+
+    with pytest.raises(StudyError, match="give one of them, not both"):
+        study_from_toml(TINY.replace('"lse"]', '"smooth"]').replace("[metric.lse]\nk = 1",
+                                                                   "[metric.smooth]\nk1 = 5\n"
+                                                                   "k_or = 6"))

@@ -62,9 +62,16 @@ def _table_one(path: str | Path | None) -> str:
 
     try:
         raw = json.loads(Path(path).read_text())
+        if not isinstance(raw, list) or not all(isinstance(d, dict) for d in raw):
+            raise ValueError("expected a list of cells, as `stlopt properties --out` writes")
         cells = [Cell(**d) for d in raw]
-    except (OSError, ValueError, TypeError) as exc:
-        raise ReportError(f"cannot read the properties file {str(path)!r}: {exc}") from None
+    except OSError as exc:
+        raise ReportError(f"cannot read the properties file {str(path)!r}: "
+                          f"{exc.strerror}") from None
+    except (ValueError, TypeError) as exc:
+        reason = str(exc) if isinstance(exc, ValueError) else "its cells have other fields"
+        raise ReportError(f"{path}: not a properties file of `stlopt properties --out` "
+                          f"({reason})") from None
     return (_html_table(*table_rows(cells)) + f"<p>{html.escape(LEGEND)}</p><pre>"
             f"{html.escape(counterexamples(cells))}</pre>")
 

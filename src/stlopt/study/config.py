@@ -39,6 +39,7 @@ __all__ = ["Study", "StudyError", "load_study", "study_from_toml", "run_key", "M
 
 _KEYS = ("name", "task", "environment", "budget", "seeds", "metrics", "optimizers")
 MAX_RUNS = 100_000  # a grid larger than this is a typo (seeds = 100000000), not a study
+MAX_BUDGET = 1_000_000  # evaluations per run: likewise
 
 
 def run_key(spec: RunConfig) -> str:
@@ -121,6 +122,8 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
     except TaskError as exc:
         raise r.fail("study.environment", str(exc)) from None
     budget = r.integer(head, "budget", "study", default=60, minimum=1)
+    if budget > MAX_BUDGET:
+        raise r.fail("study.budget", f"{budget} evaluations per run: at most {MAX_BUDGET}")
     seeds = _seeds(r, head.get("seeds", 1))
     metrics = r.names(head, "metrics", "study", METRICS, list(METRICS))
     optimizers = r.names(head, "optimizers", "study", OPTIMIZERS, ["bo", "cma", "random"])
@@ -130,9 +133,10 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
                               f"{len(optimizers)} optimizers): at most {MAX_RUNS} in a study")
     metric_params = _option_tables(
         r, r.table(data, "metric"), "metric", METRICS,
-        lambda m, t: METRICS[m].resolve_params({
-            **METRICS[m].current_names(task.metric_params.get(m, {})),
-            **METRICS[m].current_names(t)}))
+        lambda m, t: (METRICS[m].resolve_params(t),  # an alias beside its name: refused
+                      METRICS[m].resolve_params({
+                          **METRICS[m].current_names(task.metric_params.get(m, {})),
+                          **METRICS[m].current_names(t)})))
     options = _option_tables(r, r.table(data, "optimizer"), "optimizer", OPTIMIZERS,
                              lambda o, t: OPTIMIZERS[o].resolve_options(t))
     for o in (o for o in optimizers if OPTIMIZERS[o].needs_gradient):

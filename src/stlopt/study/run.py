@@ -164,6 +164,9 @@ def run_optimization(
             i = len(evaluations)
             if i < len(replay):
                 ev = replay[i]
+                if ev.x.shape != np.shape(x) or ev.params.shape != np.shape(x):
+                    raise RunError(f"resume: stored evaluation {i + 1} is damaged (it has "
+                                   f"{ev.x.size} coordinates, the task {np.size(x)})")
                 if not np.allclose(ev.x, x, rtol=0, atol=1e-12):
                     raise RunError(f"resume: evaluation {i + 1} of the stored run does not "
                                    "match what the optimiser asks now (different code or "

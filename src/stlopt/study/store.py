@@ -132,11 +132,17 @@ class Store:
             raise StoreError(f"{self.path} is an empty file, not a study database")
         quoted = urllib.parse.quote(str(self.path.resolve()))
         last: Exception | None = None
+        wal = Path(f"{self.path}-wal")
         for mode in ("mode=ro", "mode=ro&immutable=1"):
+            if "immutable" in mode and wal.exists() and wal.stat().st_size > 0:
+                raise self._unreadable_wal(wal)
             try:
                 db = sqlite3.connect(f"file:{quoted}?{mode}", uri=True, timeout=60.0,
                                      isolation_level=None)
-                db.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+                empty = db.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()[0] == 0
+                if empty and wal.exists() and wal.stat().st_size > 0:
+                    db.close()
+                    raise self._unreadable_wal(wal)
                 self._refuse_foreign(db)
                 return db
             except StoreError:
@@ -144,6 +150,14 @@ class Store:
             except sqlite3.DatabaseError as exc:  # WAL on a read-only folder: immutable
                 last = exc
         raise StoreError(self._explain(last))  # type: ignore[arg-type]
+
+    def _unreadable_wal(self, wal: Path) -> StoreError:
+        """Immutable mode ignores the write-ahead log: the newest data would be missing."""
+        return StoreError(
+            f"{self.path}: its write-ahead log {wal.name} holds data that cannot be read in a "
+            f"read-only folder (SQLite needs to create {self.path.name}-shm there); copy the "
+            "database with its -wal file to a writable folder, or run `sqlite3 FILE 'PRAGMA "
+            "wal_checkpoint'` where it is writable")
 
     def _explain(self, exc: Exception) -> str:
         text = str(exc)
@@ -321,10 +335,18 @@ class Store:
         for i, x, p, v, vals, s, w, t in rows:
             where = f"run {run_id}, evaluation {int(i) + 1}"
             try:
-                out.append(Evaluation(int(i), np.array(_loads(x, f"{where}: x"), dtype=float),
-                                      np.array(_loads(p, f"{where}: params"), dtype=float),
-                                      float(v), _loads(vals, f"{where}: values"), bool(s),
-                                      float(w), bytes(t)))
+                xs = np.array(_loads(x, f"{where}: x"), dtype=float)
+                ps = np.array(_loads(p, f"{where}: params"), dtype=float)
+                values = _loads(vals, f"{where}: values")
+                if xs.ndim != 1 or ps.shape != xs.shape:
+                    raise ValueError("x and params must be lists of one length")
+                if not isinstance(values, dict) or not all(
+                        v is None or isinstance(v, int | float) for v in values.values()):
+                    raise ValueError("values must map metric names to numbers")
+                if s not in (0, 1):
+                    raise ValueError(f"satisfied is {s!r}, not 0 or 1")
+                out.append(Evaluation(int(i), xs, ps, float(v), values, bool(s), float(w),
+                                      bytes(t)))
             except (TypeError, ValueError) as exc:
                 raise StoreError(f"{self.path}: {where} is damaged ({exc})") from None
         return out
@@ -339,6 +361,9 @@ class Store:
         for row in self._query(query + " ORDER BY id", args):
             d = dict(zip(_RUN_COLS, row, strict=True))
             where = f"run {d['key']!r}"
+            if d["state"] not in ("running", "done", "failed"):
+                raise StoreError(f"{self.path}: {where} has the state {d['state']!r} (running, "
+                                 "done or failed expected): the database is damaged")
             d["metric_params"] = _loads(d["metric_params"], f"{where}: metric_params")
             d["options"] = _loads(d["options"], f"{where}: options")
             d["stop"] = _loads(d["stop"], f"{where}: stop") if d["stop"] else {}
