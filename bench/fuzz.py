@@ -870,6 +870,10 @@ _DOCUMENTED = (
     ("avg", "does not support nested temporal operators"),
     ("agm", "which has no bounds"),
     ("agm", "cannot bound predicate"),
+    # README "Semantics conventions": values beyond what the metric's arithmetic holds
+    ("lse", "represents without overflow"),
+    ("smooth", "represents without overflow"),
+    ("new", "represents without overflow"),
 )
 
 
