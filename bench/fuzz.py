@@ -82,7 +82,7 @@ import numpy as np  # noqa: E402
 import stlopt  # noqa: E402
 import stlopt.cli  # noqa: E402
 from stlopt.envs import ENVIRONMENTS  # noqa: E402
-from stlopt.spec.ast import (  # noqa: E402
+from stlopt.stl.ast import (  # noqa: E402
     Abs,
     Always,
     And,
@@ -216,7 +216,7 @@ def canonical(f: Formula) -> bool:
 
 
 def depth(f: Formula | Expr) -> int:
-    """`stlopt.spec.transforms.depth`'s count (every node but channels and numbers)."""
+    """`stlopt.stl.transforms.depth`'s count (every node but channels and numbers)."""
     if isinstance(f, (Var, Const)):
         return 0
     if isinstance(f, (Neg, Abs)):
@@ -740,7 +740,7 @@ def formula_source(case: Case) -> str:
             return f"phi = stlopt.parse({text!r})"
     except Exception:
         pass
-    return ("from stlopt.spec.ast import *  # noqa\n"
+    return ("from stlopt.stl.ast import *  # noqa\n"
             f"phi = {case.formula!r}")
 
 

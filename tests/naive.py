@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from stlopt.spec.ast import (
+from stlopt.stl.ast import (
     Abs,
     Always,
     And,
@@ -30,7 +30,7 @@ from stlopt.spec.ast import (
     Until,
     Var,
 )
-from stlopt.spec.transforms import nnf
+from stlopt.stl.transforms import nnf
 
 INF = math.inf
 

@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import stlopt
-from stlopt.spec.ast import (
+from stlopt.stl.ast import (
     Abs,
     Always,
     And,

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 import stlopt
-from stlopt.spec.ast import BinOp, Const, Predicate, Var
+from stlopt.stl.ast import BinOp, Const, Predicate, Var
 from stlopt.tasks import paper_task
 from stlopt.tasks.task import TaskError, task_from_toml
 

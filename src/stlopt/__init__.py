@@ -14,7 +14,7 @@ from .errors import (
 )
 from .semantics import METRICS, RobustnessSignal, robustness, satisfied
 from .semantics.registry import ParameterError
-from .spec import Formula, horizon, nnf, parse, to_text
+from .stl import Formula, horizon, nnf, parse, to_text
 from .trace import Trace, resample
 
 __version__ = "0.2.0"

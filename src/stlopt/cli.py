@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import METRICS, Error, Trace, parse, robustness, satisfied
-from .spec.transforms import horizon
+from .stl.transforms import horizon
 
 __all__ = ["main", "COMMANDS"]
 

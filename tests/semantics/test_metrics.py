@@ -184,10 +184,10 @@ def test_long_windows_match_naive_reference(metric):
 def _agm_friendly(f):
     """AGM's branches switch at exactly 0, where rounding decides: keep predicates'
     constants off the trace's grid of values (they are multiples of 0.005)."""
-    from stlopt.spec.ast import BinOp, Const, Predicate
+    from stlopt.stl.ast import BinOp, Const, Predicate
 
     def walk(g):
-        from stlopt.spec.transforms import map_children
+        from stlopt.stl.transforms import map_children
 
         if isinstance(g, Predicate):
             return Predicate(BinOp("+", g.lhs, Const(0.0123)), g.op, g.rhs)

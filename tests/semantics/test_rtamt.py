@@ -16,7 +16,7 @@ import pytest
 
 import stlopt
 from stlopt.properties.generate import CHANNELS, random_formula, random_trace_arrays
-from stlopt.spec.ast import (
+from stlopt.stl.ast import (
     Abs,
     Always,
     And,
@@ -106,7 +106,7 @@ def test_space_matches_rtamt(chunk):
 
 
 def _nodes(f):
-    from stlopt.spec.transforms import children
+    from stlopt.stl.transforms import children
 
     yield f
     for c in children(f):

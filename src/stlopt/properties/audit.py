@@ -34,8 +34,8 @@ import numpy as np
 
 from ..errors import Error
 from ..semantics import METRICS, robustness, satisfied
-from ..spec.ast import And, BinOp, Const, Formula, Or, Predicate, Var
-from ..spec.printer import to_text
+from ..stl.ast import And, BinOp, Const, Formula, Or, Predicate, Var
+from ..stl.printer import to_text
 from ..tasks import paper_task
 from ..trace import Trace
 from .generate import random_formula, random_trace_arrays
@@ -85,7 +85,7 @@ def _cases(rng: random.Random, nrng: np.random.Generator, metric: str, n: int, *
             continue
         data = random_trace_arrays(nrng, 30)
         data = {k: v / (2 * max(1e-9, np.abs(v).max())) for k, v in data.items()}
-        from ..spec.transforms import horizon
+        from ..stl.transforms import horizon
 
         if horizon(f) > 29:
             continue
@@ -146,7 +146,7 @@ def check_sound(metric: str, n: int, rng: random.Random, nrng: np.random.Generat
 # ------------------------------------------------------------------ scale invariance
 def _scaled(f: Formula, c: float) -> Formula:
     """Every predicate ``lhs op rhs`` as ``c * lhs op c * rhs`` (robustness times c)."""
-    from ..spec.transforms import map_children
+    from ..stl.transforms import map_children
 
     def walk(g: Formula) -> Formula:
         if isinstance(g, Predicate):

@@ -12,7 +12,7 @@ import random
 
 import numpy as np
 
-from stlopt.spec.ast import (
+from stlopt.stl.ast import (
     Abs,
     Always,
     And,

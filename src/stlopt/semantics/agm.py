@@ -48,9 +48,9 @@ import array_api_compat
 import numpy as np
 
 from ..errors import EvaluationError
-from ..spec.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
-from ..spec.printer import to_text
-from ..spec.transforms import predicates
+from ..stl.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
+from ..stl.printer import to_text
+from ..stl.transforms import predicates
 from .backend import chunked, same_numpy
 from .base import Aggregator, AggregatorSemantics, PredicateContext
 from .windows import ADD, Monoid, sliding_min, sliding_op
@@ -239,7 +239,7 @@ class AGM(AggregatorSemantics):
             return float(self.scales[text])
         if self.scale is not None:
             return float(self.scale)
-        from ..spec.transforms import channels
+        from ..stl.transforms import channels
 
         missing = sorted(channels(p) - set(trace.bounds))
         if missing:

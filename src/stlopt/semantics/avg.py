@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import EvaluationError
-from ..spec.ast import Formula, Release, Until
-from ..spec.printer import to_text
-from ..spec.transforms import children, is_temporal
+from ..stl.ast import Formula, Release, Until
+from ..stl.printer import to_text
+from ..stl.transforms import children, is_temporal
 from .backend import is_torch
 from .base import MinMaxSemantics, position
 from .kernels.compiled import running_max_sums

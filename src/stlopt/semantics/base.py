@@ -32,7 +32,7 @@ __all__ = ["Semantics", "Aggregator", "AggregatorSemantics", "MinMaxSemantics",
 def position(root: Any, node: Any) -> str:
     """Where ``node`` sits in ``root``, for messages: ``"the top"`` or the path of
     ``Class[child index]`` steps from the root, e.g. ``"Eventually[0] > Or[1]"``."""
-    from ..spec.transforms import children
+    from ..stl.transforms import children
 
     def path(f: Any, trail: tuple[str, ...]) -> tuple[str, ...] | None:
         if f is node:

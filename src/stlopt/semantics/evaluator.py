@@ -30,7 +30,7 @@ import array_api_compat
 import numpy as np
 
 from ..errors import EvaluationError, HorizonError, SpecError, TraceError, UnknownChannelError
-from ..spec.ast import (
+from ..stl.ast import (
     Abs,
     Always,
     And,
@@ -48,9 +48,9 @@ from ..spec.ast import (
     Until,
     Var,
 )
-from ..spec.parser import parse
-from ..spec.printer import number, to_text
-from ..spec.transforms import channels, children, horizon, nnf
+from ..stl.parser import parse
+from ..stl.printer import number, to_text
+from ..stl.transforms import channels, children, horizon, nnf
 from ..trace import Trace
 from .backend import namespace
 from .base import PredicateContext, Semantics, position

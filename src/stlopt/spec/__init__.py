@@ -1,29 +1,11 @@
-"""The STL specification language: AST, parser, printer and transforms."""
+"""Deprecated name of `stlopt.stl`, the specification language (renamed in 0.2: "spec"
+meant four things here). ``stlopt.spec`` and its submodules keep working as aliases."""
 
-from .ast import (
-    Abs,
-    Always,
-    And,
-    BinOp,
-    Const,
-    Eventually,
-    Expr,
-    Formula,
-    Interval,
-    Neg,
-    Not,
-    Or,
-    Predicate,
-    Release,
-    Until,
-    Var,
-)
-from .parser import parse
-from .printer import to_text
-from .transforms import channels, flatten, horizon, nnf, predicates
+import sys
 
-__all__ = [
-    "Abs", "And", "Always", "BinOp", "Const", "Eventually", "Expr", "Formula", "Interval",
-    "Neg", "Not", "Or", "Predicate", "Release", "Until", "Var",
-    "parse", "to_text", "channels", "flatten", "horizon", "nnf", "predicates",
-]
+from ..stl import *  # noqa: F403 - the same names
+from ..stl import __all__, ast, parser, printer, transforms  # noqa: F401
+
+for _name, _module in {"ast": ast, "parser": parser, "printer": printer,
+                       "transforms": transforms}.items():
+    sys.modules[f"{__name__}.{_name}"] = _module

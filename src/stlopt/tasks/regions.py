@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..spec.ast import Always, And, Const, Eventually, Formula, Predicate, Var
-from ..spec.transforms import children
+from ..stl.ast import Always, And, Const, Eventually, Formula, Predicate, Var
+from ..stl.transforms import children
 
 __all__ = ["Region", "regions"]
 

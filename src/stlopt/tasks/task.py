@@ -20,8 +20,8 @@ import numpy as np
 from ..checked_toml import TomlReader, read_text
 from ..envs import ENVIRONMENTS
 from ..errors import Error, SpecError, did_you_mean
-from ..spec import Formula, parse
-from ..spec.transforms import channels as formula_channels
+from ..stl import Formula, parse
+from ..stl.transforms import channels as formula_channels
 
 __all__ = ["Task", "TaskError", "load_task", "paper_task", "ENVIRONMENTS"]
 

@@ -106,7 +106,7 @@ def parse(
     Every fault is a `SpecError`: text that is not a specification (binary data: NUL
     bytes, control characters, undecodable bytes), numbers that are not finite or
     constant expressions that fold to a non-finite value or divide by zero, and
-    nesting deeper than `MAX_DEPTH` levels (`stlopt.spec.transforms.depth`).
+    nesting deeper than `MAX_DEPTH` levels (`stlopt.stl.transforms.depth`).
     """
     if isinstance(text, (bytes, bytearray, memoryview)):
         text = _decode(bytes(text), source)

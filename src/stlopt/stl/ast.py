@@ -42,7 +42,7 @@ __all__ = [
 COMPARISONS = (">", ">=", "<", "<=")
 ARITH_OPS = ("+", "-", "*", "/")
 
-#: The deepest nesting `parse` accepts (`stlopt.spec.transforms.depth`: every operator,
+#: The deepest nesting `parse` accepts (`stlopt.stl.transforms.depth`: every operator,
 #: comparison and ``abs`` inside another is one level; channels and numbers are none).
 #: The evaluator, the printer and the transforms recurse once per level, up to four
 #: Python frames each (the evaluator on an n-ary ``And`` under the time metric): 100

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 import stlopt
-from stlopt.spec import And, Const, Not, Predicate, Var, parse
-from stlopt.spec.ast import MAX_DEPTH, Always, Interval
-from stlopt.spec.printer import number
-from stlopt.spec.transforms import depth, flatten, horizon, nnf
+from stlopt.stl import And, Const, Not, Predicate, Var, parse
+from stlopt.stl.ast import MAX_DEPTH, Always, Interval
+from stlopt.stl.printer import number
+from stlopt.stl.transforms import depth, flatten, horizon, nnf
 
 
 def _message(text, **kw):

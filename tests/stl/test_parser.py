@@ -6,8 +6,8 @@ from hypothesis import strategies as st
 
 import stlopt
 from stlopt.properties.generate import random_formula
-from stlopt.spec import And, Const, Eventually, Interval, Not, Or, Predicate, Until, Var, parse
-from stlopt.spec.ast import Abs, BinOp, Neg, Release
+from stlopt.stl import And, Const, Eventually, Interval, Not, Or, Predicate, Until, Var, parse
+from stlopt.stl.ast import Abs, BinOp, Neg, Release
 
 
 def P(name, op, value):
