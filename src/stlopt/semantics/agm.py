@@ -217,13 +217,9 @@ class AGM(AggregatorSemantics):
         self.scales = dict(scales or {})
         self.conj = Aggregator(_SUMS, _and_lift, _and_finish)
         self.disj = Aggregator(_SUMS, _or_lift, _or_finish)
-        self._scale_of: dict[Predicate, float] = {}
-        self.clipped = 0
 
-    def check(self, formula: Formula, trace: Any) -> None:
-        """Fix every predicate's scale before evaluating (and name what is missing)."""
-        self._scale_of = {}
-        self.clipped = 0
+    def prepare(self, formula: Formula, trace: Any) -> dict[Predicate, float]:
+        """Every predicate's scale, fixed before evaluating (and what is missing named)."""
         texts = {to_text(p): p for p in predicates(formula)}
         unknown = sorted(set(self.scales) - set(texts))
         if unknown:
@@ -231,8 +227,7 @@ class AGM(AggregatorSemantics):
                 f"scales= names predicate(s) not in the formula: {', '.join(map(repr, unknown))}"
                 f"; its predicates are {', '.join(map(repr, texts))}"
             )
-        for text, p in texts.items():
-            self._scale_of[p] = self._scale_for(p, text, trace)
+        return {p: self._scale_for(p, text, trace) for text, p in texts.items()}
 
     def _scale_for(self, p: Predicate, text: str, trace: Any) -> float:
         if text in self.scales:
@@ -271,13 +266,12 @@ class AGM(AggregatorSemantics):
         return _window(xp, x, w, n, is_and=False)
 
     def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
-        r = value / self._scale_of[ctx.predicate]
+        r = value / ctx.prepared[ctx.predicate]
         if r.shape == () or r.shape[-1] == 0 or (bool(xp.max(r) <= 1.0)
                                                   and bool(xp.min(r) >= -1.0)):
             return r  # nothing to clip (two reductions, no temporary)
         outside = int(xp.sum(xp.astype(xp.abs(r) > 1.0, xp.int64)))
         if outside:
-            self.clipped += outside
             warnings.warn(NormalizationWarning(
                 f"AGM clipped {outside} value(s) of predicate {to_text(ctx.predicate)!r} "
                 "to [-1, 1]: the trace leaves the channel bounds (or the scale is too small)",

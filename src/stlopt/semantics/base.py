@@ -49,15 +49,17 @@ def position(root: Any, node: Any) -> str:
 
 class PredicateContext:
     """What a predicate override may need beyond its raw value on ``[lo, hi)``:
-    the predicate node, the trace, and ``values(a, b)``, the raw values on any other
-    sample range (time robustness looks past ``hi`` to the end of the current run)."""
+    the predicate node, the trace, ``values(a, b)``, the raw values on any other
+    sample range (time robustness looks past ``hi`` to the end of the current run),
+    and ``prepared``, what the metric's `Semantics.prepare` returned for this
+    evaluation (AGM: each predicate's scale)."""
 
-    __slots__ = ("predicate", "trace", "lo", "hi", "values")
+    __slots__ = ("predicate", "trace", "lo", "hi", "values", "prepared")
 
     def __init__(self, predicate: Any, trace: Any, lo: int, hi: int,
-                 values: Callable[[int, int], Any]) -> None:
+                 values: Callable[[int, int], Any], prepared: Any = None) -> None:
         self.predicate, self.trace, self.lo, self.hi = predicate, trace, lo, hi
-        self.values = values
+        self.values, self.prepared = values, prepared
 
 
 class Semantics:
@@ -77,7 +79,15 @@ class Semantics:
     max_magnitude: float = math.inf
 
     def check(self, formula: Any, trace: Any) -> None:
-        """Refuse formulas or traces the metric cannot evaluate (before any work)."""
+        """Refuse formulas or traces the metric cannot evaluate (before any work), on
+        the formula as the user wrote it (so positions in messages are theirs)."""
+
+    def prepare(self, formula: Any, trace: Any) -> Any:
+        """What this evaluation needs fixed before the walk, computed on the formula the
+        hooks will see (after the NNF where ``needs_nnf``); handed to the predicate hook
+        as ``ctx.prepared``. A `Semantics` keeps no state between evaluations: one
+        instance may evaluate many traces, from several threads."""
+        return None
 
     def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
         return value

@@ -131,11 +131,12 @@ def _horizon_samples(f: Formula, dt: float) -> int:
 
 
 class _Walker:
-    __slots__ = ("trace", "sem", "xp", "T", "dt")
+    __slots__ = ("trace", "sem", "xp", "T", "dt", "prepared")
 
-    def __init__(self, trace: Trace, sem: Semantics) -> None:
+    def __init__(self, trace: Trace, sem: Semantics, prepared: Any = None) -> None:
         self.trace = trace
         self.sem = sem
+        self.prepared = prepared
         self.xp = namespace(*trace.channels.values())
         self.T = trace.T
         self.dt = trace.dt
@@ -202,7 +203,8 @@ class _Walker:
 
     def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
         value = self.raw(p, lo, hi)
-        ctx = PredicateContext(p, self.trace, lo, hi, lambda a, b: self.raw(p, a, b))
+        ctx = PredicateContext(p, self.trace, lo, hi, lambda a, b: self.raw(p, a, b),
+                               self.prepared)
         return self.sem.predicate(self.xp, value, ctx)
 
     def _dtype(self) -> Any:
@@ -315,7 +317,7 @@ def evaluate(
     sem.check(formula, trace)
     if sem.needs_nnf:
         formula = nnf(formula)
-    walker = _Walker(trace, sem)
+    walker = _Walker(trace, sem, sem.prepare(formula, trace))
     H = _horizon_samples(formula, trace.dt)
     hrz = horizon(formula)
     if isinstance(at, str):
