@@ -248,3 +248,41 @@ def test_study_workers_run_with_one_thread_each(tmp_path):
                                 initargs=(os.getpid(), str(tmp_path / "r.db"))) as pool:
         threads = pool.submit(runner.worker_threads).result(timeout=120)
     assert threads and all(n == 1 for n in threads.values()), threads
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_a_killed_worker_costs_its_run_a_retry_not_the_study(tmp_path):
+    """Before: SIGKILL to one pool worker stopped the whole study with BrokenProcessPool."""
+    text = TINY.replace("budget = 10", "budget = 40")
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(text)
+    clean = tmp_path / "clean.db"
+    run_study(study_from_toml(text), clean, workers=2, progress=False)
+    db = tmp_path / "r.db"
+    proc = subprocess.Popen([sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db",
+                             str(db), "--workers", "2", "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (db.exists() and _evaluations(db) > 5):
+        time.sleep(0.1)
+    workers = sorted(_children(proc.pid))
+    assert workers, "the study never started its workers"
+    os.kill(workers[-1], signal.SIGKILL)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "a worker process died" in err
+    assert dump(db) == dump(clean)
+
+
+def test_gradient_runs_draw_their_noise_from_the_run_seed(tmp_path):
+    """Before: gradient runs evaluated with seed=None, so a noisy task gave other values
+    every time the same run was made."""
+    from stlopt.study import RunConfig, run_optimization
+    from stlopt.tasks import paper_task
+    from stlopt.tasks.task import task_from_toml
+
+    noisy = task_from_toml(paper_task().text.replace("noise = 0.0", "noise = 0.5"))
+    runs = [run_optimization(RunConfig(noisy, "smooth", "gradient", seed=s, budget=3))
+            for s in (0, 0, 1)]
+    values = [[e.value for e in r.evaluations] for r in runs]
+    assert values[0] == values[1] and values[0] != values[2]
