@@ -70,8 +70,7 @@ class NormalizationWarning(UserWarning):
 
 
 def _and_lift(xp: Any, r: Any) -> tuple[Any, ...]:
-    one = xp.ones_like(r)
-    return (one, xp.astype(r <= 0, r.dtype), xp.minimum(r, 0.0), xp.log1p(xp.maximum(r, 0.0)))
+    return (xp.ones_like(r), xp.astype(r <= 0, r.dtype), *_terms(xp, r, True))
 
 
 def _expm1(xp: Any, z: Any) -> Any:
@@ -85,29 +84,26 @@ def _expm1(xp: Any, z: Any) -> Any:
 
 def _and_finish(xp: Any, s: tuple[Any, ...]) -> Any:
     count, nonpos, neg, logs = s
-    m = xp.maximum(count, 1.0)
-    value = xp.where(nonpos > 0, neg / m, _expm1(xp, logs / m))
-    return xp.where(count == 0, math.inf, value)
+    return xp.where(count == 0, math.inf, _agm_value(xp, True, count, nonpos > 0, neg, logs))
 
 
 def _or_lift(xp: Any, r: Any) -> tuple[Any, ...]:
-    one = xp.ones_like(r)
-    return (one, xp.astype(r > 0, r.dtype), xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0)))
+    return (xp.ones_like(r), xp.astype(r > 0, r.dtype), *_terms(xp, r, False))
 
 
 def _or_finish(xp: Any, s: tuple[Any, ...]) -> Any:
     count, pos, total, logs = s
-    m = xp.maximum(count, 1.0)
-    value = xp.where(pos > 0, total / m, -_expm1(xp, logs / m))
-    return xp.where(count == 0, -math.inf, value)
+    return xp.where(count == 0, -math.inf, _agm_value(xp, False, count, pos > 0, total, logs))
 
 
-def _agm_value(xp: Any, is_and: bool, count: Any, extreme: Any, clipped: Any, logs: Any
+def _agm_value(xp: Any, is_and: bool, count: Any, arithmetic: Any, clipped: Any, logs: Any
                ) -> Any:
+    """The definition, once: where ``arithmetic`` (AND: some argument <= 0; OR: some
+    argument > 0), the mean of the clipped parts; elsewhere the geometric mean,
+    ``expm1(mean log1p)``, of ``1 + r`` (AND) or ``1 - r`` (OR)."""
     m = xp.maximum(count, 1.0) if not isinstance(count, int) else count
-    if is_and:
-        return xp.where(extreme <= 0, clipped / m, _expm1(xp, logs / m))
-    return xp.where(extreme > 0, clipped / m, -_expm1(xp, logs / m))
+    geometric = _expm1(xp, logs / m)
+    return xp.where(arithmetic, clipped / m, geometric if is_and else -geometric)
 
 
 def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:
@@ -143,11 +139,11 @@ def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
             value = clipped / m
             where = np.flatnonzero(geo)
             if where.size:
-                logs = sum(np.log1p(r[where] if is_and else -r[where]) for r in rs)
-                value[where] = np.expm1(logs / m) if is_and else -np.expm1(logs / m)
+                logs = sum(_terms(np, r[where], is_and)[1] for r in rs)
+                value[where] = _agm_value(np, is_and, m, False, clipped[where], logs)
             return value
         logs = sum(_terms(xp, r, is_and)[1] for r in rs)
-        return _agm_value(xp, is_and, m, ext, clipped, logs)
+        return _agm_value(xp, is_and, m, xp.logical_not(geo), clipped, logs)
 
     return chunked(combine, xs) if same_numpy(xs) else combine(*xs)
 
@@ -169,7 +165,8 @@ def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
     extreme = sliding_min(xp, x, w, n) if is_and else clipped
 
     def value(count: Any, extreme: Any, clipped: Any, logs: Any) -> Any:
-        v = _agm_value(xp, is_and, count, extreme, clipped, logs)
+        v = _agm_value(xp, is_and, count, extreme <= 0 if is_and else extreme > 0, clipped,
+                       logs)
         return xp.where(count == 0, math.inf if is_and else -math.inf, v)
 
     count = xp.broadcast_to(count, extreme.shape)
