@@ -3,6 +3,7 @@
 The public surface is curated here; submodules are implementation detail.
 """
 
+from . import spec, stl  # noqa: F401 - stlopt.stl, and stlopt.spec its old name
 from .errors import (
     Error,
     EvaluationError,

@@ -74,7 +74,7 @@ def test_interval_seconds_to_samples():
     x[299] = 1.0
     x[401] = 1.0
     assert robustness("F[3,4] x > 0.5", Trace.from_arrays(dt=0.01, x=x)) == -0.5
-    assert evaluator.sample_offsets(stlopt.spec.Interval(0.3, 0.7), 0.1) == (3, 7)
+    assert evaluator.sample_offsets(stlopt.stl.Interval(0.3, 0.7), 0.1) == (3, 7)
 
 
 def test_boolean_strictness():

@@ -268,7 +268,7 @@ def test_a_killed_worker_costs_its_run_a_retry_not_the_study(tmp_path):
     workers = sorted(_children(proc.pid))
     assert workers, "the study never started its workers"
     os.kill(workers[-1], signal.SIGKILL)
-    out, err = proc.communicate(timeout=300)
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert "a worker process died" in err
     assert dump(db) == dump(clean)
