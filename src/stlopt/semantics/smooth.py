@@ -10,26 +10,40 @@ Boltzmann mean), ``k_and`` AND and always (the log-sum-exp soft min). The old na
 the reverse of Gilpin et al.'s numbering, stay accepted as aliases by the registry
 with the meaning they always had here: ``k1`` = ``k_or``, ``k2`` = ``k_and``.
 
-Precision: every route evaluates the Boltzmann mean as ``ref + sum (r - ref) w /
-sum w`` with ``w = exp(k (r - ref))`` and ``ref`` a largest value at hand (of the
-arguments, the window, a block of the window), never from ``sum r exp(k r)``: each
-term ``(r - ref) w`` lies in ``[-1/(k e), 0]``, so nothing cancels an offset-sized
-quantity and the error stays a few ulps of the value whatever constant the values
-sit at (``r`` near -1e30 gives -1e30, not -1). The routes:
+Precision: every Boltzmann mean is evaluated as ``M + sum (r - M) w / sum w`` with
+``w = exp(k (r - M))`` and ``M`` the largest value *of the samples it combines* (never
+from ``sum r exp(k r)``, never relative to a value outside them): each term ``(r - M)
+w`` lies in ``[-1/(k e), 0]``, the largest sample has weight 1, so nothing cancels an
+offset-sized quantity, no weight of the combined samples underflows next to a value
+that is not among them, and the error stays a few ulps of the largest |value|
+combined, whatever constant the values sit at (``r`` near -1e30 gives -1e30, not -1)
+and whatever lies outside a window (a window of zeros beside 1e12 gives exactly its
+own mean). ``D <= 0`` term by term, so no mean exceeds the largest value it combines
+(soundness: never above space); windows are also clamped to their minimum, which
+only ever undoes rounding. The routes:
 
 - n-ary OR: directly, over the arguments' maximum (`_BoltzmannMax.reduce`);
 - until / release: the monoid state ``(M, S, D)`` = (largest value, ``sum w``, ``sum
-  (r - M) w``), rescaled on combination by ``exp(k (M_i - M))`` (`_combine`);
+  (r - M) w``), rescaled on combination to the larger maximum by ``exp(k (M_i - M))``
+  (`_combine`);
 - a value at one time (few windows): each window directly over its maximum;
-- NumPy signals whose blocks of ``w`` samples span at most 300/k: shifted running
-  sums in blocks (`kernels.soft_windows`);
-- elsewhere, and on torch: the block scheme in the log domain with each block's
-  maximum as its reference (`_log_windows`), O(T).
+- NumPy signals: the block scheme as a compiled scan (`compiled.boltzmann_windows`),
+  suffix states referenced to the running suffix maximum, prefix states to the
+  running prefix maximum, the two met at the larger: O(T), three ``exp`` a sample;
+- torch (and any other array library): the same states over runs of ``2^j`` samples,
+  doubled ``log2 w`` times, each window the runs of the set bits of ``w``
+  (`_doubling_windows`): O(T log w), differentiable.
 
-Gradients (torch): infinities (the identities of clipped windows at the trace end)
-never reach ``log``, ``exp`` or ``logcumsumexp`` in the backward pass: they are masked
-before, and references are detached (the mean does not depend on them), so every
-gradient is finite, and zero where a value does not depend on an input.
+(A block's suffix and the next block's prefix referenced to the block's own maximum,
+the earlier route, lost every weight of a window that did not hold that maximum: 1.6e8
+for a window of 0 beside 1e12.)
+
+Gradients (torch): the references of windows and n-ary nodes are detached (the mean
+does not depend on them), so a window's gradient flows through ``S`` and ``D`` only,
+with constant factors in [0, 1] (until's ``_combine`` keeps ``M`` attached: its total
+derivative is zero); infinities (the identities of clipped windows at the trace end)
+never reach ``exp`` or a division in the backward pass, so every gradient is finite,
+and zero where a value does not depend on an input.
 Claims (seed paper Table I): weakly smooth, sound, converges, scale-invariant; not
 shadow-lifting.
 """
@@ -45,11 +59,10 @@ import numpy as np
 
 from .backend import chunked, is_torch, same_numpy
 from .base import Aggregator, AggregatorSemantics
-from .kernels.soft_windows import exp_weighted_windows
+from .kernels.compiled import boltzmann_windows
 from .lse import soft_min
 from .windows import (
     _DIRECT_MAX_N,
-    LOG0,
     Monoid,
     State,
     pad_to,
@@ -118,101 +131,87 @@ def _finish(xp: Any, s: State) -> Any:
     return xp.where(xp.isfinite(M), value, M)
 
 
-def _cum_lse(xp: Any, X: Any, reverse: bool) -> Any:
-    """Running log-sum-exp along the last axis (from the end with ``reverse``)."""
-    if reverse:
-        X = xp.flip(X, axis=-1)
-    if is_torch(X):
-        import torch
-
-        out = torch.logcumsumexp(X, dim=-1)
-    else:
-        out = np.logaddexp.accumulate(X, axis=-1)
-    return xp.flip(out, axis=-1) if reverse else out
-
-
-def _lse_stack(xp: Any, parts: list[Any]) -> Any:
-    """log sum exp of same-shaped arrays (terms at `LOG0` add nothing)."""
-    top = _detach(parts[0])
-    for p in parts[1:]:
-        top = xp.maximum(top, _detach(p))
-    total = sum(xp.exp(p - top) for p in parts)
-    return top + xp.log(total)
-
-
-def _log_windows(xp: Any, x: Any, k: float, w: int, n: int) -> Any:
+def _doubling_windows(xp: Any, x: Any, k: float, w: int, n: int) -> Any:
     """The Boltzmann mean over each window of ``w`` samples (``n`` windows, clipped at
-    the end of ``x``), O(T), differentiable: the block scheme of `windows.py` in the
-    log domain, each block shifted by its own maximum ``c``. With ``y = r - c <= 0``
-    and ``delta = 1/k``, running log-sum-exps inside each block of ``k y`` (the
-    weights, sum S) and of ``k y + log(delta - y)`` (the weighted distances below ``c +
-    delta``, sum D); a window that spans blocks j and j+1 rescales both to ``R =
-    max(c_j, c_j+1)``, where every term of the distance is positive (no cancellation
-    of offset-sized terms): ``mean = R + delta - exp(log D - log S)``. The ``delta``
-    keeps every term's logarithm finite and smooth (at ``y = 0`` too, so a block's
-    maximum, or a tie for it, gets its exact gradient with ``c`` and ``R`` held
-    constant); it costs an absolute error of about ``eps / k``."""
-    blocks = math.ceil((n + w - 1) / w)
-    length = blocks * w
+    the end of ``x``), O(T log w), differentiable: torch's route (NumPy takes the
+    compiled scan, `compiled.boltzmann_windows`, the same states in sequence).
+
+    States ``(M, lo, S, D)`` of runs of samples: their largest and smallest finite
+    value, ``S = sum exp(k (r - M))`` and ``D = sum (r - M) exp(k (r - M))`` over the
+    finite ones, always referenced to the run's own maximum. Runs of ``2^j`` samples
+    come from two runs of ``2^(j-1)`` (`_meet`: both moved to the larger maximum by
+    the factors ``exp(k (M_i - M)) <= 1``), and each window is the runs of the set
+    bits of ``w`` laid end to end: ``floor(log2 w) + popcount(w) - 1`` meets. So
+    every weight is relative to a value of the window (its largest has weight 1, ``S
+    >= 1``), each term of ``D`` lies in ``[-1/(k e), 0]``, nothing cancels, and ``M +
+    D / S`` is within a few ulps of the exact mean whatever lies outside the window.
+
+    Gradients: ``M`` and ``lo`` are detached (the mean does not depend on the
+    reference), so the gradient flows through ``S`` and ``D`` only, a backward pass
+    of products with constant factors in [0, 1] and gaps >= -1e300; a run without
+    finite values (-inf, +inf, NaN, past the end) has weight 0 and, as its ``M``, the
+    row's least finite value (no infinity in any state). +inf, NaN and empty windows
+    are set afterwards by ``where`` from indicator windows."""
+    length = n + w - 1
     raw = pad_to(xp, x, length, -math.inf)
-    with np.errstate(invalid="ignore"):
-        # window maxima decide the infinite cases: -inf = no weight at all, +inf
-        # dominates, NaN propagates; the finite part ignores +inf values
-        top = sliding_max(xp, _detach(raw), w, n)
-        has_nan = bool(xp.any(xp.isnan(raw)))
-        if has_nan:
-            nan_in = sliding_max(xp, _indicator(xp, xp.isnan(raw), _detach(raw)), w, n) > 0
-        valid = xp.isfinite(raw)
-        X = xp.reshape(xp.where(valid, raw, -math.inf), (*raw.shape[:-1], blocks, w))
-        V = xp.reshape(valid, X.shape)
-        c_all = _detach(xp.max(X, axis=-1))  # ... x blocks; -inf for a block without values
-        c = xp.where(xp.isfinite(c_all), c_all, 0.0)
-        y = xp.where(V, X - c[..., None], 0.0)
-        delta = 1.0 / k
-        u = xp.where(V, k * y, LOG0)
-        v = xp.where(V, k * y + xp.log(delta - y), LOG0)
-        suf_u, suf_v = _cum_lse(xp, u, True), _cum_lse(xp, v, True)
-        pre_u, pre_v = _cum_lse(xp, u, False), _cum_lse(xp, v, False)
-        # windows that start a block: that block alone, reference c_j
-        m0 = (c[..., None] + delta) - xp.exp(suf_v[..., :1] - suf_u[..., :1])
-        if w > 1 and blocks > 1:
-            cj, cn = c_all[..., :-1, None], c_all[..., 1:, None]
-            R = xp.maximum(cj, cn)
-            R = xp.where(xp.isfinite(R), R, 0.0)
-            # a block without values adds nothing (its sums are LOG0): give it R, so that
-            # it neither sets the reference nor brings an infinite rescaling
-            cj = xp.where(xp.isfinite(cj), cj, R)
-            cn = xp.where(xp.isfinite(cn), cn, R)
-            ka, kb = k * (cj - R), k * (cn - R)  # <= 0
-            la = xp.log(xp.where(cj < R, R - cj, 1.0))
-            lb = xp.log(xp.where(cn < R, R - cn, 1.0))
-            su, sv = suf_u[..., :-1, 1:], suf_v[..., :-1, 1:]
-            pu, pv = pre_u[..., 1:, :-1], pre_v[..., 1:, :-1]
-            log_s = _lse_stack(xp, [su + ka, pu + kb])
-            log_d = _lse_stack(xp, [sv + ka, xp.where(cj < R, la + su + ka, LOG0),
-                                    pv + kb, xp.where(cn < R, lb + pu + kb, LOG0)])
-            m1 = (R + delta) - xp.exp(log_d - log_s)
-            last = xp.full((*m1.shape[:-2], 1, w - 1), -math.inf, dtype=m1.dtype,
-                           device=_device(m1))
-            rest = xp.concat([m1, last], axis=-2)
-            m = xp.concat([m0, rest], axis=-1)
-        elif w > 1:  # one block: every window past the first starts beyond n
-            fill = xp.full((*m0.shape[:-1], w - 1), -math.inf, dtype=m0.dtype,
-                           device=_device(m0))
-            m = xp.concat([m0, fill], axis=-1)
-        else:
-            m = m0
-        m = xp.reshape(m, (*raw.shape[:-1], length))[..., :n]
-        out = xp.where(xp.isfinite(top), m, top)
-        if has_nan:
-            out = xp.where(nan_in, math.nan, out)
+    ref = _detach(raw)
+    with np.errstate(invalid="ignore", over="ignore"):
+        valid = xp.isfinite(ref)
+        lo = xp.where(valid, ref, math.inf)
+        base = xp.min(lo, axis=-1, keepdims=True)  # below every run's maximum
+        M = xp.where(valid, ref, xp.where(xp.isfinite(base), base, 0.0))
+        y = xp.where(valid, raw, 0.0) - xp.where(valid, ref, 0.0)  # 0, with raw's gradient
+        S = xp.where(valid, xp.exp(k * y), 0.0)  # 1: the run's maximum
+        state = (M, lo, S, y * S)
+        acc = None
+        off, span = 0, 1
+        while span <= w:
+            if w & span:
+                part = tuple(s[..., off : off + n] for s in state)
+                acc = part if acc is None else _meet(xp, acc, part, k)
+                off += span
+            if 2 * span <= w:  # runs of 2 span samples, from those of span
+                state = _meet(xp, tuple(s[..., :-span] for s in state),
+                              tuple(s[..., span:] for s in state), k)
+            span *= 2
+        assert acc is not None
+        M, lo, S, D = acc
+        some = S > 0
+        m = M + D / xp.where(some, S, 1.0)  # <= M: every term of D is <= 0
+        m_value = _detach(m)
+        low = some & (m_value < lo)
+        m = m + xp.where(low, lo - xp.where(low, m_value, 0.0), 0.0)  # rounding: >= lo
+        out = xp.where(some, m, -math.inf)
+        for bad, fill in ((ref == math.inf, math.inf), (xp.isnan(ref), math.nan)):
+            if bool(xp.any(bad)):  # +inf dominates its windows, NaN propagates (over +inf)
+                hit = sliding_max(xp, _indicator(xp, bad, ref), w, n) > 0
+                out = xp.where(hit, fill, out)
     return out
 
 
-def _device(x: Any) -> Any:
-    import array_api_compat
+_GAP_FLOOR = -1e300  # gaps below this weigh exp(k * gap) = 0 anyway; keeps gap * S finite
 
-    return array_api_compat.device(x)
+
+def _meet(xp: Any, a: tuple[Any, ...], b: tuple[Any, ...], k: float) -> tuple[Any, ...]:
+    """Two runs' ``(M, lo, S, D)`` states (see `_doubling_windows`) as one, both moved
+    to the larger maximum: ``S = fa Sa + fb Sb``, ``D = fa Da + fb Db + fa ga Sa + fb
+    gb Sb`` with the gaps ``g = M_i - M <= 0`` and ``f = exp(k g)`` (one side's gap is
+    0). Every term is <= 0 in ``D`` and >= 0 in ``S``."""
+    (ma, la, sa, da), (mb, lb, sb, db) = a, b
+    M = xp.maximum(ma, mb)
+    if is_torch(M):
+        import torch
+
+        ga, gb = torch.clamp_min(ma - M, _GAP_FLOOR), torch.clamp_min(mb - M, _GAP_FLOOR)
+        fa, fb = torch.exp(k * ga), torch.exp(k * gb)
+        S = torch.addcmul(fa * sa, fb, sb)
+        D = torch.addcmul(torch.addcmul(torch.addcmul(fa * da, fb, db), fa * ga, sa),
+                          fb * gb, sb)
+        return M, torch.minimum(la, lb), S, D
+    ga, gb = xp.clip(ma - M, min=_GAP_FLOOR), xp.clip(mb - M, min=_GAP_FLOOR)
+    fa, fb = xp.exp(k * ga), xp.exp(k * gb)
+    return (M, xp.minimum(la, lb), fa * sa + fb * sb,
+            fa * da + fb * db + fa * ga * sa + fb * gb * sb)
 
 
 @dataclass(frozen=True)
@@ -230,13 +229,12 @@ class _BoltzmannMax(Aggregator):
     def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
         if w <= 1:
             return pad_to(xp, x, n, -math.inf)
+        w = min(w, max(x.shape[-1], 1))  # a window clipped at the trace end: no wider
         if n <= _DIRECT_MAX_N:
             return _mean_over(xp, window_view(xp, x, w, n, -math.inf), self.k, -1)
         if isinstance(x, np.ndarray):
-            fast = exp_weighted_windows(x, self.k, w, n, mean=True)
-            if fast is not None:
-                return fast
-        return _log_windows(xp, x, self.k, w, n)
+            return boltzmann_windows(x, self.k, w, n)
+        return _doubling_windows(xp, x, self.k, w, n)
 
 
 def boltzmann(k: float) -> Aggregator:
@@ -250,6 +248,7 @@ class Smooth(AggregatorSemantics):
 
     def __init__(self, k_or: float = 10.0, k_and: float = 10.0) -> None:
         self.k_or, self.k_and = k_or, k_and
+        self.max_magnitude = 1e300 / max(k_or, k_and, 1.0)  # k r must stay finite
         self.conj = soft_min(k_and)
         self.disj = boltzmann(k_or)
 

@@ -18,11 +18,12 @@ next block's prefix. How the running combinations are taken depends on the case:
   elements each), about twice as fast as ``ufunc.accumulate`` along short rows;
 - the same with a native cumulative op (torch ``cummax``, ``logcumsumexp``,
   ``cumsum``; NumPy ``ufunc.accumulate``): along the block;
-- exponentially weighted windows (LSE's log-sum-exp, smooth's Boltzmann mean) on
-  NumPy where every block spans at most 300/k: weights shifted by the block's
-  largest value, plain cumulative sums (`kernels.soft_windows`).
-Monoids whose state is not component-wise (smooth's (M, S, D) states) bring their
-own window (smooth: the block scheme in the log domain, `smooth._log_windows`);
+- exponentially weighted windows (LSE's log-sum-exp) on NumPy where every block spans
+  at most 300/k: weights shifted by the block's largest value, plain cumulative sums
+  (`kernels.soft_windows`).
+Monoids whose state is not component-wise (smooth's (M, S, D) states, each referenced
+to the largest of the samples it combines) bring their own window (smooth: a numba
+scan on NumPy, `kernels.compiled.boltzmann_windows`; runs of 2^j samples on torch);
 every path here is O(T). On torch, log-sum-exp kernels see finite values only
 (`logsumexp_windows`, `LOG0`), so gradients stay finite at the infinities that
 clipped windows hold.
@@ -311,7 +312,7 @@ def sliding_min(xp: Any, x: Any, w: int, n: int) -> Any:
 def sliding(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
     """The monoid over each window of ``w`` states, ``n`` windows, identity past the end:
     component-wise, so only for monoids with ``ops`` (a monoid with a combined
-    ``combine_fn``, smooth's (L, m) pairs, brings its own window: `Aggregator.window`)."""
+    ``combine_fn``, smooth's (M, S, D) states, brings its own window)."""
     if mon.ops is None:
         raise TypeError("sliding() needs a monoid with per-component ops")
     return tuple(sliding_op(xp, s, w, n, op) for s, op in zip(states, mon.ops, strict=True))

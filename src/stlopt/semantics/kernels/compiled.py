@@ -1,5 +1,6 @@
 """Compiled sequential scans (numba): avg's sums of running maxima over sliding
-windows, and the unbounded strict until of min/max semantics, both O(T).
+windows, the unbounded strict until of min/max semantics, and smooth's Boltzmann-mean
+windows (`boltzmann_windows`, documented there), all O(T).
 
 Sums of running maxima (avg robustness's kernel):
 
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["running_max_sums", "unbounded_until"]
+__all__ = ["boltzmann_windows", "running_max_sums", "unbounded_until"]
 
 _kernels: dict[str, object] = {}
 
@@ -116,4 +117,137 @@ def _running_max_sums(p, w, n, out):  # pragma: no cover - compiled by numba
             L = min(k - b, m)  # next-block samples inside the window of k
             tt = min(t, L)
             out[k] = A[k - b] + ck * tt + (CP[L] - CP[tt])
+    return out
+
+
+def boltzmann_windows(x: np.ndarray, k: float, w: int, n: int) -> np.ndarray:
+    """The Boltzmann mean ``sum r exp(k r) / sum exp(k r)`` over each window ``x[i :
+    i + w]`` (``i < n``, clipped at the end of ``x``) along the last axis: -inf for a
+    window without a finite or +inf value (empty, or -inf only: no weight), +inf for
+    one that holds +inf, NaN for one that holds NaN.
+
+    Blocks of ``w`` samples: window ``i`` in block ``j`` is the suffix of block j from
+    ``i`` and a prefix of block j+1. Each part is a state ``(M, S, D)``: its largest
+    value, ``S = sum exp(k (r - M))`` and ``D = sum (r - M) exp(k (r - M))``, always
+    referenced to the largest value of the samples it holds (the running suffix
+    maximum, the running prefix maximum); the two parts meet at the larger of their
+    maxima, the window's own. So every weight is relative to a value of the window
+    (the largest has weight 1), each term of ``D`` lies in ``[-1/(k e), 0]``, nothing
+    cancels, and ``M + D / S`` is within a few ulps of the exact mean whatever else
+    the block holds; the result is clamped to the window's [min, max] (where the
+    exact mean lies), which only ever moves it by rounding. O(T), three ``exp`` a
+    sample."""
+    T = x.shape[-1]
+    rows = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, T)
+    out = np.empty((rows.shape[0], n))
+    if n:
+        _compiled(_boltzmann_windows)(rows, float(k), int(w), out)
+    return out.reshape(*x.shape[:-1], n)
+
+
+def _boltzmann_windows(rows, k, w, out):  # pragma: no cover - compiled by numba
+    T = rows.shape[1]
+    n = out.shape[1]
+    m = min(w, T)  # a block's samples inside the trace
+    sM = np.empty(m)  # suffix states of the current block, and their min and flags
+    sS = np.empty(m)
+    sD = np.empty(m)
+    sL = np.empty(m)
+    sF = np.empty(m, dtype=np.int64)  # bit 0: NaN inside, bit 1: +inf inside
+    for r in range(rows.shape[0]):
+        x = rows[r]
+        for b in range(0, n, w):
+            e = min(b + w, T)  # block [b, e); windows from b to min(b + w, n)
+            M, S, D, lo, fl = -np.inf, 0.0, 0.0, np.inf, 0
+            for p in range(e - 1, b - 1, -1):
+                v = x[p]
+                if v != v:
+                    fl |= 1
+                elif v == np.inf:
+                    fl |= 2
+                elif v > -np.inf:
+                    if v <= M:
+                        d = v - M
+                        f = np.exp(k * d)
+                        if f > 0.0:
+                            S += f
+                            D += d * f
+                    else:  # a new maximum: the state moves to it
+                        d = M - v
+                        f = np.exp(k * d)
+                        if f > 0.0:
+                            D = f * (D + d * S)
+                            S = f * S + 1.0
+                        else:
+                            D = 0.0
+                            S = 1.0
+                        M = v
+                    if v < lo:
+                        lo = v
+                q = p - b
+                sM[q], sS[q], sD[q], sL[q], sF[q] = M, S, D, lo, fl
+            # the prefix of the next block [e, e + q), grown one sample per window
+            PM, PS, PD, Plo, Pfl = -np.inf, 0.0, 0.0, np.inf, 0
+            for q in range(min(w, n - b)):
+                i = b + q
+                if i >= T:
+                    out[r, i] = -np.inf
+                    continue
+                if q > 0 and e + q - 1 < T:
+                    v = x[e + q - 1]
+                    if v != v:
+                        Pfl |= 1
+                    elif v == np.inf:
+                        Pfl |= 2
+                    elif v > -np.inf:
+                        if v <= PM:
+                            d = v - PM
+                            f = np.exp(k * d)
+                            if f > 0.0:
+                                PS += f
+                                PD += d * f
+                        else:
+                            d = PM - v
+                            f = np.exp(k * d)
+                            if f > 0.0:
+                                PD = f * (PD + d * PS)
+                                PS = f * PS + 1.0
+                            else:
+                                PD = 0.0
+                                PS = 1.0
+                            PM = v
+                        if v < Plo:
+                            Plo = v
+                M, S, D, lo, fl = sM[q], sS[q], sD[q], sL[q], sF[q] | Pfl
+                if fl & 1:
+                    out[r, i] = np.nan
+                    continue
+                if fl & 2:
+                    out[r, i] = np.inf
+                    continue
+                if PS > 0.0:  # meet at the larger maximum
+                    if S == 0.0:
+                        M, S, D = PM, PS, PD
+                    elif PM <= M:
+                        d = PM - M
+                        f = np.exp(k * d)
+                        if f > 0.0:
+                            S += f * PS
+                            D += f * (PD + d * PS)
+                    else:
+                        d = M - PM
+                        f = np.exp(k * d)
+                        if f > 0.0:
+                            D = PD + f * (D + d * S)
+                            S = PS + f * S
+                        else:
+                            D, S = PD, PS
+                        M = PM
+                    if Plo < lo:
+                        lo = Plo
+                if S == 0.0:
+                    out[r, i] = -np.inf
+                    continue
+                v = M + D / S
+                out[r, i] = lo if v < lo else (M if v > M else v)
     return out
