@@ -76,3 +76,25 @@ def test_values_beyond_a_metrics_range_are_refused_not_overflowed():
     for metric in ("space", "avg"):
         with pytest.raises(stlopt.EvaluationError, match="overflows float64"):
             stlopt.robustness("F[0, 1] x * 1e300 * 1e300 > 0", tr, metric)
+
+
+def test_a_rate_the_settings_accept_builds_its_environment():
+    """Before: rate = 100/3 passed the settings check (a multiple within rounding) but the
+    environment's exact % check raised a raw ValueError."""
+    text = paper_task().text.replace("rate = 100.0\nwn", f"rate = {100 / 3!r}\nwn")
+    tr = task_from_toml(text).make_env("planar").run(paper_task().nominal)
+    assert tr.dt == pytest.approx(0.03) and tr.T == round(16 * 100 / 3) + 1
+
+
+def test_resampling_that_does_not_fit_in_memory_is_a_trace_error(tmp_path, monkeypatch):
+    import stlopt.trace as trace_module
+
+    path = tmp_path / "t.csv"
+    path.write_text("t,x\n0,1\n0.5,2\n")
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(trace_module.np, "interp", no_memory)
+    with pytest.raises(stlopt.TraceError, match="more than this machine's memory holds"):
+        stlopt.Trace.from_csv(path, resample=0.001)

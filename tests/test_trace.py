@@ -281,7 +281,7 @@ def test_from_pandas_names_and_duplicates():
         (lambda: Trace.from_samples([0, 1], x=[1, 2], resample="a"),
          "resample must be a number, got str 'a'"),
         (lambda: Trace.from_samples([0, 1], x=[1, 2], resample=1e-12),
-         "resample=1e-12 s over 1 s would make 1e+12 samples (at most 1e+08)"),
+         "resample=1e-12 s over 1 s would make 1e+12 samples (at most 1e+07)"),
         (lambda: Trace.from_dict([("t", [0, 1])]), "from_dict takes a mapping, got list"),
     ],
 )

@@ -24,8 +24,8 @@ from .errors import TraceError, did_you_mean
 __all__ = ["Trace", "resample"]
 
 _UNIFORM_RTOL = 1e-6
-_MAX_SAMPLES = 10**8  # resample's grid: 800 MB per channel, already more than most machines
-# spare for several channels (10^9 asked for 8 GB each and died of a MemoryError)
+_MAX_SAMPLES = 10**7  # resample's grid: 80 MB per channel (10^9 asked for 8 GB each and
+# died of a MemoryError); a finer grid than this over a whole file is a typo
 
 
 def _torch_float64() -> Any:
@@ -466,12 +466,17 @@ def resample_samples(
         raise TraceError(f"resample={dt:g} s over {t[-1] - t[0]:g} s would make {span:.3g} "
                          f"samples (at most {_MAX_SAMPLES:.0e})")
     n = math.floor(span + 1e-9) + 1
-    grid = t[0] + dt * np.arange(n)
-    out = {}
-    for k, v in channels.items():
-        v = _to_numpy(_as_array(k, v))
-        flat = v.reshape(-1, t.size)
-        out[k] = np.stack([np.interp(grid, t, row) for row in flat]).reshape(*v.shape[:-1], n)
+    try:
+        grid = t[0] + dt * np.arange(n)
+        out = {}
+        for k, v in channels.items():
+            v = _to_numpy(_as_array(k, v))
+            flat = v.reshape(-1, t.size)
+            out[k] = np.stack([np.interp(grid, t, row) for row in flat]).reshape(
+                *v.shape[:-1], n)
+    except MemoryError:
+        raise TraceError(f"resample={dt:g} s makes {n} samples per channel, more than this "
+                         "machine's memory holds; resample more coarsely") from None
     return Trace(out, dt=dt, t0=float(t[0]), bounds=bounds)
 
 

@@ -50,6 +50,7 @@ def split_params(params: Any, n_segments: int = 3) -> tuple[Any, Any]:
 def sample_counts(duration: float, rate: float, inner_rate: float, inner: str) -> tuple[int, int]:
     """(inner steps per trace sample, trace samples) for an episode of ``duration`` s
     simulated at ``inner_rate`` Hz and traced at ``rate`` Hz."""
-    if inner_rate % rate:
+    ratio = inner_rate / rate  # the registry's check: a multiple within rounding
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ValueError(f"{inner} ({inner_rate}) must be a multiple of rate ({rate})")
-    return round(inner_rate / rate), round(duration * rate) + 1
+    return round(ratio), round(duration * rate) + 1

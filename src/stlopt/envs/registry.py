@@ -82,7 +82,13 @@ class EnvInfo:
         cls = load(self.target)
         # bounds of channels this environment does not produce (a task's z on the
         # planar environment) would be refused by its traces
-        return cls(bounds={k: v for k, v in bounds.items() if k in self.channels}, **resolved)
+        own = {k: v for k, v in bounds.items() if k in self.channels}
+        try:
+            return cls(bounds=own, **resolved)
+        except ValueError as exc:  # a setting the entry's checks let through
+            if isinstance(exc, Error):
+                raise
+            raise EnvSettingsError(f"environment {self.name!r}: {exc}") from None
 
 
 class EnvRegistry(Registry):
