@@ -83,7 +83,8 @@ def test_a_rate_the_settings_accept_builds_its_environment():
     environment's exact % check raised a raw ValueError."""
     text = paper_task().text.replace("rate = 100.0\nwn", f"rate = {100 / 3!r}\nwn")
     tr = task_from_toml(text).make_env("planar").run(paper_task().nominal)
-    assert tr.dt == pytest.approx(0.03) and tr.T == round(16 * 100 / 3) + 1
+    assert tr.dt == pytest.approx(0.03)
+    assert tr.T == 534  # round(16 s x 33.33 Hz) + 1
 
 
 def test_resampling_that_does_not_fit_in_memory_is_a_trace_error(tmp_path, monkeypatch):
