@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import io
 import json
 import math
@@ -1458,7 +1459,7 @@ ODD_VALUES: tuple[Any, ...] = (0, 1, -1, 1.5, -0.5, 0.0, float("nan"), float("in
 def mutate(rnd: random.Random, data: Any, case: Case) -> Any:
     """One random change somewhere in a nested TOML document (lists and tables)."""
     if not isinstance(data, (dict, list)) or not data:
-        return rnd.choice(ODD_VALUES)
+        return copy.deepcopy(rnd.choice(ODD_VALUES))
     keys = list(data) if isinstance(data, dict) else list(range(len(data)))
     k = rnd.choice(keys)
     action = rnd.random()
@@ -1469,7 +1470,8 @@ def mutate(rnd: random.Random, data: Any, case: Case) -> Any:
             data.pop(k)
         return data
     if action < 0.2 and isinstance(data, dict):
-        data[rnd.choice(("nmae", "extra", "spec ", "Lower", "metric"))] = rnd.choice(ODD_VALUES)
+        key = rnd.choice(("nmae", "extra", "spec ", "Lower", "metric"))
+        data[key] = copy.deepcopy(rnd.choice(ODD_VALUES))
         return data
     if action < 0.55 and isinstance(data[k], (dict, list)) and data[k]:
         data[k] = mutate(rnd, data[k], case)
@@ -1482,7 +1484,7 @@ def mutate(rnd: random.Random, data: Any, case: Case) -> Any:
         data[k] = rnd.choice((case.text or "x > 0", v[: len(v) // 2], "", v + " &", "G[0, 1e400] x",
                               "F[0, 1] z > 0", "x > 0", "planar ", "panda", "\x00", v.upper()))
     else:
-        data[k] = rnd.choice(ODD_VALUES)
+        data[k] = copy.deepcopy(rnd.choice(ODD_VALUES))
     return data
 
 

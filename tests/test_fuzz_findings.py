@@ -99,3 +99,25 @@ def test_resampling_that_does_not_fit_in_memory_is_a_trace_error(tmp_path, monke
     monkeypatch.setattr(trace_module.np, "interp", no_memory)
     with pytest.raises(stlopt.TraceError, match="more than this machine's memory holds"):
         stlopt.Trace.from_csv(path, resample=0.001)
+
+
+def test_a_soft_extremum_never_crosses_the_window_extremum():
+    """The 20,000-case run on the final code: smooth's soft minimum of a one-sample
+    window at an exact 0 (a violated strict predicate) came out +1.7e-19."""
+    x = np.array([1e-12, -1e-12] * 8 + [1e-12])
+    tr = stlopt.Trace({"x": x}, dt=2.0)
+    for metric in ("smooth", "lse"):
+        g = stlopt.robustness("G[0, 98] x > 1e-12", tr, metric, at="all").values
+        f = stlopt.robustness("F[0, 98] x < -1e-12", tr, metric, at="all").values
+        space_g = stlopt.robustness("G[0, 98] x > 1e-12", tr, at="all").values
+        assert np.all(g <= space_g) and g[-1] == 0.0
+        space_f = stlopt.robustness("F[0, 98] x < -1e-12", tr, at="all").values
+        if metric == "lse":  # the soft max is above the max; smooth's mean is below it
+            assert np.all(f >= space_f)
+        else:
+            assert np.all(f <= space_f)
+
+
+def test_a_rate_whose_ratio_overflows_is_a_task_error():
+    with pytest.raises(TaskError, match="the ratio overflows"):
+        task_from_toml(paper_task().text.replace("rate = 100.0\nwn", "rate = 1e-310\nwn"))

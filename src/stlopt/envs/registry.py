@@ -102,6 +102,9 @@ def sample_limits(settings: Mapping[str, Any], inner: str) -> None:
     """``rate`` divides the inner (simulation / control) rate; the episode fits."""
     rate, inner_rate = settings["rate"], settings[inner]
     ratio = inner_rate / rate
+    if not math.isfinite(ratio):
+        raise ValueError(f"rate = {rate:g} Hz against {inner} = {inner_rate:g} Hz: the ratio "
+                         "overflows")
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         divisors = [inner_rate / k for k in range(1, 11) if (inner_rate / k).is_integer()]
         shown = ", ".join(f"{d:g}" for d in divisors[:6])

@@ -25,7 +25,14 @@ import numpy as np
 from .backend import chunked, is_torch, same_numpy
 from .base import Aggregator, AggregatorSemantics
 from .kernels.soft_windows import exp_weighted_windows
-from .windows import _DIRECT_MAX_N, LOGADDEXP, Monoid, logsumexp_windows
+from .windows import (
+    _DIRECT_MAX_N,
+    LOGADDEXP,
+    Monoid,
+    logsumexp_windows,
+    sliding_max,
+    sliding_min,
+)
 
 __all__ = ["LSE", "soft_max", "soft_min"]
 
@@ -68,14 +75,24 @@ class _SoftExtremum(Aggregator):
         return chunked(soft, xs)
 
     def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
-        if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
-            fast = exp_weighted_windows(self.sign * x, self.k, w, n, mean=False)
-            if fast is not None:
-                return fast / (self.sign * self.k)
         if is_torch(x):  # finite gradients at the infinities of clipped windows
             scale = self.sign * self.k
             return logsumexp_windows(xp, scale * x, w, n) / scale
-        return super().window(xp, x, w, n)
+        out = None
+        if isinstance(x, np.ndarray) and w > 1 and n > _DIRECT_MAX_N:
+            fast = exp_weighted_windows(self.sign * x, self.k, w, n, mean=False)
+            if fast is not None:
+                out = fast / (self.sign * self.k)
+        if out is None:
+            out = super().window(xp, x, w, n)
+        if not isinstance(out, np.ndarray):
+            return out
+        # the soft max is >= the window's max (the soft min <= its min), exactly; rounding
+        # must not cross it: a one-sample window at an exact 0 came out 1.7e-19 > 0 on a
+        # violated strict predicate (found by the fuzzer)
+        if self.sign > 0:
+            return np.maximum(out, sliding_max(np, x, w, n))
+        return np.minimum(out, sliding_min(np, x, w, n))
 
 
 def soft_max(k: float) -> Aggregator:
