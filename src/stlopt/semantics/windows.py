@@ -79,16 +79,22 @@ def _np_logaddexp(a: Any, b: Any, out: np.ndarray | None = None) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Op:
-    """A one-array associative operator with identity and its native kernels.
+    """A one-array associative operator with identity and its native kernels, carried
+    as functions (no dispatch on the name, which only labels it).
 
     ``ufunc`` is NumPy's (its ``accumulate`` scans along a block); ``apply`` is the
-    elementwise combine used everywhere else on NumPy (defaults to the ufunc)."""
+    elementwise combine used everywhere else on NumPy (defaults to the ufunc);
+    ``torch_combine`` and ``torch_cum`` are torch's elementwise combine and scan;
+    ``reduce_last`` reduces a non-empty last axis on either backend."""
 
     name: str
     identity: float
     ufunc: np.ufunc
     torch_cum: Callable[[Any], Any]
+    torch_combine: Callable[[Any, Any], Any]
+    reduce_last: Callable[[Any, Any], Any]
     apply: Callable[..., Any] | None = None
+    idempotent: bool = False  # a op a = a (min, max): overlapping halves are harmless
 
     def np_apply(self, a: Any, b: Any, out: Any = None) -> Any:
         return (self.apply or self.ufunc)(a, b, out=out)
@@ -96,15 +102,13 @@ class Op:
     def combine(self, xp: Any, a: Any, b: Any) -> Any:
         if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
             return self.np_apply(a, b)
-        return _TORCH_COMBINE[self.name](a, b)
+        return self.torch_combine(a, b)
 
     def reduce(self, xp: Any, x: Any) -> Any:
         """The operator over the last axis (the identity for an empty axis)."""
-        if self.name == "logaddexp":
-            return logsumexp(xp, x)
         if x.shape[-1] == 0:
             return xp.full(x.shape[:-1], self.identity, dtype=x.dtype)
-        return {"max": xp.max, "min": xp.min, "add": xp.sum}[self.name](x, axis=-1)
+        return self.reduce_last(xp, x)
 
 
 def logsumexp(xp: Any, x: Any) -> Any:
@@ -158,13 +162,14 @@ def _torch_logaddexp(a: Any, b: Any) -> Any:
     return torch.where(fin, both, torch.maximum(a, b))
 
 
-_TORCH_COMBINE = {"max": _torch("maximum"), "min": _torch("minimum"),
-                  "logaddexp": _torch_logaddexp, "add": _torch("add")}
-
-MAX = Op("max", -math.inf, np.maximum, _torch_cum("cummax"))
-MIN = Op("min", math.inf, np.minimum, _torch_cum("cummin"))
-LOGADDEXP = Op("logaddexp", -math.inf, np.logaddexp, _torch_cum("logcumsumexp"), _np_logaddexp)
-ADD = Op("add", 0.0, np.add, _torch_cum("cumsum"))
+MAX = Op("max", -math.inf, np.maximum, _torch_cum("cummax"), _torch("maximum"),
+         lambda xp, x: xp.max(x, axis=-1), idempotent=True)
+MIN = Op("min", math.inf, np.minimum, _torch_cum("cummin"), _torch("minimum"),
+         lambda xp, x: xp.min(x, axis=-1), idempotent=True)
+LOGADDEXP = Op("logaddexp", -math.inf, np.logaddexp, _torch_cum("logcumsumexp"),
+               _torch_logaddexp, logsumexp, _np_logaddexp)
+ADD = Op("add", 0.0, np.add, _torch_cum("cumsum"), _torch("add"),
+         lambda xp, x: xp.sum(x, axis=-1))
 
 
 @dataclass(frozen=True)
@@ -258,7 +263,7 @@ def _along_blocks(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     rev = xp.flip(padded, axis=-1)
     suffix = xp.flip(xp.reshape(cum(xp.reshape(rev, shaped)), padded.shape), axis=-1)
     both = op.combine(xp, suffix[..., :n], prefix[..., w - 1 : w - 1 + n])
-    if op.name in ("max", "min"):  # idempotent: the overlap at block starts is harmless
+    if op.idempotent:  # the overlap at block starts is harmless
         return both
     return xp.where(_block_starts(xp, n, w, x), suffix[..., :n], both)
 
