@@ -55,7 +55,6 @@ class StudyError(Error, ValueError):
 class Study:
     name: str
     task: Task
-    task_toml: str
     environment: str
     budget: int
     seeds: tuple[int, ...]
@@ -145,7 +144,7 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
             what = ", ".join(bad) or env
             raise r.fail("study.optimizers", f"optimizer {o!r} needs a differentiable "
                                              f"environment and metrics with gradients; not {what}")
-    return Study(name=name, task=task, task_toml=task.text or "", environment=env, budget=budget,
+    return Study(name=name, task=task, environment=env, budget=budget,
                  seeds=seeds, metrics=metrics, optimizers=optimizers, metric_params=metric_params,
                  options=options, source_text=text)
 

@@ -28,7 +28,7 @@ from .outcome import first_success, success_rate
 from .store import Store
 
 __all__ = ["Cell", "summarize", "format_summary", "summary_rows", "study_flags",
-           "success_rate", "first_success", "run_states", "POOLED"]
+           "success_rate", "first_success", "POOLED"]
 
 POOLED = "(pooled)"
 
@@ -72,18 +72,6 @@ def study_flags(store: Store, study: str) -> dict[tuple[str, str], list[tuple[li
                              "database is damaged")
         out.setdefault((run["metric"], run["optimizer"]), []).append((flags, run["stop"]))
     return out
-
-
-def run_states(store: Store, study: str | None = None) -> dict[str, int]:
-    """How many runs are in each state (done / running / failed): a study stopped
-    early leaves registered runs 'running', and its table covers only the done ones."""
-    names = set(_study_names(store, study))
-    total: dict[str, int] = {}
-    for s in store.studies():
-        if s["name"] in names:
-            for state, n in s["states"].items():
-                total[state] = total.get(state, 0) + n
-    return total
 
 
 def _ci(values: list[float]) -> tuple[float, float | None, float | None]:

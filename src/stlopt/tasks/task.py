@@ -67,7 +67,7 @@ class Task:
         out = self.nominal.copy()
         for key, value in values.items():
             if key not in self.param_names:
-                hint = _hint(key, self.param_names)
+                hint = did_you_mean(key, self.param_names)
                 raise TaskError(f"{self.source}: unknown parameter {key!r}{hint}"
                                 f"; parameters: {', '.join(self.param_names)}")
             i = self.param_names.index(key)
@@ -94,7 +94,7 @@ class Task:
         against the task: it must take the task's parameters and produce its channels."""
         name = name or self.environment
         if name not in ENVIRONMENTS:
-            raise TaskError(f"unknown environment {name!r}{_hint(name, ENVIRONMENTS)}; "
+            raise TaskError(f"unknown environment {name!r}{did_you_mean(name, ENVIRONMENTS)}; "
                             f"environments: {', '.join(ENVIRONMENTS)}")
         info = ENVIRONMENTS[name]
         problem = _mismatch(info, self.formula, self.dim)
@@ -115,10 +115,6 @@ def _mismatch(info: Any, formula: Formula, dim: int) -> str | None:
     return None
 
 
-def _hint(key: str, options: Any) -> str:
-    return did_you_mean(key, options)
-
-
 def load_task(path: str | Path) -> Task:
     """Read and check a task file (see ``src/stlopt/tasks/paper.toml`` for the format)."""
     text = read_text(path, TaskError, "task file")
@@ -137,8 +133,9 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
     spec = r.string(head, "spec", "task")
     env = r.string(head, "environment", "task", default="planar")
     if env not in ENVIRONMENTS:
-        raise r.fail("task.environment", f"unknown environment {env!r}{_hint(env, ENVIRONMENTS)};"
-                                         f" expected one of {', '.join(ENVIRONMENTS)}")
+        hint = did_you_mean(env, ENVIRONMENTS)
+        raise r.fail("task.environment", f"unknown environment {env!r}{hint}; expected one of "
+                                         f"{', '.join(ENVIRONMENTS)}")
     try:
         formula = parse(spec, source=f"{source}: task.spec")
     except SpecError as exc:
@@ -192,7 +189,7 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
     metric_params: dict[str, dict[str, Any]] = {}
     for m, table in r.table(data, "metrics").items():
         if m not in METRICS:
-            raise r.fail(f"metrics.{m}", f"unknown metric{_hint(m, METRICS)}; metrics: "
+            raise r.fail(f"metrics.{m}", f"unknown metric{did_you_mean(m, METRICS)}; metrics: "
                                          f"{', '.join(METRICS)}")
         if not isinstance(table, Mapping):
             raise r.fail(f"metrics.{m}", "expected a table of parameters")
