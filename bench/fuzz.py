@@ -126,7 +126,10 @@ COMMENTS = ("c", "F[0, 1] x > 0 & (", "A := x > 0;", "caf\u00e9 \u2192 \u2200 t"
 
 # kinds of finding, the table's columns (refusal: a stlopt.Error no document explains)
 KINDS = ("crash", "nan", "nangrad", "sign", "mismatch", "refusal")
-INFO_KINDS = ("sign-info", "info")  # shown, not counted as failures
+INFO_KINDS = ("sign-info", "nangrad-info", "info")  # shown, not counted as failures
+# docs/semantics.md "Gradients": a predicate whose constants lie beyond this (or an AGM
+# scale below its inverse) may overflow inside autograd although its value is finite
+HUGE = 1e100
 
 
 # ============================================================== the generator
@@ -890,6 +893,19 @@ def message_class(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg[:110]}"
 
 
+def extreme_constants(case: Case, metric: str) -> bool:
+    """The documented NaN-gradient class: constants beyond ``HUGE`` in a predicate, or
+    metric parameters beyond it (an AGM ``scale`` below ``1 / HUGE``)."""
+    for p in predicates(case.formula):
+        for e in (*expr_nodes(p.lhs), *expr_nodes(p.rhs)):
+            if isinstance(e, Const) and abs(e.value) >= HUGE:
+                return True
+    for v in case.params.get(metric, {}).values():
+        if isinstance(v, int | float) and v != 0 and not 1 / HUGE < abs(v) < HUGE:
+            return True
+    return False
+
+
 def predicates_finite(case: Case, tr: stlopt.Trace) -> bool:
     for p in predicates(case.formula):
         out = call(lambda p=p: stlopt.robustness(p, tr, "space", at="all"))
@@ -1161,7 +1177,8 @@ def check_torch(case: Case, rec: Recorder, res: dict) -> None:
                 if any(t.grad is not None and bool(torch.isnan(t.grad).any())
                        for t in lv.values()):
                     which.append("t0" if at is None else "signal")
-            rec.add(row, "nangrad", f"NaN gradient ({'+'.join(which) or 'sum only'})",
+            kind = "nangrad-info" if extreme_constants(case, m) else "nangrad"
+            rec.add(row, kind, f"NaN gradient ({'+'.join(which) or 'sum only'})",
                     f"channels {nan_in}",
                     repro(case, call_text + "\n(v0 + sig.values[sig.values.isfinite()].sum())"
                           ".backward()  # then look at chans[...].grad", "torch"))
