@@ -400,24 +400,37 @@ def test_new_at_zero_minimum_and_ties():
     assert np.all(np.abs(values) < 1e-8)
 
 
-@pytest.mark.parametrize("route", ["segmented", "dense"])
+@pytest.mark.parametrize("route", ["segmented", "dense", "guarded", "nary"])
 @pytest.mark.parametrize("nu", [1.0, 2.5])
-def test_new_window_routes_agree_with_the_guarded_form(monkeypatch, route, nu):
-    """NEW's full windows by either route (forced), on signals whose window minimum
-    changes at every step, in long runs, and through 0, against the guarded form."""
-    from stlopt.semantics import new
+def test_new_kernel_routes_match_the_definition(monkeypatch, route, nu):
+    """Each of NEW's evaluation routes (`kernels.new_windows`), forced, against the
+    plain definition (`reference.NEW`), on signals whose window minimum changes at
+    every step, in long runs, and through 0: the windows' full-window routes
+    (segmented, dense; clipped windows at the end take the guarded form), the guarded
+    form alone (torch's and clipped windows' route) and the n-ary fast route."""
+    from stlopt.semantics.kernels import new_windows
+    from stlopt.semantics.new import _and_axis
 
-    monkeypatch.setattr(new, "_SEGMENT_COST", 0 if route == "segmented" else 10**9)
-    monkeypatch.setattr(new, "_SEGMENT_BUDGET", 256)  # many chunks, runs cut across them
+    monkeypatch.setattr(new_windows, "_SEGMENT_COST", 0 if route == "segmented" else 10**9)
+    monkeypatch.setattr(new_windows, "_SEGMENT_BUDGET", 256)  # many chunks, runs cut across
+    if route == "guarded":
+        monkeypatch.setattr(new_windows, "_MIN_FAST_WINDOWS", 10**9)
+    AND = Ops("new", nu=nu).AND
     rng = np.random.default_rng(11)
     w = 40
     signals = [np.linspace(-1, 2, 900),  # a new minimum every step
                np.repeat(rng.choice([-2.0, -0.5, 0.0, 0.7, 3.0], size=30), 30),  # long runs
                np.round(rng.normal(size=900), 1)]  # ties
     for x in signals:
-        got = new._full_windows_numpy(x, w, nu)
-        view = np.lib.stride_tricks.sliding_window_view(x, w)
-        np.testing.assert_allclose(got, new._and_axis(np, view, nu), rtol=1e-11, atol=1e-14)
+        T = x.shape[0]
+        if route == "nary":  # w arguments, T - w + 1 columns
+            view = np.lib.stride_tricks.sliding_window_view(x, w)
+            got = new_windows.and_list(np, list(view.T), nu, _and_axis)
+        else:  # every window, clipped at the end
+            view = [x[i : i + w] for i in range(T)]
+            got = new_windows.window_and(np, x, w, T, nu, _and_axis)
+        ref = np.array([AND(list(v)) for v in view])
+        np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-14, err_msg=f"{route} {nu}")
 
 
 def test_new_with_subnormal_minimum():

@@ -9,11 +9,12 @@ and predicates as in space robustness.
 
 Fragment: F and G whose operand has no temporal operator, boolean operators above
 them; until, release and nested temporal operators are refused by `check` with the
-operator's position. Cost: O(T) whatever the window, by the compiled kernel of
-`running.py` (the running-extremum sum is not a monoid: it needs each sample's next
-larger value, a stack scan); the window's extremum (the other branch) is the O(T)
-sliding max / min. A clipped window averages over the N samples it has. On torch
-the value is computed on NumPy and has no gradient (a clear error if one is asked).
+operator's position. Cost: O(T) whatever the window, by the compiled kernel
+`kernels.compiled.running_max_sums` (the running-extremum sum is not a monoid: it
+needs each sample's next larger value, a stack scan); the window's extremum (the
+other branch) is the O(T) sliding max / min. A clipped window averages over the N
+samples it has. On torch the value is computed on NumPy and has no gradient (a
+clear error if one is asked).
 Claims (seed paper Table I): sound, shadow-lifting, scale-invariant; not weakly
 smooth, not convergent.
 """
