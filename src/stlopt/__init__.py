@@ -20,10 +20,29 @@ from .trace import Trace, resample
 
 __version__ = "0.2.0"
 
+_LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost only
+    "Task": ("stlopt.tasks.task", "Task"),
+    "Parameter": ("stlopt.tasks.task", "Parameter"),
+    "load_task": ("stlopt.tasks.task", "load_task"),
+    "optimize": ("stlopt.api", "optimize"),
+    "Waypoints": ("stlopt.tasks.parameterization", "Waypoints"),
+    "Identity": ("stlopt.tasks.parameterization", "Identity"),
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'stlopt' has no attribute {name!r}")
+
 __all__ = [
     "Error", "EvaluationError", "HorizonError", "ParameterError", "SpecError", "TraceError",
     "UnknownChannelError", "UnknownNameError",
     "METRICS", "RobustnessSignal", "robustness", "satisfied",
     "Formula", "horizon", "nnf", "parse", "to_text",
     "Trace", "resample",
+    "Task", "Parameter", "load_task", "optimize", "Waypoints", "Identity",
 ]

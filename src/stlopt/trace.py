@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import TraceError, did_you_mean
 
-__all__ = ["Trace", "resample"]
+__all__ = ["Trace", "resample", "stack_traces"]
 
 _UNIFORM_RTOL = 1e-6
 _MAX_SAMPLES = 10**7  # resample's grid: 80 MB per channel (10^9 asked for 8 GB each and
@@ -428,6 +428,26 @@ class Trace:
         batch = f", batch_shape={self.batch_shape}" if self.batch_shape else ""
         return (f"Trace(channels={list(self.channels)}, T={self.T}, dt={self.dt:g}, "
                 f"t0={self.t0:g}{batch})")
+
+
+def stack_traces(traces: list[Trace]) -> Trace:
+    """Unbatched traces of one grid (same channels, dt, t0, length) as a batch ``(N,)``:
+    episodes of a simulator without a batched form, run one by one."""
+    if not traces:
+        raise TraceError("no traces to stack")
+    first = traces[0]
+    for i, tr in enumerate(traces):
+        if tr.batch_shape:
+            raise TraceError(f"trace {i} is already batched (shape {tr.batch_shape})")
+        if (set(tr.channels) != set(first.channels) or tr.T != first.T
+                or tr.dt != first.dt or tr.t0 != first.t0):
+            raise TraceError(f"trace {i} differs from trace 0 in channels, length, dt or t0 "
+                             f"({sorted(tr.channels)}, {tr.T} samples, dt {tr.dt:g}, t0 "
+                             f"{tr.t0:g}; trace 0: {sorted(first.channels)}, {first.T}, "
+                             f"{first.dt:g}, {first.t0:g})")
+    xp = array_api_compat.array_namespace(*first.channels.values())
+    chans = {k: xp.stack([tr.channels[k] for tr in traces]) for k in first.channels}
+    return Trace(chans, dt=first.dt, t0=first.t0, bounds=first.bounds)
 
 
 def _check_finite(name: str, a: Any, dt: float, t0: float) -> None:

@@ -115,7 +115,9 @@ def test_torch_equals_numpy_and_has_gradients():
 
 def test_bad_parameters():
     env = PlanarEnv()
-    with pytest.raises(ValueError, match="expected 9 parameters"):
+    with pytest.raises(ValueError, match=r"3 per segment\), got 4 parameters"):
         env.run(np.zeros(4))
-    with pytest.raises(ValueError, match="N x 9"):
+    with pytest.raises(ValueError, match=r"expected a batch .* got batch shape \(\)"):
         env.run_batch(np.zeros(9))
+    with pytest.raises(ValueError, match=r"expected one plan, got batch shape \(2,\)"):
+        env.run(np.zeros((2, 9)))

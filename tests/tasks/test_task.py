@@ -103,12 +103,14 @@ def test_load_from_file(tmp_path):
          "t.toml: environments.planar: unknown parameter 'speed' for environment 'planar'"),
         (lambda s: s + "\n[environments.panda]\ncontrol_rate = 1000\n",
          "t.toml: environments.panda: environment 'panda': control_rate must be 500 Hz"),
-        # the parameter count the environment takes
+        # the parameters the parameterisation reads (the paper layout by default)
         (lambda s: s.split("[[parameter]]\nname = \"x3\"")[0] + "[channels]\nx = [0, 1]\n",
-         "t.toml: parameter: environment 'planar' takes 9 parameters, the task declares 7"),
+         "t.toml: parameterization: the waypoints parameterization reads d1, d2, d3, x1, y1, "
+         "x2, y2, x3, y3; no parameter or fixed value for x3, y3"),
         (lambda s: s.replace("[channels]", '[[parameter]]\nname = "extra"\nlower = 0\n'
                              "upper = 1\nnominal = 0\n[channels]"),
-         "t.toml: parameter: environment 'planar' takes 9 parameters, the task declares 10"),
+         "t.toml: parameterization: parameter(s) extra are not read by the waypoints "
+         "parameterization (it reads d1, d2, d3, x1, y1, x2, y2, x3, y3)"),
     ],
 )
 def test_broken_task_files_name_file_key_and_expectation(edit, message):

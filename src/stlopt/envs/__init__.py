@@ -1,7 +1,8 @@
 """Environments in which a task's parameters produce a trace, and their registry.
 
 `PlanarEnv` (NumPy or torch, batched, differentiable) and `PandaEnv` (MuJoCo; the
-``sim`` extra) share the three-segment minimum-jerk profile of `profile.py`. Both
+``sim`` extra) follow a task's waypoint plan (`tasks/parameterization.py`) along the
+minimum-jerk profile of `profile.py`. Both
 register in `ENVIRONMENTS` with their channels, parameter count, settings and
 capabilities; the modules themselves are imported only when an environment is made.
 """
@@ -35,8 +36,8 @@ _TIMING = (
 
 ENVIRONMENTS.register(EnvInfo(
     "planar", "stlopt.envs.planar:PlanarEnv",
-    "second-order tracking of a three-segment minimum-jerk reference in (x, y)",
-    channels=("x", "y"), n_params=9,
+    "second-order tracking of a minimum-jerk waypoint reference in (x, y)",
+    channels=("x", "y"), inputs="waypoints", axes=("x", "y"),
     settings=(point("home", (0.5, 0.0), "start and home position (x, y), m"), *_TIMING,
               number("sim_rate", 100.0, _positive, "a finite number of Hz > 0",
                      "simulation rate (a multiple of rate)"),
@@ -48,8 +49,9 @@ ENVIRONMENTS.register(EnvInfo(
 
 ENVIRONMENTS.register(EnvInfo(
     "panda", "stlopt.envs.panda:PandaEnv",
-    "the Franka Panda in MuJoCo: IK on the minimum-jerk reference, position servos",
-    channels=("x", "y", "z"), n_params=9,
+    "the Franka Panda in MuJoCo: IK on a minimum-jerk waypoint reference (x, y at a height, "
+    "or x, y, z), position servos",
+    channels=("x", "y", "z"), inputs="waypoints", axes=("x", "y", "z"),
     settings=(point("home", (0.5, 0.0), "start and home position (x, y), m"),
               number("height", 0.40, _positive, "a finite number of metres > 0",
                      "gripper height of the task plane"), *_TIMING,

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..trace import Trace
 
-__all__ = ["Environment", "split_params", "sample_counts"]
+__all__ = ["Environment", "split_params", "sample_counts", "plan_arrays"]
 
 
 @runtime_checkable
@@ -45,6 +45,32 @@ def split_params(params: Any, n_segments: int = 3) -> tuple[Any, Any]:
     else:
         waypoints = waypoints.reshape(*waypoints.shape[:-1], S, 2)
     return durations, waypoints
+
+
+def plan_arrays(inputs: Any, axes: tuple[str, ...], batched: bool) -> tuple[Any, Any]:
+    """(durations ``... x S``, waypoints ``... x S x D``) of a `WaypointPlan`, or of a
+    bare parameter array in the paper's layout (``d1..dS, x1, y1, ..``), kept for
+    callers that ran environments before parameterisations existed. The plan's axes
+    must be a prefix of the environment's (``x, y`` on the Panda: z is its height)."""
+    from ..tasks.parameterization import WaypointPlan
+
+    if isinstance(inputs, WaypointPlan):
+        if tuple(inputs.axes) != tuple(axes[: len(inputs.axes)]) or len(inputs.axes) < 2:
+            raise ValueError(f"waypoints along {', '.join(inputs.axes)}: this environment "
+                             f"follows {', '.join(axes[:2])}"
+                             + (f" (optionally {', '.join(axes[2:])})" if axes[2:] else ""))
+        durations, points = inputs.durations, inputs.points
+        ndim = points.ndim - 2
+    else:
+        if inputs.shape[-1] % 3:
+            raise ValueError(f"expected d1..dS, x1, y1, .. (3 per segment), got "
+                             f"{inputs.shape[-1]} parameters")
+        durations, points = split_params(inputs, inputs.shape[-1] // 3)
+        ndim = inputs.ndim - 1
+    if ndim != (1 if batched else 0):
+        what = "a batch (N plans / N x P parameters)" if batched else "one plan"
+        raise ValueError(f"expected {what}, got batch shape {tuple(points.shape[:ndim])}")
+    return durations, points
 
 
 def sample_counts(duration: float, rate: float, inner_rate: float, inner: str) -> tuple[int, int]:

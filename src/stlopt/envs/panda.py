@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import Error
 from ..trace import Trace
-from .base import sample_counts, split_params
+from .base import plan_arrays, sample_counts
 from .profile import waypoint_profile
 
 __all__ = ["PandaEnv", "PandaUnavailable", "asset_dir"]
@@ -206,11 +206,14 @@ class PandaEnv:
         return f"PandaEnv(home={self.home}, height={self.height}, duration={self.duration})"
 
     def reference(self, params: Any) -> np.ndarray:
-        """Desired site positions (3 x n) at the control rate."""
-        p = np.asarray(params, dtype=float)
-        durations, waypoints = split_params(p)
+        """Desired site positions (3 x n) at the control rate: a plan along (x, y) at
+        ``height``, or along (x, y, z) from ``height`` at home."""
+        durations, waypoints = plan_arrays(_numpy(params), self.channels, batched=False)
         n = (self.n_out - 1) * self.sub + 1
         t = np.arange(n) / self.control_rate
+        if waypoints.shape[-1] == 3:
+            start = np.array([*self.home, self.height])
+            return waypoint_profile(start, waypoints, durations, t)
         xy = waypoint_profile(np.asarray(self.home), waypoints, durations, t)
         return np.vstack([xy, np.full((1, n), self.height)])
 
@@ -248,10 +251,17 @@ class PandaEnv:
                                  bounds=self.bounds)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
-        P = np.asarray(params, dtype=float)
-        if P.ndim != 2:
-            raise ValueError(f"run_batch takes N x 9 parameters, got shape {P.shape}")
-        runs = [self._simulate(p)[0] for p in P]
+        from ..tasks.parameterization import WaypointPlan
+
+        P = _numpy(params)
+        if isinstance(P, WaypointPlan):
+            plan_arrays(P, self.channels, batched=True)
+            rows = [P.row(i) for i in range(P.points.shape[0])]
+        else:
+            if P.ndim != 2:
+                raise ValueError(f"run_batch takes N x P parameters, got shape {P.shape}")
+            rows = list(P)
+        runs = [self._simulate(p)[0] for p in rows]
         arr = np.stack(runs)  # N x 3 x T
         return Trace.from_arrays(dt=1.0 / self.rate, x=arr[:, 0], y=arr[:, 1], z=arr[:, 2],
                                  bounds=self.bounds)
@@ -302,6 +312,16 @@ class PandaEnv:
         path = Path(path)
         _write_png(img, path)
         return path
+
+
+def _numpy(inputs: Any) -> Any:
+    """A plan or parameter array as float64 NumPy (the simulation is NumPy / MuJoCo)."""
+    from ..tasks.parameterization import WaypointPlan
+
+    if isinstance(inputs, WaypointPlan):
+        return WaypointPlan(np.asarray(inputs.durations, dtype=float),
+                            np.asarray(inputs.points, dtype=float), inputs.axes)
+    return np.asarray(inputs, dtype=float)
 
 
 def _add_geom(scene: Any, kind: Any, size: list[float], pos: list[float],

@@ -24,7 +24,7 @@ import array_api_compat
 import numpy as np
 
 from ..trace import Trace
-from .base import sample_counts, split_params
+from .base import plan_arrays, sample_counts
 from .profile import waypoint_profile
 
 __all__ = ["PlanarEnv"]
@@ -46,7 +46,7 @@ def _impulse_response(wn: float, zeta: float, h: float, n: int) -> np.ndarray:
 
 
 class PlanarEnv:
-    """Second-order tracking of the three-segment minimum-jerk reference in (x, y)."""
+    """Second-order tracking of a minimum-jerk waypoint reference in (x, y)."""
 
     name = "planar"
     channels = ("x", "y")
@@ -75,36 +75,36 @@ class PlanarEnv:
                 f"duration={self.duration}, rate={self.rate})")
 
     def run(self, params: Any, seed: int | None = None) -> Trace:
-        tr = self.run_batch(_unsqueeze(params), seed)
+        """One episode of a `WaypointPlan` (or the paper layout's parameter vector)."""
+        durations, waypoints = plan_arrays(params, self.channels, batched=False)
+        tr = self._run(durations[None], waypoints[None], seed)
         return Trace.from_arrays(dt=tr.dt, bounds=tr.bounds,
                                  **{k: v[0] for k, v in tr.channels.items()})
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
-        xp = array_api_compat.array_namespace(params)
-        if params.ndim != 2:
-            raise ValueError(f"run_batch takes N x 9 parameters, got shape {tuple(params.shape)}")
-        durations, waypoints = split_params(params)
+        """A batch of plans (``N x S`` durations), or ``N x P`` parameter vectors."""
+        durations, waypoints = plan_arrays(params, self.channels, batched=True)
+        return self._run(durations, waypoints, seed)
+
+    def _run(self, durations: Any, waypoints: Any, seed: int | None) -> Trace:
+        xp = array_api_compat.array_namespace(waypoints)
+        dtype = waypoints.dtype
         h = 1.0 / self.sim_rate
         # the input is held over each step at its mid-step value: the hold's lag of
         # h/2 cancels, leaving an O(h^2) error (under 1 um at 100 Hz, against 0.5 mm)
-        t = xp.asarray((np.arange(self.n_sim) + 0.5) * h, dtype=params.dtype)
-        home = xp.asarray(np.asarray(self.home), dtype=params.dtype)
+        t = xp.asarray((np.arange(self.n_sim) + 0.5) * h, dtype=dtype)
+        home = xp.asarray(np.asarray(self.home), dtype=dtype)
         ref = waypoint_profile(home, waypoints, durations, t)  # N x 2 x n_sim
         u = (self.wn ** 2) * (ref - home[:, None])
         if self.noise > 0:
             rng = np.random.default_rng(seed)
             a = rng.normal(0.0, self.noise, size=tuple(u.shape))
-            u = u + xp.asarray(a, dtype=params.dtype)
+            u = u + xp.asarray(a, dtype=dtype)
         resp = _impulse_response(self.wn, self.zeta, h, self.n_sim)
-        pos = home[:, None] + _causal_conv(xp, u, xp.asarray(resp, dtype=params.dtype))
+        pos = home[:, None] + _causal_conv(xp, u, xp.asarray(resp, dtype=dtype))
         pos = pos[..., :: self.sub]
         return Trace.from_arrays(dt=1.0 / self.rate, x=pos[:, 0], y=pos[:, 1],
                                  bounds=self.bounds)
-
-
-def _unsqueeze(params: Any) -> Any:
-    xp = array_api_compat.array_namespace(params)
-    return xp.reshape(params, (1, params.shape[-1]))
 
 
 def _causal_conv(xp: Any, u: Any, h: Any) -> Any:

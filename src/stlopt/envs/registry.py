@@ -4,12 +4,22 @@ An entry declares the channels an environment produces, how many parameters it
 takes, its settings (each validated with a requirement text, so a task file's
 ``rate = 0`` or ``home = [0.5]`` is an error naming the file, key and expectation at
 load time instead of a traceback, a divergent trajectory or a silent default) and
-its capabilities: batched, differentiable (torch), renders. Everything that used to
-list environment names or channel sets by hand reads these entries.
+its capabilities: batched, differentiable (torch), renders, and the input it takes
+(``"waypoints"``: a `WaypointPlan` along its ``axes``; ``"parameters"``: the task's
+parameter vector). Everything that used to list environment names or channel sets by
+hand reads these entries.
+
+A user's simulator joins without editing stlopt: through the ``stlopt.environments``
+entry-point group of an installed package (discovered on the first lookup of a name
+that is not built in), or named in a task file as ``"package.module:factory"``. Either
+target is an `EnvInfo` or a class / factory whose attributes declare ``channels``
+(and optionally ``inputs``, ``n_params``, ``differentiable``); its keyword arguments
+with defaults are its settings, checked against the defaults' types.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -19,7 +29,11 @@ from ..errors import Error
 from ..options import Param, resolve
 from ..registry import Registry, load
 
-__all__ = ["EnvInfo", "ENVIRONMENTS", "EnvSettingsError", "point", "number", "MAX_SAMPLES"]
+__all__ = ["EnvInfo", "ENVIRONMENTS", "EnvSettingsError", "point", "number", "MAX_SAMPLES",
+           "info_from", "ENTRY_POINT_GROUP"]
+
+ENTRY_POINT_GROUP = "stlopt.environments"
+INPUTS = ("parameters", "waypoints")
 
 MAX_SAMPLES = 10_000_000  # samples of one episode: beyond this a setting is a typo
 
@@ -60,12 +74,27 @@ class EnvInfo:
     target: Any  # "module:Class", or the class / factory itself (registered from code)
     summary: str
     channels: tuple[str, ...]
-    n_params: int | None  # parameters the environment takes (None: any number)
+    n_params: int | None = None  # parameters it takes ("parameters" input; None: any)
     settings: tuple[Param, ...] = ()
     batched: bool = False
     differentiable: bool = False
     renders: bool = False
     check: Callable[[Mapping[str, Any]], None] | None = None  # settings taken together
+    inputs: str = "parameters"  # or "waypoints": a WaypointPlan along `axes`
+    axes: tuple[str, ...] = ()  # waypoint coordinates it follows (the first two at least)
+    channels_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None  # by settings
+    takes_bounds: bool = True  # its factory takes ``bounds=`` (channel bounds of traces)
+
+    def __post_init__(self) -> None:
+        if self.inputs not in INPUTS:
+            raise ValueError(f"environment {self.name!r}: inputs must be one of "
+                             f"{', '.join(INPUTS)}, got {self.inputs!r}")
+
+    def channels_with(self, settings: Mapping[str, Any]) -> tuple[str, ...]:
+        """The channels it produces with these (resolved) settings."""
+        if self.channels_for is None:
+            return self.channels
+        return tuple(self.channels_for(self.resolve_settings(settings)))
 
     def resolve_settings(self, given: Mapping[str, Any]) -> dict[str, Any]:
         """Defaults overlaid with ``given``, each checked, then checked together."""
@@ -82,9 +111,10 @@ class EnvInfo:
         cls = load(self.target)
         # bounds of channels this environment does not produce (a task's z on the
         # planar environment) would be refused by its traces
-        own = {k: v for k, v in bounds.items() if k in self.channels}
+        channels = self.channels_with(settings)
+        own = {k: v for k, v in bounds.items() if k in channels}
         try:
-            return cls(bounds=own, **resolved)
+            return cls(bounds=own, **resolved) if self.takes_bounds else cls(**resolved)
         except ValueError as exc:  # a setting the entry's checks let through
             if isinstance(exc, Error):
                 raise
@@ -92,10 +122,146 @@ class EnvInfo:
 
 
 class EnvRegistry(Registry):
+    """Built-ins, then installed plug-ins (entry points, loaded when a name is missing),
+    then ``"module:factory"`` targets named in task files."""
+
     kind = "environment"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._discovered = False
+
+    def _discover(self) -> None:
+        if self._discovered:
+            return
+        self._discovered = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name in self._entries:
+                continue
+            try:
+                target = ep.load()
+            except Exception as exc:  # a broken plug-in must not break stlopt
+                raise EnvSettingsError(f"environment plug-in {ep.name!r} ({ep.value}, entry "
+                                       f"point group {ENTRY_POINT_GROUP}) failed to load: "
+                                       f"{type(exc).__name__}: {exc}") from None
+            self.register(info_from(ep.name, target))
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in self._entries:
+            if ":" in name:
+                self.register(info_from(name, _load_target(name)))
+            else:
+                self._discover()
+        return super().__getitem__(name)
+
+    def __contains__(self, name: object) -> bool:
+        if isinstance(name, str) and name not in self._entries:
+            if ":" in name:
+                try:
+                    self[name]
+                except Error:
+                    return False
+                return True
+            self._discover()
+        return name in self._entries
+
+    def __iter__(self) -> Any:
+        self._discover()
+        return super().__iter__()
+
+    def __len__(self) -> int:
+        self._discover()
+        return super().__len__()
 
 
 ENVIRONMENTS = EnvRegistry()
+
+
+def _setting(name: str, default: Any) -> Param:
+    """A plug-in's setting, typed by its default (a number stays a number, and so on)."""
+    if isinstance(default, bool):
+        return Param(name, default, lambda v: True, "true or false", cast=_typed(bool))
+    if isinstance(default, int):
+        return Param(name, default, lambda v: True, "an integer", cast=_typed(int))
+    if isinstance(default, float):
+        return number(name, default, lambda v: True, "a finite number")
+    if isinstance(default, str):
+        return Param(name, default, lambda v: True, "a string", cast=_typed(str))
+    if isinstance(default, list | tuple):
+        return Param(name, default, lambda v: True, "a list", cast=_typed(list, tuple))
+    return Param(name, default, lambda v: True, "any value", cast=lambda v: v)
+
+
+def _typed(*types: type) -> Callable[[Any], Any]:
+    def cast(v: Any) -> Any:
+        if not isinstance(v, types) or (bool not in types and isinstance(v, bool)):
+            raise TypeError(v)
+        return v
+    return cast
+
+
+def _load_target(name: str) -> Any:
+    """``"package.module:factory"`` imported, or an error that says what is missing."""
+    import importlib
+
+    module, _, attr = name.partition(":")
+    if not module or not attr:
+        raise EnvSettingsError(f"environment {name!r}: expected 'package.module:factory'")
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        raise EnvSettingsError(f"environment {name!r}: cannot import module {module!r} "
+                               f"({exc}); is its package installed, or on PYTHONPATH?") from None
+    obj = mod
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise EnvSettingsError(f"environment {name!r}: module {module!r} has no "
+                                   f"{attr!r}") from None
+    return obj
+
+
+def info_from(name: str, target: Any) -> EnvInfo:
+    """The registry entry of a plug-in: an `EnvInfo` as it is, or one derived from a
+    class / factory's declared attributes and keyword arguments."""
+    if isinstance(target, EnvInfo):
+        if target.name != name:
+            raise EnvSettingsError(f"environment plug-in {name!r} provides an EnvInfo named "
+                                   f"{target.name!r}: the names must agree")
+        return target
+    if not callable(target):
+        raise EnvSettingsError(f"environment {name!r}: {target!r} is neither an EnvInfo nor "
+                               "a class or factory")
+    channels = getattr(target, "channels", None)
+    if not (isinstance(channels, list | tuple) and channels
+            and all(isinstance(c, str) for c in channels)):
+        raise EnvSettingsError(f"environment {name!r}: {getattr(target, '__name__', target)} "
+                               "must declare its channels (a class attribute such as "
+                               "channels = ('x', 'y')), or register an EnvInfo")
+    try:
+        sig = inspect.signature(target)
+    except (TypeError, ValueError):
+        sig = None
+    settings: list[Param] = []
+    takes_bounds = False
+    if sig is not None:
+        for p in sig.parameters.values():
+            if p.name == "bounds":
+                takes_bounds = True
+            elif p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) \
+                    and p.default is not p.empty:
+                settings.append(_setting(p.name, p.default))
+    doc = (inspect.getdoc(target) or "").split("\n")[0]
+    return EnvInfo(name, target, doc or f"plug-in {name}", channels=tuple(channels),
+                   n_params=getattr(target, "n_params", None), settings=tuple(settings),
+                   batched=hasattr(target, "run_batch"),
+                   differentiable=bool(getattr(target, "differentiable", False)),
+                   renders=hasattr(target, "render"),
+                   inputs=getattr(target, "inputs", "parameters"),
+                   axes=tuple(getattr(target, "axes", ())), takes_bounds=takes_bounds)
 
 
 def sample_limits(settings: Mapping[str, Any], inner: str) -> None:

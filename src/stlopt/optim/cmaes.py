@@ -4,7 +4,9 @@ Started at the start point (the task's nominal parameters on the unit box) with
 step size ``sigma0`` (0.2 of the box by default) and pycma's default population
 (10 for 9 parameters); the box is handled by pycma's bound handling. One point per
 ``ask``; a generation is told to pycma when all of it has been evaluated.
-pycma minimises, so it is told ``-y``.
+pycma minimises, so it is told ``-y``. pycma cannot run in one dimension, so a
+one-parameter task is searched in two with the second coordinate free: the
+objective ignores it, and only the first is asked.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ class CMAES(OptimizerBase):
 
         super().__init__(dim, seed=seed, x0=x0)
         start = self.x0 if self.x0 is not None else np.full(dim, 0.5)
+        if dim == 1:
+            start = np.array([float(start[0]), 0.5])
         opts: dict[str, Any] = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9,
                                 "verb_log": 0, "verb_disp": 0}
         if popsize is not None:
@@ -52,7 +56,7 @@ class CMAES(OptimizerBase):
             self._new_generation()
         x = self._generation[self._asked]
         self._asked += 1
-        return np.clip(x, 0.0, 1.0)
+        return np.clip(x, 0.0, 1.0)[: self.dim]
 
     def ask_batch(self) -> np.ndarray:
         """The rest of the current generation (a new one if it is complete)."""
@@ -62,7 +66,8 @@ class CMAES(OptimizerBase):
 
     def tell(self, x: np.ndarray, y: float, grad: Any = None) -> None:
         for i, g in enumerate(self._generation):
-            if i not in self._told and np.allclose(np.clip(g, 0, 1), x, rtol=0, atol=0):
+            if i not in self._told and np.allclose(np.clip(g, 0, 1)[: self.dim], x, rtol=0,
+                                                   atol=0):
                 self._told[i] = float(y)
                 break
         else:

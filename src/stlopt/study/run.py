@@ -87,6 +87,11 @@ class RunResult:
         return max(self.evaluations, key=lambda e: e.value)
 
     @property
+    def best_params(self) -> dict[str, float]:
+        """The best evaluation's parameters, by name."""
+        return dict(zip(self.spec.task.param_names, map(float, self.best.params), strict=True))
+
+    @property
     def success_rate(self) -> float:
         return success_rate([e.satisfied for e in self.evaluations])
 

@@ -1,16 +1,20 @@
-"""`Task`: a specification, its parameter space, environments and channel bounds.
+"""`Task`: a specification, its parameter space, its parameterisation and simulator.
 
-Loaded from TOML (`load_task`), every key checked: a broken task file is a
-`TaskError` that names the file, the key and what was expected, and an unknown key
-gets a "did you mean". The task owns the map between an optimiser's unit box and the
-physical parameters, and builds the environments it names.
+Made in Python (``stlopt.Task(spec=..., parameters=[...], simulate=fn)``) or loaded
+from TOML (`load_task`); both go through one constructor that checks everything, so
+a broken task file is a `TaskError` that names the file, the key and what was
+expected (an unknown key gets a "did you mean"). The task owns the map between an
+optimiser's unit box and the physical parameters, and binds environments to its
+parameterisation (`TaskEnv`), so that every caller passes parameter vectors.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import partial
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -21,11 +25,25 @@ from ..checked_toml import TomlReader, read_text
 from ..envs import ENVIRONMENTS
 from ..errors import Error, SpecError, did_you_mean
 from ..stl import Formula, parse
+from ..stl import ast as _ast
 from ..stl.transforms import channels as formula_channels
+from ..trace import Trace
+from .parameterization import (
+    Identity,
+    Parameterization,
+    ParameterizationError,
+    default_parameterization,
+    parameterization_from_table,
+)
 
-__all__ = ["Task", "TaskError", "load_task", "paper_task", "ENVIRONMENTS"]
+__all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "load_task", "paper_task",
+           "ENVIRONMENTS", "PYTHON_ENV"]
 
-_TOP_KEYS = ("task", "parameter", "channels", "environments", "metrics")
+_TOP_KEYS = ("task", "parameter", "parameterization", "channels", "environments", "metrics",
+             "satisfying")
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_FORMULA_TYPES = (_ast.Predicate, _ast.Not, _ast.And, _ast.Or, _ast.Always, _ast.Eventually,
+                  _ast.Until, _ast.Release)
 _TASK_KEYS = ("name", "description", "environment", "spec")
 _PARAM_KEYS = ("name", "lower", "upper", "nominal")
 
@@ -35,7 +53,28 @@ class TaskError(Error, ValueError):
 
 
 @dataclass(frozen=True)
+class Parameter:
+    """One searched parameter: its name, bounds and nominal value (default: the middle)."""
+
+    name: str
+    lower: float
+    upper: float
+    nominal: float | None = None
+
+
+@dataclass(frozen=True, init=False)
 class Task:
+    """A specification, the parameters searched and the simulator that turns them into
+    a trace. Built from a task file (`load_task`) or in Python::
+
+        task = stlopt.Task(spec="F[2, 4] x > 1", parameters=[("gain", 0.0, 2.0)],
+                           simulate=my_function, dt=0.1)
+
+    where ``my_function(params: dict[str, float])`` returns a `Trace` or a dict of
+    equal-length arrays (with a ``"t"`` entry, or the step ``dt``). Every argument is
+    checked here, so a wrong task fails when it is made, not in the middle of a study.
+    """
+
     name: str
     spec: str
     formula: Formula
@@ -43,13 +82,157 @@ class Task:
     lower: np.ndarray
     upper: np.ndarray
     nominal: np.ndarray
-    environment: str = "planar"
-    env_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    channel_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    metric_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    description: str = ""
-    source: str = "<task>"
-    text: str | None = None  # the task file's text: part of every run's identity
+    environment: str
+    env_settings: Mapping[str, Mapping[str, Any]]
+    channel_bounds: Mapping[str, tuple[float, float]]
+    metric_params: Mapping[str, Mapping[str, Any]]
+    description: str
+    source: str
+    text: str | None  # the task file's text: part of every run's identity
+    parameterization: Parameterization
+    satisfying: Mapping[str, float] | None  # a parameter set known to satisfy the spec
+    simulator: Any  # the EnvInfo of a Python task's own simulator (None: the registry's)
+
+    def __init__(
+        self,
+        spec: str | Formula,
+        parameters: Sequence[Any],
+        simulate: Callable[..., Any] | None = None,
+        *,
+        simulate_batch: Callable[..., Any] | None = None,
+        dt: float | None = None,
+        channels: Sequence[str] | None = None,
+        name: str | None = None,
+        environment: str | None = None,
+        parameterization: Parameterization | Mapping[str, Any] | None = None,
+        channel_bounds: Mapping[str, Sequence[float]] | None = None,
+        env_settings: Mapping[str, Mapping[str, Any]] | None = None,
+        metric_params: Mapping[str, Mapping[str, Any]] | None = None,
+        satisfying: Mapping[str, float] | None = None,
+        description: str = "",
+        source: str = "<python>",
+        text: str | None = None,
+    ) -> None:
+        def fail(key: str, message: str) -> TaskError:
+            return TaskError(f"{source}: {key}: {message}")
+
+        put = partial(object.__setattr__, self)
+        put("source", source)
+        if name is None:
+            name = getattr(simulate, "__name__", None) if simulate is not None else None
+            name = name if isinstance(name, str) and _NAME.fullmatch(name) else "task"
+        put("name", _text(name, "name", fail))
+        put("description", description)
+        if isinstance(spec, str):
+            try:
+                formula = parse(spec, source=f"{source}: task.spec")
+            except SpecError as exc:
+                raise TaskError(str(exc)) from None
+            put("spec", spec)
+        elif isinstance(spec, _FORMULA_TYPES):
+            formula = spec
+            put("spec", str(spec))
+        else:
+            raise fail("spec", f"expected specification text or a parsed formula, got "
+                               f"{type(spec).__name__}")
+        put("formula", formula)
+        names, lower, upper, nominal = _parameters(parameters, fail)
+        put("param_names", names)
+        put("lower", lower)
+        put("upper", upper)
+        put("nominal", nominal)
+        put("channel_bounds", _channel_bounds(channel_bounds or {}, fail))
+
+        if simulate is not None:
+            if environment is not None:
+                raise fail("environment", "give simulate= or environment=, not both")
+            info = function_env_info(simulate, simulate_batch, dt=dt, names=names,
+                                     channels=tuple(channels) if channels else
+                                     tuple(sorted(formula_channels(formula))))
+            environment = info.name
+            if parameterization is None:
+                parameterization = Identity(names)
+        else:
+            if simulate_batch is not None or dt is not None or channels is not None:
+                raise fail("simulate", "simulate_batch=, dt= and channels= describe a "
+                                       "simulate= function; give it too")
+            info = None
+            environment = "planar" if environment is None else environment
+        put("simulator", info)
+        put("environment", _text(environment, "environment", fail))
+        detached = info is None and environment.startswith(PYTHON_ENV)
+        env_info = info
+        if env_info is None and not detached:
+            if ":" not in environment and environment not in ENVIRONMENTS:
+                hint = did_you_mean(environment, ENVIRONMENTS)
+                raise fail("task.environment", f"unknown environment {environment!r}{hint}; "
+                                               f"expected one of {', '.join(ENVIRONMENTS)}")
+            try:
+                env_info = ENVIRONMENTS[environment]
+            except Error as exc:
+                raise fail("task.environment", str(exc)) from None
+
+        settings = {k: dict(v) for k, v in (env_settings or {}).items()}
+        for k, table in settings.items():
+            if k == environment and info is not None:
+                raise fail(f"environments.{k}", "a simulate= function takes no settings")
+            if k not in ENVIRONMENTS:
+                raise fail("environments", f"{k}: unknown environment"
+                                           f"{did_you_mean(k, ENVIRONMENTS)}; expected one of "
+                                           f"{', '.join(ENVIRONMENTS)}")
+            try:
+                ENVIRONMENTS[k].resolve_settings(table)
+            except Error as exc:
+                raise fail(f"environments.{k}", str(exc)) from None
+        put("env_settings", settings)
+
+        if parameterization is None and env_info is not None:
+            try:
+                parameterization = default_parameterization(env_info.inputs, names)
+            except ParameterizationError as exc:
+                raise fail("parameter", str(exc)) from None
+        elif isinstance(parameterization, Mapping):
+            try:
+                parameterization = parameterization_from_table(parameterization, names)
+            except ParameterizationError as exc:
+                raise fail("parameterization", str(exc)) from None
+        if parameterization is None:  # a detached Python task read back from a store
+            parameterization = Identity(names)
+        try:
+            parameterization.check(names)
+        except ParameterizationError as exc:
+            raise fail("parameterization", str(exc)) from None
+        put("parameterization", parameterization)
+
+        from ..semantics.registry import METRICS
+
+        params: dict[str, dict[str, Any]] = {}
+        for m, table in (metric_params or {}).items():
+            if m not in METRICS:
+                raise fail(f"metrics.{m}", f"unknown metric{did_you_mean(m, METRICS)}; "
+                                           f"metrics: {', '.join(METRICS)}")
+            if not isinstance(table, Mapping):
+                raise fail(f"metrics.{m}", "expected a table of parameters")
+            try:
+                METRICS[m].resolve_params(table)
+            except Error as exc:
+                raise fail(f"metrics.{m}", str(exc)) from None
+            params[m] = dict(table)
+        put("metric_params", params)
+        put("text", text if text is not None else
+            (_python_text(self, simulate, simulate_batch, dt) if info is not None else None))
+        if env_info is not None:
+            problem = _mismatch(env_info, self)
+            if problem:
+                key, message = problem
+                raise fail(key, message)
+        if satisfying is not None:
+            try:
+                self.params_from(satisfying)
+            except TaskError as exc:
+                raise fail("satisfying", str(exc).removeprefix(f"{source}: ")) from None
+            satisfying = {str(k): float(v) for k, v in satisfying.items()}
+        put("satisfying", satisfying)
 
     @property
     def dim(self) -> int:
@@ -71,47 +254,195 @@ class Task:
                 raise TaskError(f"{self.source}: unknown parameter {key!r}{hint}"
                                 f"; parameters: {', '.join(self.param_names)}")
             i = self.param_names.index(key)
-            v = float(value)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise TaskError(f"{self.source}: parameter {key} = {value!r} is not a "
+                                "number") from None
             if not self.lower[i] <= v <= self.upper[i]:
                 raise TaskError(f"{self.source}: parameter {key} = {v:g} is outside its bounds "
                                 f"[{self.lower[i]:g}, {self.upper[i]:g}]")
             out[i] = v
         return out
 
-    def make_env(self, name: str | None = None) -> Any:
-        """The environment ``name`` (default: the task's) with the task's settings."""
+    def make_env(self, name: str | None = None) -> TaskEnv:
+        """The environment ``name`` (default: the task's) with the task's settings,
+        taking the task's parameter vectors (its parameterisation applied)."""
         name = name or self.environment
         info = self.env_info(name)
         try:
-            return info.make(self.env_settings.get(name, {}), bounds=self.channel_bounds)
+            env = info.make(self.env_settings.get(name, {}), bounds=self.channel_bounds)
         except Error as exc:
             if isinstance(exc, TaskError) or type(exc).__name__ == "MissingExtraError":
                 raise
             raise TaskError(f"{self.source}: environments.{name}: {exc}") from None
+        return TaskEnv(env, self, info)
 
     def env_info(self, name: str | None = None) -> Any:
         """The registry entry of environment ``name`` (default: the task's), checked
-        against the task: it must take the task's parameters and produce its channels."""
+        against the task: it must take the task's inputs and produce its channels."""
         name = name or self.environment
+        if self.simulator is not None and name == self.simulator.name:
+            return self.simulator
+        if name.startswith(PYTHON_ENV) and name not in ENVIRONMENTS:
+            raise TaskError(f"{self.source}: this task's simulator is the Python function "
+                            f"{name.removeprefix(PYTHON_ENV)}; make the task with "
+                            "stlopt.Task(..., simulate=...) to run it")
         if name not in ENVIRONMENTS:
             raise TaskError(f"unknown environment {name!r}{did_you_mean(name, ENVIRONMENTS)}; "
                             f"environments: {', '.join(ENVIRONMENTS)}")
         info = ENVIRONMENTS[name]
-        problem = _mismatch(info, self.formula, self.dim)
+        problem = _mismatch(info, self)
         if problem:
-            raise TaskError(f"{self.source}: {problem}")
+            raise TaskError(f"{self.source}: {problem[1]}")
         return info
 
+    def describe(self) -> dict[str, Any]:
+        """Parameters and parameterisation, by name (for summaries and exports)."""
+        return {"name": self.name, "spec": self.spec, "environment": self.environment,
+                "parameters": [{"name": n, "lower": float(lo), "upper": float(hi),
+                                "nominal": float(v)} for n, lo, hi, v in
+                               zip(self.param_names, self.lower, self.upper, self.nominal,
+                                   strict=True)],
+                "parameterization": self.parameterization.describe()}
 
-def _mismatch(info: Any, formula: Formula, dim: int) -> str | None:
-    """Why a task of ``dim`` parameters and this formula cannot run on ``info``."""
-    if info.n_params is not None and dim != info.n_params:
-        return (f"environment {info.name!r} takes {info.n_params} parameters, the task "
-                f"declares {dim}")
-    missing = sorted(formula_channels(formula) - set(info.channels))
+
+class TaskEnv:
+    """An environment bound to a task: ``run`` takes the task's parameter vector, the
+    parameterisation turns it into the environment's input. Other attributes are the
+    environment's."""
+
+    def __init__(self, env: Any, task: Task, info: Any) -> None:
+        self.env, self.task, self.info = env, task, info
+        self.name = info.name  # the registry's name: a plug-in need not carry one
+        self.channels = info.channels_with(task.env_settings.get(info.name, {}))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.env, name)
+
+    def __repr__(self) -> str:
+        return f"TaskEnv({self.env!r}, task={self.task.name!r})"
+
+    def inputs(self, params: Any) -> Any:
+        p = self.task.parameterization
+        return p(params, self.task.param_names) if p.kind != "identity" else params
+
+    def run(self, params: Any, seed: int | None = None) -> Trace:
+        return _as_trace(self.env.run(self.inputs(params), seed=seed), self.info)
+
+    def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+        run_batch = getattr(self.env, "run_batch", None)
+        if run_batch is None:  # a plug-in without batching: its episodes one by one
+            from ..trace import stack_traces
+
+            return stack_traces([self.run(p, seed=seed) for p in params])
+        return _as_trace(run_batch(self.inputs(params), seed=seed), self.info)
+
+    def render(self, params: Any, path: Any, **kwargs: Any) -> Any:
+        return self.env.render(self.inputs(params), path, **kwargs)
+
+    def tracking_error(self, params: Any) -> float:
+        return self.env.tracking_error(self.inputs(params))
+
+
+def _as_trace(out: Any, info: Any) -> Trace:
+    if isinstance(out, Trace):
+        return out
+    raise TaskError(f"environment {info.name!r} returned {type(out).__name__}, not a Trace")
+
+
+def _text(value: Any, key: str, fail: Callable[[str, str], TaskError]) -> str:
+    if not isinstance(value, str) or not value:
+        raise fail(key, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _parameters(parameters: Sequence[Any], fail: Callable[[str, str], TaskError]
+                ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """Parameters as `Parameter`, ``(name, lower, upper[, nominal])`` or a mapping."""
+    if isinstance(parameters, str | Mapping) or not isinstance(parameters, Sequence) \
+            or not parameters:
+        raise fail("parameter", "expected a non-empty list of parameters (name, lower, "
+                                "upper, nominal)")
+    names: list[str] = []
+    lower, upper, nominal = [], [], []
+    for i, p in enumerate(parameters):
+        where = f"parameter[{i}]"
+        if isinstance(p, Parameter):
+            n, lo, hi, nom = p.name, p.lower, p.upper, p.nominal
+        elif isinstance(p, Mapping):
+            unknown = [k for k in p if k not in _PARAM_KEYS]
+            if unknown:
+                raise fail(f"{where}.{unknown[0]}", f"unknown key"
+                                                    f"{did_you_mean(unknown[0], _PARAM_KEYS)}")
+            n, lo, hi, nom = p.get("name"), p.get("lower"), p.get("upper"), p.get("nominal")
+        elif isinstance(p, tuple | list) and len(p) in (3, 4):
+            n, lo, hi, nom = (*p, None) if len(p) == 3 else p
+        else:
+            raise fail(where, f"expected (name, lower, upper[, nominal]), got {p!r}")
+        if not isinstance(n, str) or not _NAME.fullmatch(n):
+            raise fail(f"{where}.name", f"expected a name (letters, digits, _), got {n!r}")
+        if n in names:
+            raise fail(f"{where}.name", f"duplicate parameter name {n!r}")
+        for key, v in (("lower", lo), ("upper", hi), ("nominal", nom)):
+            if key == "nominal" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float | np.number) \
+                    or not math.isfinite(v):
+                raise fail(f"{where}.{key}", f"expected a finite number, got {v!r}")
+        lo, hi = float(lo), float(hi)
+        if not lo < hi:
+            raise fail(where, f"lower ({lo:g}) must be below upper ({hi:g})")
+        nom = (lo + hi) / 2 if nom is None else float(nom)
+        if not lo <= nom <= hi:
+            raise fail(f"{where}.nominal", f"{nom:g} is outside [{lo:g}, {hi:g}]")
+        names.append(n)
+        lower.append(lo)
+        upper.append(hi)
+        nominal.append(nom)
+    return tuple(names), np.array(lower), np.array(upper), np.array(nominal)
+
+
+def _channel_bounds(bounds: Mapping[str, Any], fail: Callable[[str, str], TaskError]
+                    ) -> dict[str, tuple[float, float]]:
+    out = {}
+    for ch, rng in bounds.items():
+        if (not isinstance(rng, list | tuple) or len(rng) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                           and math.isfinite(v) for v in rng)):
+            raise fail(f"channels.{ch}", f"expected [lo, hi] of finite numbers, got {rng!r}")
+        if not rng[0] < rng[1]:
+            raise fail(f"channels.{ch}", f"expected lo < hi, got {list(rng)!r}")
+        out[str(ch)] = (float(rng[0]), float(rng[1]))
+    return out
+
+
+def _mismatch(info: Any, task: Task) -> tuple[str, str] | None:
+    """(key, why) a task cannot run on ``info``, or None."""
+    p = task.parameterization
+    if info.inputs == "waypoints":
+        if p.kind != "waypoints":
+            return ("parameterization", f"environment {info.name!r} follows waypoints; the "
+                                        f"task's parameterization is {p.kind!r}")
+        axes = tuple(p.axes)
+        if axes != tuple(info.axes[: len(axes)]) or len(axes) < 2:
+            return ("parameterization", f"environment {info.name!r} follows waypoints along "
+                                        f"{', '.join(info.axes)}; the task's are along "
+                                        f"{', '.join(axes)}")
+    else:
+        if p.kind != "identity":
+            return ("parameterization", f"environment {info.name!r} takes the parameters "
+                                        f"themselves; the task's parameterization is "
+                                        f"{p.kind!r} (use kind = \"identity\")")
+        if info.n_params is not None and task.dim != info.n_params:
+            return ("parameter", f"environment {info.name!r} takes {info.n_params} parameters, "
+                                 f"the task declares {task.dim}")
+    produced = info.channels_with(task.env_settings.get(info.name, {}))
+    missing = sorted(formula_channels(task.formula) - set(produced))
     if missing:
-        return (f"the specification reads channel(s) {', '.join(missing)}, which environment "
-                f"{info.name!r} does not produce ({', '.join(info.channels)})")
+        return ("task.spec", f"the specification reads channel(s) {', '.join(missing)}, which "
+                             f"environment {info.name!r} does not produce "
+                             f"({', '.join(produced)})")
     return None
 
 
@@ -132,82 +463,165 @@ def task_from_toml(text: str, *, source: str = "<task>") -> Task:
     name = r.string(head, "name", "task")
     spec = r.string(head, "spec", "task")
     env = r.string(head, "environment", "task", default="planar")
-    if env not in ENVIRONMENTS:
-        hint = did_you_mean(env, ENVIRONMENTS)
-        raise r.fail("task.environment", f"unknown environment {env!r}{hint}; expected one of "
-                                         f"{', '.join(ENVIRONMENTS)}")
-    try:
-        formula = parse(spec, source=f"{source}: task.spec")
-    except SpecError as exc:
-        raise TaskError(str(exc)) from None
-
     params = data.get("parameter")
     if not isinstance(params, list) or not params:
         raise r.fail("parameter", "expected one or more [[parameter]] tables "
                                   "(name, lower, upper, nominal)")
-    names, lower, upper, nominal = [], [], [], []
+    checked = []
     for i, p in enumerate(params):
         where = f"parameter[{i}]"
         if not isinstance(p, Mapping):
             raise r.fail(where, "expected a table")
         r.keys(p, _PARAM_KEYS, where)
         n = r.string(p, "name", where)
-        if n in names:
-            raise r.fail(f"{where}.name", f"duplicate parameter name {n!r}")
         lo, hi = r.number(p, "lower", where), r.number(p, "upper", where)
         if not lo < hi:
             raise r.fail(where, f"lower ({lo:g}) must be below upper ({hi:g})")
-        nom = r.number(p, "nominal", where)
-        if not lo <= nom <= hi:
-            raise r.fail(f"{where}.nominal", f"{nom:g} is outside [{lo:g}, {hi:g}]")
-        names.append(n)
-        lower.append(lo)
-        upper.append(hi)
-        nominal.append(nom)
-
-    bounds = {}
-    for ch, rng in r.table(data, "channels").items():
-        if (not isinstance(rng, list) or len(rng) != 2
-                or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                           and math.isfinite(v) for v in rng)):
-            raise r.fail(f"channels.{ch}", f"expected [lo, hi] of finite numbers, got {rng!r}")
-        if not rng[0] < rng[1]:
-            raise r.fail(f"channels.{ch}", f"expected lo < hi, got {rng!r}")
-        bounds[ch] = (float(rng[0]), float(rng[1]))
-
+        checked.append(Parameter(n, lo, hi, r.number(p, "nominal", where)))
+    if ":" not in env and not env.startswith(PYTHON_ENV) and env not in ENVIRONMENTS:
+        raise r.fail("task.environment", f"unknown environment {env!r}"
+                                         f"{did_you_mean(env, ENVIRONMENTS)}; expected one of "
+                                         f"{', '.join(ENVIRONMENTS)}")
     envs = r.table(data, "environments")
-    r.keys(envs, tuple(ENVIRONMENTS), "environments")
-    settings = {k: dict(r.table(envs, k, "environments.")) for k in envs}
-    for k, table in settings.items():
-        try:
-            ENVIRONMENTS[k].resolve_settings(table)
-        except Error as exc:
-            raise r.fail(f"environments.{k}", str(exc)) from None
-
-    from ..semantics.registry import METRICS
-
-    metric_params: dict[str, dict[str, Any]] = {}
-    for m, table in r.table(data, "metrics").items():
-        if m not in METRICS:
-            raise r.fail(f"metrics.{m}", f"unknown metric{did_you_mean(m, METRICS)}; metrics: "
-                                         f"{', '.join(METRICS)}")
-        if not isinstance(table, Mapping):
-            raise r.fail(f"metrics.{m}", "expected a table of parameters")
-        try:
-            METRICS[m].resolve_params(table)
-        except Error as exc:
-            raise r.fail(f"metrics.{m}", str(exc)) from None
-        metric_params[m] = dict(table)
-
-    problem = _mismatch(ENVIRONMENTS[env], formula, len(names))
-    if problem:
-        raise r.fail("task.spec" if "channel" in problem else "parameter", problem)
-    return Task(name=name, spec=spec, formula=formula, param_names=tuple(names),
-                lower=np.array(lower), upper=np.array(upper), nominal=np.array(nominal),
-                environment=env, env_settings=settings, channel_bounds=bounds,
-                metric_params=metric_params, description=r.string(head, "description", "task",
-                                                                   default=""),
+    r.keys(envs, (*ENVIRONMENTS, *([env] if ":" in env else [])), "environments")
+    satisfying = data.get("satisfying")
+    if satisfying is not None and not isinstance(satisfying, Mapping):
+        raise r.fail("satisfying", "expected a table of parameter values")
+    return Task(spec, checked, name=name, environment=env,
+                parameterization=dict(r.table(data, "parameterization")) or None,
+                channel_bounds=r.table(data, "channels"),
+                env_settings={k: dict(r.table(envs, k, "environments.")) for k in envs},
+                metric_params=r.table(data, "metrics"), satisfying=satisfying,
+                description=r.string(head, "description", "task", default=""),
                 source=source, text=text)
+
+
+# ---------------------------------------------------------------- Python simulators
+PYTHON_ENV = "python:"  # the environment name of a task made with simulate=
+
+
+class FunctionEnv:
+    """A user's ``simulate(params: dict[str, float])`` as an environment."""
+
+    inputs = "parameters"
+
+    def __init__(self, fn: Callable[..., Any], fn_batch: Callable[..., Any] | None, *,
+                 name: str, names: tuple[str, ...], channels: tuple[str, ...],
+                 dt: float | None, bounds: Mapping[str, tuple[float, float]] | None = None
+                 ) -> None:
+        self.fn, self.fn_batch, self.name, self.names = fn, fn_batch, name, names
+        self.channels, self.dt, self.bounds = channels, dt, dict(bounds or {})
+        self.where = f"simulate function {name.removeprefix(PYTHON_ENV)}"
+
+    def run(self, params: Any, seed: int | None = None) -> Trace:
+        values = {n: float(v) for n, v in zip(self.names, np.asarray(params, dtype=float),
+                                               strict=True)}
+        return self._trace(self._call(self.fn, values), batched=False)
+
+    def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+        P = np.asarray(params, dtype=float)
+        if self.fn_batch is None:
+            from ..trace import stack_traces
+
+            return stack_traces([self.run(p, seed) for p in P])
+        values = {n: P[:, i] for i, n in enumerate(self.names)}
+        tr = self._trace(self._call(self.fn_batch, values), batched=True)
+        if tr.batch_shape != (P.shape[0],):
+            raise TaskError(f"{self.where}: the batched form returned batch shape "
+                            f"{tr.batch_shape} for {P.shape[0]} parameter sets")
+        return tr
+
+    def _call(self, fn: Callable[..., Any], values: Mapping[str, Any]) -> Any:
+        return fn(values)
+
+    def _trace(self, out: Any, *, batched: bool) -> Trace:
+        from ..errors import TraceError
+
+        bounds = {k: v for k, v in self.bounds.items()}
+        try:
+            if isinstance(out, Trace):
+                tr = out
+            elif isinstance(out, Mapping):
+                if "t" in out:
+                    tr = Trace.from_dict(out, bounds=bounds)
+                elif self.dt is None:
+                    raise TaskError(f"{self.where} returned channels without a time entry "
+                                    "'t': return {'t': ..., 'x': ...}, a Trace, or give "
+                                    "stlopt.Task(..., dt=STEP)")
+                else:
+                    tr = Trace(dict(out), dt=self.dt, bounds=bounds)
+            else:
+                raise TaskError(f"{self.where} returned {type(out).__name__}: expected a "
+                                "Trace or a dict of channel arrays")
+        except TraceError as exc:
+            raise TaskError(f"{self.where} returned a bad trace: {exc}") from None
+        if not batched and tr.batch_shape:
+            raise TaskError(f"{self.where} returned a batch (shape {tr.batch_shape}) for one "
+                            "parameter set")
+        return tr
+
+
+def function_env_info(fn: Callable[..., Any], fn_batch: Callable[..., Any] | None, *,
+                      dt: float | None, names: tuple[str, ...], channels: tuple[str, ...]
+                      ) -> Any:
+    """The registry-shaped entry of a Python task's simulator (not registered: it
+    belongs to its task)."""
+    from ..envs.registry import EnvInfo
+
+    if not callable(fn) or (fn_batch is not None and not callable(fn_batch)):
+        raise TaskError("simulate= (and simulate_batch=) must be functions of a dict of "
+                        "parameter values")
+    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, int | float)
+                           or not math.isfinite(dt) or dt <= 0):
+        raise TaskError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+    name = PYTHON_ENV + _qualified(fn)
+
+    def make(*, bounds: Mapping[str, tuple[float, float]]) -> FunctionEnv:
+        return FunctionEnv(fn, fn_batch, name=name, names=names, channels=channels,
+                           dt=None if dt is None else float(dt), bounds=bounds)
+
+    return EnvInfo(name, make, f"the Python function {_qualified(fn)}", channels=channels,
+                   batched=fn_batch is not None)
+
+
+def _qualified(fn: Callable[..., Any]) -> str:
+    module = getattr(fn, "__module__", None) or "?"
+    return f"{module}:{getattr(fn, '__qualname__', type(fn).__name__)}"
+
+
+def _python_text(task: Task, fn: Any, fn_batch: Any, dt: float | None) -> str:
+    """A task file for a Python task, so that its runs have an identity like a file's:
+    it names the function and hashes its source (a changed simulator is a changed
+    task), and reads back (detached from the function) for summaries and reports."""
+    import hashlib
+    import inspect
+    import json
+
+    def digest(f: Any) -> str:
+        if f is None:
+            return "none"
+        try:
+            code = inspect.getsource(f)
+        except (OSError, TypeError):
+            code = repr(getattr(f, "__code__", f))
+        return hashlib.sha256(code.encode()).hexdigest()[:16]
+
+    q = json.dumps
+    lines = [f"# made in Python by stlopt.Task(simulate={_qualified(fn)})",
+             f"# simulate source sha256 {digest(fn)}; simulate_batch {digest(fn_batch)}; dt {dt}",
+             "[task]", f"name = {q(task.name)}",
+             *([f"description = {q(task.description)}"] if task.description else []),
+             f"environment = {q(PYTHON_ENV + _qualified(fn))}", f"spec = {q(task.spec)}", "",
+             "[parameterization]", f"kind = {q(task.parameterization.kind)}"]
+    for n, lo, hi, v in zip(task.param_names, task.lower, task.upper, task.nominal, strict=True):
+        lines += ["", "[[parameter]]", f"name = {q(n)}", f"lower = {float(lo)!r}",
+                  f"upper = {float(hi)!r}", f"nominal = {float(v)!r}"]
+    lines += ["", "[channels]"]
+    lines += [f"{q(k)} = [{float(lo)!r}, {float(hi)!r}]"
+              for k, (lo, hi) in task.channel_bounds.items()]
+    for m, table in task.metric_params.items():
+        lines += ["", f"[metrics.{m}]"] + [f"{k} = {q(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
 
 
 def paper_task() -> Task:

@@ -1,0 +1,80 @@
+"""`optimize`: one run of an optimiser on a task, from Python, with or without a database.
+
+The library form of ``stlopt optimize``: the same checks, the same run loop and, with
+``db=``, the same store handling (run identity, resume, the lock), so a run made
+from a notebook is one a study or the CLI would recognise and continue.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from .study.run import Evaluation, RunConfig, RunResult, run_optimization
+from .tasks import Task
+
+__all__ = ["optimize", "run_stored"]
+
+
+def optimize(
+    task: Task,
+    *,
+    metric: str = "smooth",
+    optimizer: str = "cma",
+    budget: int = 60,
+    seed: int = 0,
+    environment: str | None = None,
+    metric_params: Mapping[str, Any] | None = None,
+    options: Mapping[str, Any] | None = None,
+    db: str | Path | None = None,
+    study: str | None = None,
+    on_evaluation: Callable[[Evaluation], None] | None = None,
+) -> RunResult:
+    """Maximise ``metric`` over ``task``'s parameters with ``optimizer``.
+
+    Returns the run: ``.evaluations`` (each with its parameters, value, the value
+    under every metric and whether the specification holds), ``.best``,
+    ``.best_params``, ``.success_rate`` (SR) and ``.first_success`` (TS, 1-based).
+    With ``db=`` the run is stored as ``stlopt optimize --db`` stores it (in study
+    ``study``, default ``optimize-TASK-ENV``) and a stopped run resumes where it
+    stopped; a run of the same name with another configuration is refused.
+    """
+    if not isinstance(task, Task):
+        raise TypeError(f"optimize takes a stlopt.Task, got {type(task).__name__}")
+    spec = RunConfig(task=task, metric=metric, optimizer=optimizer, seed=seed, budget=budget,
+                     env=environment, metric_params=dict(metric_params or {}),
+                     options=dict(options or {}))
+    task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
+    if db is None:
+        if study is not None:
+            from .study.run import RunError
+
+            raise RunError("study= names where db= stores the run: give db= too")
+        return run_optimization(spec, on_evaluation=on_evaluation)
+    return run_stored(spec, db, study=study, on_evaluation=on_evaluation)
+
+
+def run_stored(spec: RunConfig, db: str | Path, *, study: str | None = None,
+               on_evaluation: Callable[[Evaluation], None] | None = None,
+               before: Callable[[list[Evaluation]], None] | None = None) -> RunResult:
+    """Register ``spec`` in ``db`` (checked against what is stored), then carry it out
+    or resume it; ``before`` sees the evaluations already stored."""
+    from .study.config import run_key
+    from .study.runner import execute_run
+    from .study.store import Store, StoreLock
+
+    store = Store(db)
+    lock = StoreLock(db)
+    try:
+        lock.acquire()
+        name = study or f"optimize-{spec.task.name}-{spec.env_name}"
+        found = store.find_study(name)
+        sid = found[0] if found else store.create_study(name, {"command": "optimize"})
+        run_id = store.run(sid, run_key(spec), spec)
+        if before is not None:
+            before(store.evaluations(run_id))
+        return execute_run(store, run_id, spec, on_evaluation=on_evaluation)
+    finally:
+        store.close()
+        lock.release()
