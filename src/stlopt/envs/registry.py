@@ -84,6 +84,8 @@ class EnvInfo:
     axes: tuple[str, ...] = ()  # waypoint coordinates it follows (the first two at least)
     channels_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None  # by settings
     takes_bounds: bool = True  # its factory takes ``bounds=`` (channel bounds of traces)
+    # the parameter names it takes with these settings (None: any), checked at load
+    param_names_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None
 
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:

@@ -437,6 +437,14 @@ def _mismatch(info: Any, task: Task) -> tuple[str, str] | None:
         if info.n_params is not None and task.dim != info.n_params:
             return ("parameter", f"environment {info.name!r} takes {info.n_params} parameters, "
                                  f"the task declares {task.dim}")
+        if info.param_names_for is not None:
+            want = tuple(info.param_names_for(info.resolve_settings(
+                task.env_settings.get(info.name, {}))))
+            if tuple(task.param_names) != want:
+                shown = ", ".join(want) if len(want) <= 12 else f"{', '.join(want[:10])}, .."
+                return ("parameter", f"environment {info.name!r} with these settings takes "
+                                     f"the parameters {shown} ({len(want)}, in this order); "
+                                     f"the task declares {', '.join(task.param_names)}")
     produced = info.channels_with(task.env_settings.get(info.name, {}))
     missing = sorted(formula_channels(task.formula) - set(produced))
     if missing:
