@@ -1,5 +1,14 @@
 """Tasks: a specification with its parameter space, environments and bounds."""
 
-from .task import ENVIRONMENTS, Task, TaskError, load_task, paper_task
+from .task import (
+    ENVIRONMENTS,
+    Task,
+    TaskError,
+    load_task,
+    packaged_task,
+    packaged_tasks,
+    paper_task,
+)
 
-__all__ = ["ENVIRONMENTS", "Task", "TaskError", "load_task", "paper_task"]
+__all__ = ["ENVIRONMENTS", "Task", "TaskError", "load_task", "packaged_task", "packaged_tasks",
+           "paper_task"]

@@ -37,6 +37,7 @@ from .parameterization import (
 )
 
 __all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "load_task", "paper_task",
+           "packaged_task", "packaged_tasks",
            "ENVIRONMENTS", "PYTHON_ENV"]
 
 _TOP_KEYS = ("task", "parameter", "parameterization", "channels", "environments", "metrics",
@@ -237,6 +238,11 @@ class Task:
     @property
     def dim(self) -> int:
         return len(self.param_names)
+
+    @property
+    def environments(self) -> tuple[str, ...]:
+        """The environments the task is made for: its own and those it has settings for."""
+        return tuple(dict.fromkeys((self.environment, *self.env_settings)))
 
     def from_unit(self, u: Any) -> np.ndarray:
         """Unit-box points (``... x P``) to physical parameters."""
@@ -636,3 +642,23 @@ def paper_task() -> Task:
     """The seed paper's task, shipped with the package."""
     ref = resources.files("stlopt.tasks").joinpath("paper.toml")
     return task_from_toml(ref.read_text(), source="paper.toml")
+
+
+def packaged_tasks() -> tuple[str, ...]:
+    """Names of the tasks shipped with stlopt: ``paper`` and the suite's."""
+    suite = resources.files("stlopt.tasks").joinpath("suite")
+    names = sorted(p.name.removesuffix(".toml") for p in suite.iterdir()
+                   if p.name.endswith(".toml"))
+    return ("paper", *names)
+
+
+def packaged_task(name: str) -> Task:
+    """A shipped task by name (``paper``, ``obstacle``, ...; see `packaged_tasks`)."""
+    if name == "paper":
+        return paper_task()
+    names = packaged_tasks()
+    if name not in names:
+        raise TaskError(f"no packaged task {name!r}{did_you_mean(name, names)}; packaged "
+                        f"tasks: {', '.join(names)}")
+    ref = resources.files("stlopt.tasks").joinpath("suite", f"{name}.toml")
+    return task_from_toml(ref.read_text(), source=f"suite/{name}.toml")
