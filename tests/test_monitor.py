@@ -1,0 +1,87 @@
+"""The online monitor gives the offline signal's values, each as soon as the last
+sample it reads has arrived, with bounded memory: a differential test on random
+formulas and traces for every metric it supports, fed sample by sample and in chunks."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+import stlopt
+from stlopt.monitor import UNSUPPORTED, Monitor, MonitorError
+from stlopt.properties.generate import random_formula, random_trace_arrays
+from stlopt.semantics import METRICS
+
+DT = 0.5
+BOUNDS = {"x": (-3.0, 3.0), "y": (-3.0, 3.0), "z": (-3.0, 3.0)}
+
+
+def test_hand_computed_values_arrive_when_their_window_is_complete():
+    mon = Monitor("F[0, 1] x > 0.5", dt=0.5)  # horizon: 2 samples
+    assert mon.horizon == 2
+    assert mon.update(0.0, x=0.1) == [] and mon.update(0.5, x=0.9) == []
+    (v,) = mon.update(1.0, x=0.3)  # max(0.1, 0.9, 0.3) - 0.5 at t = 0
+    assert (v.t, v.value, v.known_at) == (0.0, pytest.approx(0.4), 1.0)
+    (v,) = mon.update(1.5, x=0.0)  # max(0.9, 0.3, 0.0) - 0.5 at t = 0.5
+    assert v.t == 0.5 and v.value == pytest.approx(0.4)
+    (v,) = mon.update(2.0, x=0.2)  # max(0.3, 0.0, 0.2) - 0.5 at t = 1
+    assert v.value == pytest.approx(-0.2)
+    assert mon.memory == 2  # the horizon's samples, nothing older
+
+
+@pytest.mark.parametrize("metric", [m for m in METRICS if m not in UNSUPPORTED])
+def test_online_values_equal_the_offline_signal(metric):
+    rng, nrng = random.Random(11), np.random.default_rng(11)
+    checked = 0
+    for case in range(80):
+        f = random_formula(rng, depth=3, dt=DT)
+        data = random_trace_arrays(nrng, int(nrng.integers(5, 40)))
+        data = {k: np.clip(v, -3, 3) for k, v in data.items()}
+        tr = stlopt.Trace.from_arrays(dt=DT, bounds=BOUNDS, **data)
+        try:
+            sig = stlopt.robustness(f, tr, metric, at="all")
+        except stlopt.Error:
+            continue
+        want = np.asarray(sig.values)[: sig.n_complete]
+        for chunk in (1, 3, 1000):
+            mon = Monitor(f, metric, dt=DT, bounds=BOUNDS)
+            got = []
+            T = tr.T
+            for start in range(0, T, chunk):
+                idx = slice(start, min(start + chunk, T))
+                got += mon.update_many(t=tr.t[idx], **{k: v[idx] for k, v in data.items()})
+                assert mon.memory <= mon.horizon + chunk
+            assert [v.t for v in got] == list(tr.t[: sig.n_complete]), (case, chunk)
+            np.testing.assert_allclose([v.value for v in got], want, rtol=1e-12, atol=1e-12,
+                                       err_msg=f"{metric} case {case} chunk {chunk}: {f}")
+            assert all(v.known_at == pytest.approx(v.t + mon.horizon * DT) for v in got)
+        checked += 1
+    assert checked >= 20
+
+
+def test_time_robustness_is_refused_with_the_reason():
+    with pytest.raises(MonitorError, match="arbitrarily far ahead"):
+        Monitor("F[0, 1] x > 0", "time", dt=0.1)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda m: m.update(0.0, y=1.0), r"no value for channel\(s\) x"),
+    (lambda m: m.update(0.0, x=float("nan")), "channel 'x' is nan at t = 0"),
+    (lambda m: (m.update(0.0, x=1.0), m.update(0.3, x=1.0)),
+     r"sample 1 is at t = 0.3, expected 0.1"),
+    (lambda m: m.update_many(t=[0, 0.1], x=[1.0]), "channel 'x' has 1 values for 2 times"),
+])
+def test_bad_samples_are_named(call, message):
+    with pytest.raises(MonitorError, match=message):
+        call(Monitor("G[0, 1] x > 0", dt=0.1))
+
+
+def test_bad_arguments():
+    with pytest.raises(MonitorError, match="dt must be"):
+        Monitor("x > 0", dt=0)
+    with pytest.raises(stlopt.Error, match=r"unknown metric 'spce'.*did you mean 'space'"):
+        Monitor("x > 0", "spce", dt=0.1)
+    with pytest.raises(stlopt.Error, match="parameter 'k' of metric 'lse'"):
+        Monitor("x > 0", "lse", dt=0.1, k=-1)
