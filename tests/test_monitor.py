@@ -45,20 +45,28 @@ def test_online_values_equal_the_offline_signal(metric):
         except stlopt.Error:
             continue
         want = np.asarray(sig.values)[: sig.n_complete]
-        for chunk in (1, 3, 1000):
-            mon = Monitor(f, metric, dt=DT, bounds=BOUNDS)
+        for chunk, route in ((1, "auto"), (3, "auto"), (1000, "auto"), (2, "window")):
+            mon = Monitor(f, metric, dt=DT, bounds=BOUNDS, route=route)
             got = []
             T = tr.T
             for start in range(0, T, chunk):
                 idx = slice(start, min(start + chunk, T))
                 got += mon.update_many(t=tr.t[idx], **{k: v[idx] for k, v in data.items()})
-                assert mon.memory <= mon.horizon + chunk
+                bound = (mon.horizon + chunk if mon.route == "window"
+                         else (mon.horizon + 1) * len(str(f)))  # per node, < nodes
+                assert mon.memory <= bound
             assert [v.t for v in got] == list(tr.t[: sig.n_complete]), (case, chunk)
             np.testing.assert_allclose([v.value for v in got], want, rtol=1e-12, atol=1e-12,
                                        err_msg=f"{metric} case {case} chunk {chunk}: {f}")
             assert all(v.known_at == pytest.approx(v.t + mon.horizon * DT) for v in got)
         checked += 1
     assert checked >= 20
+
+
+def test_space_streams_and_until_uses_the_window_route():
+    assert Monitor("G[0, 1] (x > 0 | F[0, 2] y < 1)", dt=0.1).route == "streaming"
+    assert Monitor("x > 0 U[0, 1] y > 0", dt=0.1).route == "window"
+    assert Monitor("G[0, 1] x > 0", "lse", dt=0.1).route == "window"
 
 
 def test_time_robustness_is_refused_with_the_reason():

@@ -8,9 +8,12 @@ evaluator on that window: the values are the offline signal's by construction (o
 implementation of every metric, not a second, online one to keep in step), for
 every metric whose value at k reads only that window.
 
-Cost: an update that brings m samples evaluates a window of H + m samples, i.e.
-O(H + m) vectorised work for m values: O(1) amortised per sample when updates come
-in chunks of at least H samples, O(H) per sample when they come one at a time.
+Two routes. Space robustness on formulas without until / release streams through
+`semantics/kernels/streaming.py`: O(1) amortised per sample (monotonic deques), the
+same floats. Every other case (the other metrics, until, release) re-evaluates the
+window: an update that brings m samples evaluates a window of H + m samples, O(H + m)
+vectorised work for m values, so O(1) amortised per sample when updates come in
+chunks of at least H samples and O(H) per sample when they come one at a time.
 
 Not supported: time robustness (``time``), whose predicates look to the end of the
 current run of equal truth values, which may lie arbitrarily far ahead (section 5.2),
@@ -27,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from .errors import Error
-from .semantics.evaluator import _horizon_samples, robustness
+from .semantics.evaluator import expression_value, horizon_samples, robustness
+from .semantics.kernels.streaming import build, streamable
 from .stl import Formula, parse
 from .stl.transforms import channels as formula_channels
 from .trace import Trace
@@ -59,11 +63,14 @@ class Monitor:
     chunk; each returns the `Verdict` values that became known with it, in time order.
     Samples are on a uniform grid of step ``dt`` starting at the first sample's time.
     ``bounds`` are the channel bounds (AGM); metric parameters are keywords.
+    ``route``: ``"auto"`` streams where it can (space robustness without until /
+    release), ``"window"`` always re-evaluates the window, the faster choice when
+    updates bring many samples at once (``bench/monitor.py``).
     """
 
     def __init__(self, spec: str | Formula, metric: str = "space", *, dt: float,
                  bounds: Mapping[str, tuple[float, float]] | None = None,
-                 **params: Any) -> None:
+                 route: str = "auto", **params: Any) -> None:
         from .semantics import METRICS
 
         self.formula = parse(spec) if isinstance(spec, str) else spec
@@ -81,12 +88,22 @@ class Monitor:
         self.channels = tuple(sorted(formula_channels(self.formula)))
         # a formula of constants reads no channel; a trace needs one: keep a placeholder
         self._store = self.channels or ("_",)
-        self.horizon = _horizon_samples(self.formula, self.dt)  # H, in samples
+        self.horizon = horizon_samples(self.formula, self.dt)  # H, in samples
         self.t0: float | None = None
         self.n = 0  # samples received
         self.emitted = 0  # values given out: samples 0 .. emitted - 1
         self._buf: dict[str, np.ndarray] = {c: np.empty(0) for c in self._store}
         self._first = 0  # sample index of _buf's first entry
+        if route not in ("auto", "window", "streaming"):
+            raise MonitorError(f"route must be 'auto', 'window' or 'streaming', got {route!r}")
+        can_stream = metric == "space" and streamable(self.formula)
+        if route == "streaming" and not can_stream:
+            raise MonitorError("the streaming route serves space robustness on formulas "
+                               "without until / release; use route='auto'")
+        self.route = "window"
+        if can_stream and route != "window":
+            self.route = "streaming"
+            self._root = build(self.formula, self.dt, expression_value)
 
     def __repr__(self) -> str:
         return (f"Monitor({str(self.formula)!r}, metric={self.metric!r}, dt={self.dt}, "
@@ -94,7 +111,10 @@ class Monitor:
 
     @property
     def memory(self) -> int:
-        """Samples held (at most the horizon plus the last update's chunk)."""
+        """Samples (or, streaming, pending values) held: at most the horizon plus the
+        last update's chunk."""
+        if self.route == "streaming":
+            return _held(self._root)
         return int(next(iter(self._buf.values())).shape[0]) if self._buf else 0
 
     def update(self, t: float, **channels: float) -> list[Verdict]:
@@ -130,12 +150,27 @@ class Monitor:
             i = int(np.argmax(off))
             raise MonitorError(f"sample {self.n + i} is at t = {times[i]:g}, expected "
                                f"{expect[i]:g} (t0 {self.t0:g} + {self.n + i} x dt {self.dt:g})")
+        if self.route == "streaming":
+            return self._stream(times, new)
         if not self.channels:
             new["_"] = np.zeros(times.size)
         for c in self._store:
             self._buf[c] = np.concatenate([self._buf[c], new[c]])
         self.n += times.size
         return self._flush()
+
+    def _stream(self, times: np.ndarray, new: Mapping[str, np.ndarray]) -> list[Verdict]:
+        out = []
+        cols = [new[c].tolist() for c in self.channels]
+        late = self.horizon * self.dt
+        for i in range(times.size):
+            sample = dict(zip(self.channels, (col[i] for col in cols), strict=True))
+            for v in self._root.step(sample):
+                t = self.t0 + self.emitted * self.dt
+                out.append(Verdict(t, v, t + late))
+                self.emitted += 1
+        self.n += times.size
+        return out
 
     def _flush(self) -> list[Verdict]:
         ready = self.n - self.horizon  # samples 0 .. ready - 1 are determined
@@ -156,3 +191,10 @@ class Monitor:
         self._buf = {c: b[keep:] for c, b in self._buf.items()}
         self._first = self.emitted
         return out
+
+
+def _held(node: Any) -> int:
+    """Values a streaming node tree keeps (its deques and pending queues)."""
+    own = len(getattr(node, "window", ())) + sum(len(q) for q in getattr(node, "pending", ()))
+    kids = getattr(node, "children", None) or [c for c in (getattr(node, "child", None),) if c]
+    return own + sum(_held(c) for c in kids)

@@ -130,6 +130,11 @@ def _horizon_samples(f: Formula, dt: float) -> int:
     return own + max(_horizon_samples(c, dt) for c in children(f))
 
 
+def horizon_samples(f: Formula, dt: float) -> int:
+    """The horizon in samples at step ``dt``: the value at sample k reads k .. k + H."""
+    return _horizon_samples(f, dt)
+
+
 class _Walker:
     __slots__ = ("trace", "sem", "xp", "T", "dt", "prepared")
 
@@ -250,6 +255,29 @@ class _Walker:
             op = sem.until if isinstance(f, Until) else sem.release
             return op(xp, left, right, a, b, n)
         raise TypeError(f"not a formula node: {f!r}")  # pragma: no cover
+
+
+class _SampleWalker(_Walker):
+    """The walker's expression code on one sample's floats (no trace to build)."""
+
+    def __init__(self, sample: Mapping[str, float]) -> None:
+        self.xp = np
+        self.sample = sample
+
+    def read(self, name: str, lo: int, hi: int) -> Any:
+        return self.sample[name]
+
+
+def expression_value(e: Expr, sample: Mapping[str, float]) -> float:
+    """An expression on one sample (channel -> float), by the evaluator's own rules:
+    the online monitor's predicates are then the offline ones, float for float."""
+    try:
+        return float(_SampleWalker(sample).expr(e, 0, 1))
+    except _NotFinite as exc:
+        raise EvaluationError(f"{exc} at the sample {dict(sample)}") from None
+    except ZeroDivisionError:
+        raise EvaluationError(f"{to_text(e)!r} divides by zero at the sample "
+                              f"{dict(sample)}") from None
 
 
 def _has_division(p: Predicate) -> bool:
