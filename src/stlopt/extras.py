@@ -14,7 +14,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "missing_extra"]
 # top-level module -> the extra of stlopt that installs it
 EXTRAS = {
     "torch": "torch", "botorch": "bo", "gpytorch": "bo", "linear_operator": "bo",
-    "cma": "cma", "mujoco": "sim", "gymnasium_robotics": "sim", "gymnasium": "sim",
+    "cma": "cma", "mujoco": "sim", "gymnasium_robotics": "sim", "gymnasium": "gym",
     "matplotlib": "plot", "ray": "dist", "pandas": "test", "rtamt": "test",
 }
 

@@ -29,7 +29,7 @@ def test_the_suite_has_the_shapes_the_paper_lacks():
 def test_nominal_violates_and_the_known_set_satisfies(name, env):
     task = packaged_task(name)
     if env == "panda":
-        pytest.importorskip("mujoco")
+        pytest.importorskip("mujoco")  # MUJOCO_GL: conftest
     # the paper's file is kept byte for byte (its text is every stored run's identity)
     known = SATISFYING if name == "paper" else task.satisfying
     assert known is not None, f"{name}: no [satisfying] set"
@@ -44,7 +44,7 @@ def test_nominal_violates_and_the_known_set_satisfies(name, env):
 
 
 def test_the_3d_task_moves_in_z():
-    pytest.importorskip("mujoco")
+    pytest.importorskip("mujoco")  # MUJOCO_GL: conftest
     task = packaged_task("panda-3d")
     env = task.make_env()
     ref = env.env.reference(env.inputs(task.params_from(task.satisfying)))

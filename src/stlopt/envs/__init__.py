@@ -60,3 +60,13 @@ ENVIRONMENTS.register(EnvInfo(
 
 __all__ = ["Environment", "split_params", "min_jerk", "waypoint_profile", "ENVIRONMENTS",
            "EnvInfo"]
+
+# Gymnasium (the `gym` extra): any id under a parameterised policy, channels named by the
+# task; the module imports gymnasium only when such settings are checked or an env is made
+from . import gym as _gym  # noqa: E402
+
+ENVIRONMENTS.register(EnvInfo(
+    "gymnasium", "stlopt.envs.gym:GymEnv",
+    "any Gymnasium environment id under an open-loop or linear-feedback policy",
+    channels=(), inputs="parameters", settings=_gym.SETTINGS, check=_gym.check_settings,
+    channels_for=_gym.channels_for, param_names_for=_gym.param_names_for))

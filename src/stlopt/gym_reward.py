@@ -1,0 +1,279 @@
+"""`STLReward`: a Gymnasium wrapper whose reward is an STL specification's robustness.
+
+One job: turn a specification into a reinforcement-learning reward under any of
+stlopt's metrics, without the user writing a monitor. The wrapper records the
+channels the specification reads (observation entries or ``info`` keys) at the reset
+and after every step, and pays:
+
+- ``mode="terminal"``: 0 on every step but the last; at the end of the episode
+  (terminated or truncated) the episode's robustness at its first sample, as
+  `stlopt.robustness` computes it offline on the recorded trace.
+- ``mode="step"``: a dense, potential-based reward ``r_t = rho_t - rho_{t-1}`` where
+  ``rho_t`` is the robustness of the trace recorded up to step t. Its sum over an
+  episode telescopes to the terminal robustness minus ``rho_0``, the value at the reset
+  (which no action changes), so an episode's return ranks episodes as the terminal
+  reward does while each step says how much it improved the specification's margin
+  (potential-based shaping in the sense of Ng, Harada and Russell 1999, with the
+  recorded history as the state and no discount).
+
+The prefix choice. The value at the first sample reads ``H`` samples beyond it (the
+formula's horizon), which a prefix of t + 1 samples does not have. **The prefix is
+padded to the horizon by holding its last sample**: ``rho_t`` is the robustness if
+the system stayed where it is now. Why this one: it is finite for every metric and
+formula at every step (the clipped signal of ``at="all"`` gives the empty window's
+identity instead: -inf for ``F``, +inf for ``G``, which is no reward); it is the
+convention of the Gymnasium environment adapter (`stlopt.envs.gym`), whose terminated
+episodes hold their last observation, so a wrapper and an adapter score the same
+episode alike; and once the horizon is recorded the padding is gone, so ``rho_t`` is
+exactly the terminal value and the sum telescopes exactly. Beyond the horizon nothing
+changes the value at the first sample (for every metric whose windows read only the
+horizon: all built-ins but ``time``), so those steps pay 0 without evaluating. Time
+robustness reads a predicate's run to the trace end, so under ``time`` every step
+evaluates the whole prefix (O(t) per step). An episode that ends before the horizon is
+scored on its trace padded the same way, in both modes.
+
+stlopt's `Monitor` (``stlopt.monitor``) is not used for the step mode: it gives the
+value at a sample once that sample's horizon has been seen, which for the first sample
+is step H, whereas a dense reward needs a value at every step before that.
+
+The robustness goes into ``info["stl_robustness"]`` (in step mode at every step and at
+the reset; in terminal mode at the last step). ``keep_reward=True`` adds the wrapped
+environment's own reward to every step. ``bounds`` (channel -> (lo, hi), for AGM)
+default to the observation space's finite bounds of the observation channels. ``dt``
+defaults as the adapter's does: ``unwrapped.dt``, else ``1 / metadata["render_fps"]``,
+else 1.0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, SupportsFloat
+
+import numpy as np
+
+from .envs.gym import INFO, default_dt, gymnasium_module, parse_channels
+from .errors import Error, did_you_mean
+from .semantics import METRICS
+from .semantics.evaluator import _check_intervals, evaluate, horizon_samples
+from .stl import Formula, nnf, parse
+from .stl.transforms import channels as formula_channels
+from .trace import Trace
+
+gymnasium = gymnasium_module("stlopt.gym_reward (STLReward)")
+
+__all__ = ["STLReward", "STLRewardError", "UnmappedChannelError", "ObservationError", "MODES",
+           "WINDOW_LOCAL"]
+
+MODES = ("terminal", "step")
+# metrics whose value at a sample reads only the samples of its horizon (README: "time
+# robustness reads each predicate to the end of its run")
+WINDOW_LOCAL = frozenset({"space", "lse", "smooth", "agm", "avg", "new"})
+
+
+class STLRewardError(Error, ValueError):
+    """A wrapper that cannot be built or used as asked (mode, dt, order of calls)."""
+
+
+class UnmappedChannelError(STLRewardError):
+    """A channel the specification reads that ``channels`` does not map, or a mapping
+    that names no observation entry."""
+
+
+class ObservationError(STLRewardError):
+    """A recorded value that is not a finite number (NaN, inf, a missing info key)."""
+
+
+class STLReward(gymnasium.Wrapper):
+    """The robustness of ``spec`` as the reward of ``env`` (see the module docstring).
+
+    ``channels`` maps each channel the specification reads to an observation index
+    (into the flattened observation) or ``"info:KEY"``; metric parameters are keywords
+    (``k=10``)::
+
+        env = STLReward(gymnasium.make("MountainCarContinuous-v0"),
+                        "F[0, 10] x >= 0.45 & G[0, 10] abs(v) < 0.06",
+                        channels={"x": 0, "v": 1}, metric="smooth", mode="step")
+    """
+
+    def __init__(self, env: Any, spec: str | Formula, channels: Mapping[str, int | str],
+                 metric: str = "space", mode: str = "terminal", dt: float | None = None, *,
+                 keep_reward: bool = False,
+                 bounds: Mapping[str, tuple[float, float]] | None = None,
+                 **metric_params: Any) -> None:
+        super().__init__(env)
+        self.formula = parse(spec) if isinstance(spec, str) else spec
+        if not isinstance(self.formula, Formula):
+            raise STLRewardError(f"spec must be specification text or a stlopt.Formula, got "
+                                 f"{type(spec).__name__}")
+        if mode not in MODES:
+            raise STLRewardError(f"mode must be one of {', '.join(MODES)}, got {mode!r}"
+                                 f"{did_you_mean(mode, MODES)}")
+        if metric not in METRICS:
+            METRICS[metric]  # raises, naming the metrics and the closest
+        self.metric, self.mode, self.keep_reward = metric, mode, bool(keep_reward)
+        self.metric_params = dict(metric_params)
+        self._sem = METRICS[metric].build(**metric_params)
+        self.sources = self._channel_sources(channels)
+        if dt is None:
+            dt = default_dt(env)
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+                or dt <= 0:
+            raise STLRewardError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+        self.dt = float(dt)
+        _check_intervals(self.formula, self.dt)
+        self.horizon = horizon_samples(self.formula, self.dt)  # H: the value reads 0 .. H
+        self.bounds = self._bounds(bounds)
+        self._local = metric in WINDOW_LOCAL
+        self._index = [(n, s) for n, s in self.sources.items() if isinstance(s, int)]
+        self._idx = np.array([s for _, s in self._index], dtype=int)
+        self._info = [(n, s[len(INFO):]) for n, s in self.sources.items() if isinstance(s, str)]
+        # what the metric needs of the formula (AGM: bounds), before any episode
+        probe = Trace({c: np.zeros(1) for c in self.sources}, dt=self.dt, bounds=self.bounds)
+        self._sem.check(self.formula, probe)
+        self._sem.prepare(nnf(self.formula) if self._sem.needs_nnf else self.formula, probe)
+        self._buf: dict[str, np.ndarray] = {}
+        self._n = 0  # samples recorded in this episode (0: no reset yet)
+        self._rho: float | None = None  # the last prefix value (step mode)
+        self._late: list[str] = []  # channels of sample 0 waiting for step 1's info
+
+    # ------------------------------------------------------------ set-up
+    def _channel_sources(self, channels: Mapping[str, int | str]) -> dict[str, int | str]:
+        space = self.env.observation_space
+        box = isinstance(space, gymnasium.spaces.Box)
+        n_obs = int(np.prod(space.shape)) if box else None
+        try:
+            sources = parse_channels(channels, n_obs if box else None)
+        except ValueError as exc:
+            raise UnmappedChannelError(str(exc)) from None
+        if not box and any(isinstance(s, int) for s in sources.values()):
+            raise UnmappedChannelError(f"channels index the observation, but the observation "
+                                       f"space is {space}, not a Box; use \"info:KEY\"")
+        missing = sorted(formula_channels(self.formula) - set(sources))
+        if missing:
+            hint = did_you_mean(missing[0], sources)
+            raise UnmappedChannelError(f"the specification reads channel(s) "
+                                       f"{', '.join(missing)}, which channels does not map"
+                                       f"{hint}; mapped: {', '.join(sources)}")
+        return sources
+
+    def _bounds(self, given: Mapping[str, tuple[float, float]] | None
+                ) -> dict[str, tuple[float, float]]:
+        out = {str(k): v for k, v in (given or {}).items()}
+        unknown = sorted(set(out) - set(self.sources))
+        if unknown:
+            raise UnmappedChannelError(f"bounds given for channel(s) {', '.join(unknown)}, "
+                                       f"which channels does not map"
+                                       f"{did_you_mean(unknown[0], self.sources)}")
+        space = self.env.observation_space
+        if isinstance(space, gymnasium.spaces.Box):
+            low = np.asarray(space.low, dtype=float).reshape(-1)
+            high = np.asarray(space.high, dtype=float).reshape(-1)
+            for name, src in self.sources.items():
+                if name not in out and isinstance(src, int):
+                    lo, hi = low[src], high[src]
+                    if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
+                        out[name] = (float(lo), float(hi))
+        return out
+
+    # ------------------------------------------------------------ recording
+    def _record(self, obs: Any, info: Mapping[str, Any], step: int) -> None:
+        flat = np.asarray(obs, dtype=float).reshape(-1)
+        values = dict(zip((n for n, _ in self._index), flat[self._idx].tolist(), strict=True))
+        late: list[str] = []  # info keys absent at the reset: filled from step 1
+        for name, key in self._info:
+            if key not in info:
+                if step == 0:  # many environments fill info only in step
+                    late.append(name)
+                    values[name] = 0.0
+                    continue
+                present = ", ".join(map(repr, info)) or "none"
+                raise ObservationError(f"channel {name!r}: info key {key!r} is missing from the "
+                                       f"info of step {step} (its keys: {present})")
+            raw = info[key]
+            try:
+                v = None if isinstance(raw, str | bytes) else np.asarray(raw, dtype=float)
+            except (TypeError, ValueError):
+                v = None
+            if v is None or v.size != 1:
+                raise ObservationError(f"channel {name!r}: info[{key!r}] at step {step} is "
+                                       f"{raw!r}, not one number")
+            values[name] = float(v.reshape(()))
+        for name, v in values.items():
+            if not math.isfinite(v):
+                src = self.sources[name]
+                where = f"observation[{src}]" if isinstance(src, int) else f"info[{src[5:]!r}]"
+                raise ObservationError(f"channel {name!r} ({where}) is {v} at step {step}: "
+                                       "the robustness of a trace needs finite values")
+        n = self._n
+        if n == 0:
+            cap = max(self.horizon + 1, 64)
+            self._buf = {c: np.empty(cap) for c in self.sources}
+        elif n == next(iter(self._buf.values())).shape[0]:
+            self._buf = {c: np.concatenate([b, np.empty(b.shape[0])])
+                         for c, b in self._buf.items()}
+        for name, v in values.items():
+            self._buf[name][n] = v
+        if n == 1:
+            for name in self._late:
+                self._buf[name][0] = self._buf[name][1]
+        self._late = late if n == 0 else []
+        self._n = n + 1
+
+    @property
+    def trace(self) -> Trace:
+        """The samples recorded in this episode (reset and one per step), unpadded."""
+        if self._n == 0:
+            raise STLRewardError("no episode recorded yet: call reset() first")
+        return Trace({c: b[:self._n].copy() for c, b in self._buf.items()}, dt=self.dt,
+                     bounds=self.bounds)
+
+    def _value(self, n: int) -> float:
+        """Robustness at the first sample of the first ``n`` recorded samples, padded to
+        the horizon by holding the last one."""
+        need = self.horizon + 1
+        if n >= need:
+            chans = {c: b[:n] for c, b in self._buf.items()}
+        else:
+            chans = {c: np.concatenate([b[:n], np.full(need - n, b[n - 1])])
+                     for c, b in self._buf.items()}
+        tr = Trace(chans, dt=self.dt, bounds=self.bounds)
+        return float(evaluate(self.formula, tr, self._sem, metric_name=self.metric))
+
+    def _prefix_value(self) -> float:
+        """``rho_t`` of the step mode: unchanged once the horizon is recorded (for the
+        metrics whose windows read only it)."""
+        n, need = self._n, self.horizon + 1
+        if self._local and n > need and self._rho is not None:
+            return self._rho
+        return self._value(min(n, need) if self._local else n)
+
+    # ------------------------------------------------------------ the Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._n, self._rho, self._late = 0, None, []
+        self._record(obs, info, 0)
+        if self.mode == "step" and not self._late:
+            self._rho = self._value(1)
+            info = {**info, "stl_robustness": self._rho}
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._n == 0:
+            raise STLRewardError("step() before reset(): call reset() to start an episode")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._record(obs, info, self._n)
+        own = float(reward) if self.keep_reward else 0.0
+        if self.mode == "terminal":
+            if terminated or truncated:
+                rho = self._value(self._n)
+                info = {**info, "stl_robustness": rho}
+                return obs, rho + own, terminated, truncated, info
+            return obs, own, terminated, truncated, info
+        if self._rho is None:  # sample 0 waited for this step's info
+            self._rho = self._value(1)
+        rho = self._prefix_value()
+        shaped, self._rho = rho - self._rho, rho
+        info = {**info, "stl_robustness": rho}
+        return obs, shaped + own, terminated, truncated, info
