@@ -48,6 +48,9 @@ def test_report_files(report):
     assert page.count("<img ") == 6 and "Table II" in page and "report-test" in page
     assert "Table I, measured" in page and "scale-invariant" in page
     assert "Partial study" not in page  # every run finished
+    # the paper's four figures, their regions and windows read off the paper's spec
+    assert all(f"<b>Fig. {i}: " in page for i in (1, 2, 3, 4)), page
+    assert "Fig. 4: distance to region C" in page and "C in [13, 15] s" in page
     for png in index.parent.glob("*.png"):
         assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5_000
 
@@ -64,15 +67,22 @@ def test_report_of_a_partial_study_says_so(report, tmp_path):
     assert "<b>Partial study:</b> 4 of 8 runs finished" in page
 
 
-def test_report_in_headless_chromium(report):
+def chromium_dom(index: Path) -> subprocess.CompletedProcess:
+    """The report's page as headless Chromium renders it (``--dump-dom``): the page's
+    script marks ``<body data-images="loaded" data-count="N">`` once every image decoded.
+    Shared with tests/test_report_generic.py."""
     assert CHROMIUM, "Chromium is needed for this test (.ci/run installs Debian's chromium)"
-    _, index = report
     profile = index.parent / "chromium-profile"
-    out = subprocess.run(
+    return subprocess.run(
         [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
          "--no-first-run", "--disable-background-networking", "--disable-component-update",
          "--disable-sync", f"--user-data-dir={profile}", "--virtual-time-budget=15000",
          "--dump-dom", index.as_uri()], capture_output=True, text=True, timeout=120)
+
+
+def test_report_in_headless_chromium(report):
+    _, index = report
+    out = chromium_dom(index)
     assert '<body data-images="loaded" data-count="6">' in out.stdout, out.stderr[-2000:]
 
 

@@ -27,6 +27,8 @@ _LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost o
     "optimize": ("stlopt.api", "optimize"),
     "Waypoints": ("stlopt.tasks.parameterization", "Waypoints"),
     "Identity": ("stlopt.tasks.parameterization", "Identity"),
+    "Monitor": ("stlopt.monitor", "Monitor"),
+    "STLReward": ("stlopt.gym_reward", "STLReward"),
 }
 
 
@@ -44,5 +46,6 @@ __all__ = [
     "METRICS", "RobustnessSignal", "robustness", "satisfied",
     "Formula", "horizon", "nnf", "parse", "to_text",
     "Trace", "resample",
-    "Task", "Parameter", "load_task", "optimize", "Waypoints", "Identity",
+    "Task", "Parameter", "load_task", "optimize", "Waypoints", "Identity", "Monitor",
+    "STLReward",
 ]

@@ -9,7 +9,6 @@ Heavy imports (torch, mujoco) belong inside the commands that need them.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
@@ -358,7 +357,7 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
         from .report.episode import plot_episode
 
         result["plot"] = str(plot_episode(trace, task.formula, outputs["plot"],
-                                          title=f"{task.name} on {env.name}"))
+                                          title=f"{task.name} on {env.name}", spec=task.spec))
     if args.render:
         result["render"] = str(env.render(params, outputs["render"], formula=task.formula,
                                           trace=trace))
@@ -507,7 +506,7 @@ def _study_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.config import load_study
     from .study.runner import run_study
     from .study.store import Store
-    from .study.summary import format_summary, summarize
+    from .study.summary import cell_records, format_summary, summarize
 
     study = load_study(args.study)
     if args.name is not None:
@@ -525,7 +524,7 @@ def _study_run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         store.close()
     result["table"] = format_summary(cells, "table")
-    result["summary"] = [dataclasses.asdict(c) for c in cells]
+    result["summary"] = cell_records(cells)
     return result
 
 
@@ -546,11 +545,13 @@ def _summary_args(p: argparse.ArgumentParser) -> None:
                    "table (only meaningful for studies of the same task and settings)")
     p.add_argument("--list", action="store_true", help="list the database's studies and their "
                    "runs' states")
+    p.add_argument("--cross-task", action="store_true", help="only the cross-task view of a "
+                   "study of several tasks: each metric's mean rank of SR per optimiser")
 
 
 def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.store import Store
-    from .study.summary import format_summary, summarize
+    from .study.summary import format_cross_task, format_summary, summarize
 
     with Store(args.db, readonly=True) as store:
         studies = store.studies()
@@ -575,6 +576,11 @@ def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
     if not cells:
         print(f"stlopt summary: {args.db}: no finished run yet", file=sys.stderr)
     fmt = "json" if args.json else args.format
+    if args.cross_task:
+        if cells and len({(c.study, c.task) for c in cells}) == len({c.study for c in cells}):
+            raise UsageError("--cross-task: no study of the selection has finished runs on "
+                             "more than one task")
+        return {"text": format_cross_task(cells, fmt), "cells": len(cells)}
     return {"text": format_summary(cells, fmt), "cells": len(cells)}
 
 

@@ -1,5 +1,7 @@
-"""The picture of one episode: the x-y path over the regions, and x(t), y(t)
-against the regions' time windows (the ``--plot`` of ``stlopt simulate``)."""
+"""The picture of one episode: the path in the plane of the specification's regions
+(`tasks.regions.plane`), and each of those channels over time against the regions'
+time windows (the ``--plot`` of ``stlopt simulate``). A specification of one channel
+gets only its channel over time."""
 
 from __future__ import annotations
 
@@ -8,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ..tasks.regions import regions
+from ..stl.transforms import channels as formula_channels
+from ..tasks.regions import plane, regions
 from ..trace import Trace
 
 __all__ = ["plot_episode"]
@@ -16,47 +19,60 @@ __all__ = ["plot_episode"]
 COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
-def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "") -> Path:
+def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "",
+                 spec: str | None = None) -> Path:
+    """``spec``: the specification's text, to name the regions after its definitions."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
-    regs = regions(formula)
+    from .figures import draw_regions
+
+    regs = regions(formula, spec)
+    pair = plane(formula, regs)
     t = trace.t
-    x, y = np.asarray(trace["x"]), np.asarray(trace["y"])
-    fig = plt.figure(figsize=(11, 4.6), layout="constrained")
-    grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.3))
-    ax = fig.add_subplot(grid[:, 0])
-    for reg, color in zip(regs, COLORS, strict=False):
-        (x0, x1), (y0, y1) = reg.box.get("x", (np.nan, np.nan)), reg.box.get("y", (np.nan, np.nan))
-        if np.isfinite([x0, x1, y0, y1]).all():
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=color, alpha=0.35))
-            ax.annotate(f"{reg.label} [{reg.window[0]:g}, {reg.window[1]:g}] s",
-                        (x1, y1), fontsize=8, ha="left", va="bottom")
-    ax.plot(x, y, color="tab:blue", lw=1.5)
-    ax.plot(x[0], y[0], "ko", ms=4, label="start")
-    for reg, color in zip(regs, COLORS, strict=False):  # where the path is in each window
-        k = (t >= reg.window[0]) & (t <= reg.window[1])
-        ax.plot(x[k], y[k], color=color, lw=3)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title or "end-effector path")
-    ax.legend(loc="best", fontsize=8)
-    for row, (ch, values) in enumerate((("x", x), ("y", y))):
-        axc = fig.add_subplot(grid[row, 1])
-        axc.plot(t, values, color="tab:blue", lw=1.2)
-        for reg, color in zip(regs, COLORS, strict=False):
-            if ch in reg.box:
-                lo, hi = reg.box[ch]
-                a, b = reg.window
-                axc.add_patch(Rectangle((a, lo), b - a, hi - lo, color=color, alpha=0.35))
-                axc.annotate(reg.label, (b, hi), fontsize=8)
-        axc.set_ylabel(f"{ch} [m]")
-        if row == 1:
+    shown = list(pair) if pair else (sorted(formula_channels(formula)) or list(trace.channels))[:1]
+    fig = plt.figure(figsize=(11, 4.6) if pair else (7, 3.6), layout="constrained")
+    grid = fig.add_gridspec(len(shown), 2 if pair else 1,
+                            width_ratios=(1.0, 1.3) if pair else None)
+    if pair:
+        cx, cy = pair
+        x, y = np.asarray(trace[cx]), np.asarray(trace[cy])
+        ax = fig.add_subplot(grid[:, 0])
+        draw_regions(ax, regs, pair)
+        ax.plot(x, y, color="tab:blue", lw=1.5)
+        ax.plot(x[0], y[0], "ko", ms=4, label="start")
+        for i, reg in enumerate(regs):  # where the path is in each window of a region to reach
+            if not reg.avoid and reg.bounds(cx) is not None and reg.bounds(cy) is not None:
+                k = (t >= reg.window[0]) & (t <= reg.window[1])
+                ax.plot(x[k], y[k], color=COLORS[i % len(COLORS)], lw=3)
+        ax.set_xlabel(cx)
+        ax.set_ylabel(cy)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(title or "path")
+        ax.legend(loc="best", fontsize=8)
+    for row, ch in enumerate(shown):
+        axc = fig.add_subplot(grid[row, 1] if pair else grid[row, 0])
+        axc.plot(t, np.asarray(trace[ch]), color="tab:blue", lw=1.2)
+        mine = [(i, reg) for i, reg in enumerate(regs) if ch in reg.box]
+        ends = [v for _, reg in mine for v in reg.box[ch] if np.isfinite(v)]
+        bottom, top = axc.get_ylim()
+        bottom, top = min([bottom, *ends]), max([top, *ends])
+        pad = 0.05 * (top - bottom)
+        for i, reg in mine:  # a half-bounded side is drawn to the edge of the plot
+            (lo, hi), (a, b) = reg.box[ch], reg.window
+            lo, hi = max(lo, bottom - pad), min(hi, top + pad)
+            axc.add_patch(Rectangle((a, lo), b - a, hi - lo, alpha=0.35,
+                                    color="0.6" if reg.avoid else COLORS[i % len(COLORS)]))
+            axc.annotate(reg.label, (b, hi), fontsize=8)
+        axc.set_ylim(bottom - pad, top + pad)
+        axc.set_ylabel(ch)
+        if row == len(shown) - 1:
             axc.set_xlabel("t [s]")
+        if not pair and row == 0:
+            axc.set_title(title or ch)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)

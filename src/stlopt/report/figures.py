@@ -1,16 +1,19 @@
-"""The study report's figures (matplotlib, Agg), each a function of the store.
+"""The study report's figures (matplotlib, Agg), each drawn from what a task holds.
 
-Paper figures: Fig. 1 end-effector paths per evaluation coloured by iteration with
-the regions and the best evaluation in red; Fig. 2 robustness against the (x, y) of
-each waypoint; Fig. 3 the BO surrogate (GP mean and standard deviation) over region
-B's waypoint at the end of a run; Fig. 4 distance to region C during its window per
+The paper's figures, for any task: Fig. 1 the paths of every evaluation in the plane
+of two channels (the one the specification's regions are boxes in), darker = later,
+the best in red; Fig. 2 robustness against the position of each waypoint, for tasks
+whose parameters name waypoints (``x1, y1, x2, y2, ...``); Fig. 3 a GP surrogate (as
+BO fits one) over one waypoint; Fig. 4 the distance to a region during its window per
 evaluation. Beyond the paper: best-so-far curves with 95% confidence bands, and the
-empirical distribution of TS.
+empirical distribution of TS. Every title and label comes from the task: channel,
+parameter and region names, and the regions' windows.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,11 +21,11 @@ from typing import Any
 import numpy as np
 
 from ..tasks import Task
-from ..tasks.regions import Region, regions
+from ..tasks.regions import Region
 from .episode import COLORS
 
 __all__ = ["fig_paths", "fig_waypoints", "fig_surrogate", "fig_distance", "fig_convergence",
-           "fig_ts_ecdf", "box_distance"]
+           "fig_ts_ecdf", "box_distance", "waypoints"]
 
 
 def _plt() -> Any:
@@ -34,20 +37,41 @@ def _plt() -> Any:
     return plt
 
 
-def _patches(ax: Any, regs: Sequence[Region], *, label: bool = True,
-             only: int | None = None) -> None:
-    """Region boxes in their colours (``only``: just region number ``only``)."""
+def waypoints(names: Sequence[str]) -> list[tuple[int, str, str]]:
+    """``(k, "xk", "yk")`` for every waypoint k whose coordinates are both parameters,
+    in the order of k (none for a task whose parameters name no waypoints)."""
+    found = []
+    for n in names:
+        m = re.fullmatch(r"x(\d+)", n)
+        if m and f"y{m.group(1)}" in names:
+            found.append((int(m.group(1)), n, f"y{m.group(1)}"))
+    return sorted(found)
+
+
+def draw_regions(ax: Any, regs: Sequence[Region], channels: tuple[str, str], *,
+                 label: str = "window") -> None:
+    """The regions that bound both ``channels`` as boxes: regions to reach in their
+    colours, regions to avoid hatched (grey unless the box is also one to reach, as B in
+    ``!B U A & F B``); each box once, labelled with its name and windows (``label="name"``:
+    the name only; ``""``: no label)."""
     from matplotlib.patches import Rectangle
 
-    for i, (reg, color) in enumerate(zip(regs, COLORS, strict=False)):
-        if only is not None and i != only:
-            continue
-        if "x" in reg.box and "y" in reg.box:
-            (x0, x1), (y0, y1) = reg.box["x"], reg.box["y"]
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=color, alpha=0.3, lw=0))
-            if label:
-                ax.annotate(f"{reg.label} [{reg.window[0]:g}, {reg.window[1]:g}] s", (x1, y1),
-                            fontsize=7)
+    boxes: dict[tuple[str, tuple[float, float], tuple[float, float]], list[Region]] = {}
+    for reg in regs:
+        bx, by = reg.bounds(channels[0]), reg.bounds(channels[1])
+        if bx is not None and by is not None:
+            boxes.setdefault((reg.label, bx, by), []).append(reg)
+    for i, ((name, (x0, x1), (y0, y1)), same) in enumerate(boxes.items()):
+        reach = [r for r in same if not r.avoid]
+        color = COLORS[i % len(COLORS)] if reach else "0.6"
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=color, lw=0,
+                               alpha=0.3 if reach else 0.45))
+        if len(reach) < len(same):
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, hatch="xx",
+                                   edgecolor="0.25", lw=0.6))
+        if label:
+            text = "; ".join(r.describe() for r in same) if label == "window" else name
+            ax.annotate(text, (x1, y1), fontsize=7)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -56,56 +80,64 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def fig_paths(task: Task, traces: list[Any], values: list[float], path: Path,
-              title: str) -> Path:
-    """Fig. 1: every evaluation's path, darker = later, the best in red."""
+def fig_paths(traces: list[Any], values: list[float], regs: Sequence[Region],
+              channels: tuple[str, str], path: Path, title: str) -> Path:
+    """Fig. 1: every evaluation's path in the plane of ``channels``, darker = later,
+    the best in red, over the regions."""
     plt = _plt()
+    cx, cy = channels
     fig, ax = plt.subplots(figsize=(6, 5), layout="constrained")
-    _patches(ax, regions(task.formula))
+    draw_regions(ax, regs, channels)
     cmap = plt.get_cmap("Blues")
     n = len(traces)
     best = int(np.argmax(values))
     for i, tr in enumerate(traces):
-        ax.plot(tr["x"], tr["y"], color=cmap(0.25 + 0.75 * i / max(1, n - 1)), lw=0.8)
-    ax.plot(traces[best]["x"], traces[best]["y"], color="red", lw=2,
+        ax.plot(tr[cx], tr[cy], color=cmap(0.25 + 0.75 * i / max(1, n - 1)), lw=0.8)
+    ax.plot(traces[best][cx], traces[best][cy], color="red", lw=2,
             label=f"best (evaluation {best + 1})")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel(cx)
+    ax.set_ylabel(cy)
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=8, loc="lower left")
     ax.set_title(title, fontsize=9)
     return _save(fig, path)
 
 
-def fig_waypoints(task: Task, params: np.ndarray, values: Sequence[float], path: Path,
-                  title: str) -> Path:
-    """Fig. 2: the metric's value at each waypoint position the optimiser tried."""
+def fig_waypoints(task: Task, params: np.ndarray, values: Sequence[float],
+                  regs: Sequence[Region], path: Path, title: str) -> Path:
+    """Fig. 2: the metric's value at each waypoint position the optimiser tried, one
+    panel per waypoint, over the regions that bound channels x and y."""
     plt = _plt()
-    regs = regions(task.formula)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4), layout="constrained", sharey=True)
+    wps = waypoints(task.param_names)
+    cols = min(len(wps), 3)
+    rows = math.ceil(len(wps) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows + 0.4),
+                             layout="constrained", squeeze=False)
+    for ax in axes.flat[len(wps):]:
+        ax.set_visible(False)
     names = list(task.param_names)
     vmin, vmax = float(np.min(values)), float(np.max(values))
     sc = None
-    for i, ax in enumerate(axes):
-        xi, yi = names.index(f"x{i + 1}"), names.index(f"y{i + 1}")
-        _patches(ax, regs, only=i)
+    for ax, (k, px, py) in zip(axes.flat, wps, strict=False):
+        xi, yi = names.index(px), names.index(py)
+        draw_regions(ax, regs, ("x", "y"), label="name")
         sc = ax.scatter(params[:, xi], params[:, yi], c=values, cmap="viridis", vmin=vmin,
                         vmax=vmax, s=18, edgecolors="k", linewidths=0.3)
-        ax.set_xlabel(f"x{i + 1} [m]")
-        ax.set_title(f"waypoint {i + 1}" + (f" (region {regs[i].label})" if i < len(regs)
-                                             else ""), fontsize=9)
+        ax.set_xlabel(px)
+        ax.set_ylabel(py)
+        ax.set_title(f"waypoint {k}", fontsize=9)
         ax.set_xlim(task.lower[xi], task.upper[xi])
         ax.set_ylim(task.lower[yi], task.upper[yi])
-    axes[0].set_ylabel("y [m]")
-    fig.colorbar(sc, ax=axes, label="robustness")
+    fig.colorbar(sc, ax=axes.ravel().tolist(), label="robustness")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
 
 
-def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, path: Path, title: str,
-                  waypoint: int = 2) -> Path:
-    """Fig. 3: the GP (fitted on the run's evaluations, as BO saw them at the end) over
-    waypoint ``waypoint``'s (x, y), the other parameters at the best evaluation."""
+def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Region],
+                  path: Path, title: str) -> int:
+    """Fig. 3: a GP fitted to a run's evaluations (as BO fits one at the end of a
+    run), over the (x, y) of the waypoint across which its mean varies most, the
+    other parameters at the best evaluation. Returns that waypoint's number."""
     import torch
 
     from ..optim.bo import BayesOpt
@@ -116,37 +148,43 @@ def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, path: Path, title: s
         bo.tell(x, float(y))
     model = bo.fit()
     names = list(task.param_names)
-    xi, yi = names.index(f"x{waypoint}"), names.index(f"y{waypoint}")
     g = np.linspace(0, 1, 60)
     U, V = np.meshgrid(g, g)
     base = X[int(np.argmax(Y))]
-    grid = np.tile(base, (U.size, 1))
-    grid[:, xi], grid[:, yi] = U.ravel(), V.ravel()
-    with torch.no_grad():
-        post = model.posterior(torch.tensor(grid, dtype=torch.float64))
-        mean = post.mean.numpy().reshape(U.shape)
-        std = post.variance.clamp_min(0).sqrt().numpy().reshape(U.shape)
-    px = task.lower[xi] + U * (task.upper[xi] - task.lower[xi])
-    py = task.lower[yi] + V * (task.upper[yi] - task.lower[yi])
+    slices = []
+    for k, px, py in waypoints(task.param_names):
+        xi, yi = names.index(px), names.index(py)
+        grid = np.tile(base, (U.size, 1))
+        grid[:, xi], grid[:, yi] = U.ravel(), V.ravel()
+        with torch.no_grad():
+            post = model.posterior(torch.tensor(grid, dtype=torch.float64))
+            mean = post.mean.numpy().reshape(U.shape)
+            std = post.variance.clamp_min(0).sqrt().numpy().reshape(U.shape)
+        slices.append((float(np.ptp(mean)), k, px, py, xi, yi, mean, std))
+    _, k, px, py, xi, yi, mean, std = max(slices, key=lambda s: s[0])  # the first on a tie
+    gx = task.lower[xi] + U * (task.upper[xi] - task.lower[xi])
+    gy = task.lower[yi] + V * (task.upper[yi] - task.lower[yi])
+    phys = task.from_unit(X)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), layout="constrained")
     for ax, data, label, cmap in ((axes[0], -mean, "GP mean of the cost (-robustness)",
                                    "viridis"), (axes[1], std, "GP standard deviation", "magma")):
-        im = ax.contourf(px, py, data, levels=30, cmap=cmap)
+        im = ax.contourf(gx, gy, data, levels=30, cmap=cmap)
         fig.colorbar(im, ax=ax, label=label)
-        _patches(ax, regions(task.formula), only=waypoint - 1)
-        phys = task.from_unit(X)
+        draw_regions(ax, regs, ("x", "y"), label="name")
         ax.scatter(phys[:, xi], phys[:, yi], s=8, c="w", edgecolors="k", linewidths=0.3)
-        ax.set_xlabel(f"x{waypoint} [m]")
-        ax.set_ylabel(f"y{waypoint} [m]")
-    k = np.unravel_index(np.argmin(-mean), mean.shape)
-    axes[0].plot(px[k], py[k], "o", color="lime", ms=8, label="minimum of the mean cost")
+        ax.set_xlabel(px)
+        ax.set_ylabel(py)
+    i = np.unravel_index(np.argmin(-mean), mean.shape)
+    axes[0].plot(gx[i], gy[i], "o", color="lime", ms=8, label="minimum of the mean cost")
     axes[0].legend(fontsize=8, loc="lower left")
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    fig.suptitle(f"{title}, over waypoint {k}", fontsize=10)
+    _save(fig, path)
+    return k
 
 
 def box_distance(trace: Any, region: Region) -> float:
-    """Smallest distance (m) of the path to the region's box during its time window."""
+    """Smallest distance of the path to the region's box during its time window (in
+    the channels' units)."""
     t = trace.t
     k = (t >= region.window[0] - 1e-9) & (t <= region.window[1] + 1e-9)
     d2 = np.zeros(int(k.sum()))
@@ -156,14 +194,14 @@ def box_distance(trace: Any, region: Region) -> float:
     return float(np.sqrt(d2.min())) if d2.size else math.inf
 
 
-def fig_distance(series: dict[str, list[float]], path: Path, title: str) -> Path:
+def fig_distance(series: dict[str, list[float]], path: Path, title: str, ylabel: str) -> Path:
     """Fig. 4: distance to a region during its window, per evaluation, one line per run."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     for label, d in series.items():
         ax.plot(np.arange(1, len(d) + 1), d, lw=1.2, label=label, marker=".", ms=3)
     ax.set_xlabel("evaluation")
-    ax.set_ylabel("distance to region C in [13, 15] s [m]")
+    ax.set_ylabel(ylabel)
     ax.set_yscale("symlog", linthresh=1e-3)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(title, fontsize=9)
@@ -181,7 +219,8 @@ def _band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mean, mean - half, mean + half
 
 
-def fig_convergence(curves: dict[tuple[str, str], np.ndarray], path: Path) -> Path:
+def fig_convergence(curves: dict[tuple[str, str], np.ndarray], path: Path,
+                    title: str = "") -> Path:
     """Best-so-far space robustness (a common scale for every metric) per optimiser."""
     plt = _plt()
     optimizers = sorted({o for _, o in curves})
@@ -200,10 +239,13 @@ def fig_convergence(curves: dict[tuple[str, str], np.ndarray], path: Path) -> Pa
         ax.set_xlabel("evaluation")
     axes[0][0].set_ylabel("best space robustness so far (mean, 95% CI)")
     axes[0][-1].legend(fontsize=8, title="optimised metric")
+    if title:
+        fig.suptitle(title, fontsize=10)
     return _save(fig, path)
 
 
-def fig_ts_ecdf(ts: dict[tuple[str, str], list[int | None]], budget: int, path: Path) -> Path:
+def fig_ts_ecdf(ts: dict[tuple[str, str], list[int | None]], budget: int, path: Path,
+                title: str = "") -> Path:
     """Fraction of runs that have succeeded by each evaluation."""
     plt = _plt()
     optimizers = sorted({o for _, o in ts})
@@ -221,4 +263,6 @@ def fig_ts_ecdf(ts: dict[tuple[str, str], list[int | None]], budget: int, path: 
         ax.set_ylim(-0.02, 1.02)
     axes[0][0].set_ylabel("fraction of runs satisfied by then (ECDF of TS)")
     axes[0][-1].legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
     return _save(fig, path)

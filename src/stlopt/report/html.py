@@ -1,15 +1,23 @@
-"""The static HTML report of a study: the paper's figures, convergence, Table II and
-the study's settings, written as ``index.html`` plus PNGs into one folder.
+"""The static HTML report of a study: per task, the paper's figures drawn from the
+task itself (its regions, windows, channels and waypoint parameters), convergence,
+Table II; for a study of several tasks, the cross-task view; the study's settings.
+Written as ``index.html`` plus PNGs into one folder.
 
-The page carries a small script that marks ``<body data-images="loaded">`` once
-every image has decoded (``"broken"`` if one has not), so a headless browser can
-check the report as a person would see it.
+Which run a figure shows is chosen by what the study holds, never by a metric's or an
+optimiser's name: the run of highest SR in the cell of highest mean SR (ties go to the
+first registered), and each caption says so. A figure the task cannot have (no two
+channels to draw paths in, no waypoint parameters, no region) is replaced by a note
+that says why. The page carries a small script that marks ``<body
+data-images="loaded">`` once every image has decoded (``"broken"`` if one has not), so
+a headless browser can check the report as a person would see it.
 """
 
 from __future__ import annotations
 
 import html
 import json
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +25,17 @@ import numpy as np
 
 from ..errors import Error
 from ..study.codec import decode_trace
-from ..study.outcome import first_success
+from ..study.outcome import first_success, success_rate
 from ..study.store import Store
-from ..study.summary import format_summary, summarize, summary_rows
-from ..tasks.regions import regions
-from ..tasks.task import task_from_toml
+from ..study.summary import (
+    CROSS_TASK_NOTE,
+    cross_task,
+    cross_task_rows,
+    format_summary,
+    summarize,
+    summary_rows,
+)
+from ..tasks.regions import Region, plane, regions
 from . import figures
 
 __all__ = ["write_report", "ReportError"]
@@ -40,9 +54,11 @@ class ReportError(Error, ValueError):
     """A database that holds nothing to report."""
 
 
-def _pick(runs: list[dict[str, Any]], metric: str, optimizer: str) -> dict[str, Any] | None:
-    same = [r for r in runs if r["metric"] == metric and r["optimizer"] == optimizer]
-    return min(same, key=lambda r: r["seed"]) if same else None
+@dataclass(frozen=True)
+class _Figure:
+    file: str | None  # None: not drawn, ``caption`` says why
+    title: str
+    caption: str
 
 
 def write_report(db: str | Path, out: str | Path, *, study: str | None = None,
@@ -91,60 +107,207 @@ def _write(store: Store, out: Path, study_name: str | None,
     else:
         chosen = studies[0]
     sid, name, config = chosen["id"], chosen["name"], chosen["config"]
-    runs = [r for r in store.runs(sid) if r["state"] == "done"]
+    registered = store.runs(sid)
+    runs = [r for r in registered if r["state"] == "done"]
     if not runs:
         raise ReportError(f"{store.path}: study {name!r} has no finished run yet")
     out.mkdir(parents=True, exist_ok=True)
-    task = task_from_toml(store.task_toml(runs[0]["id"]), source=f"{name}: task")
-    evals = {r["id"]: store.evaluations(r["id"]) for r in runs}
-    figs: list[tuple[str, str, str]] = []  # (file, title, caption)
+    cells = summarize(store, name)
+    tasks = list(dict.fromkeys(r["task"] for r in registered))  # in the study's order
+    if len(tasks) == 1:
+        figs, _ = _task_figures(store, name, runs, out, "")
+        body = (f"<h2>Table II</h2>\n{_html_table(*summary_rows(cells))}\n<h2>Figures</h2>\n"
+                f"{_blocks(figs)}")
+    else:
+        ranks, notes = cross_task(cells)
+        body = "<h2>Cross-task view</h2>\n" + (
+            "<p>Each metric's mean rank of SR over the tasks, per optimiser.</p>\n"
+            + _html_table(*cross_task_rows(ranks))
+            + "".join(f"<p><small>{html.escape(n)}</small></p>"
+                      for n in (CROSS_TASK_NOTE, *notes))
+            if ranks else "<p>Not yet: fewer than two tasks have finished runs.</p>")
+        for i, task in enumerate(tasks):
+            mine = [r for r in runs if r["task"] == task]
+            body += f"\n<h2>Task {html.escape(task)}</h2>\n"
+            if not mine:
+                body += "<p>No finished run of this task yet.</p>"
+                continue
+            figs, spec = _task_figures(store, name, mine, out, f"task{i + 1}-{_slug(task)}-")
+            body += (f"<pre>{html.escape(spec)}</pre>\n<h3>Table II</h3>\n"
+                     f"{_html_table(*summary_rows([c for c in cells if c.task == task]))}\n"
+                     f"<h3>Figures</h3>\n{_blocks(figs)}")
+    page = _page(name, body, config, len(runs), _table_one(properties), len(registered))
+    (out / "table2.md").write_text(format_summary(cells, "md") + "\n")
+    index = out / "index.html"
+    index.write_text(page)
+    return index
 
-    main_run = _pick(runs, "new", "bo") or runs[0]
-    evs = evals[main_run["id"]]
-    label = f"{main_run['metric']} + {main_run['optimizer']}, seed {main_run['seed']}"
-    traces = [decode_trace(e.trace, where=f"run {main_run['key']!r}: a trace") for e in evs]
-    figures.fig_paths(task, traces, [e.value for e in evs], out / "fig1-paths.png",
-                      f"end-effector paths per evaluation ({label})")
-    figs.append(("fig1-paths.png", "Fig. 1: paths per evaluation", f"{label}: darker blue = "
-                 "later evaluation, red = the highest-robustness evaluation; patches = regions"))
-    params = np.array([e.params for e in evs])
-    figures.fig_waypoints(task, params, [e.value for e in evs], out / "fig2-waypoints.png",
-                          f"robustness ({main_run['metric']}) at the waypoints tried ({label})")
-    figs.append(("fig2-waypoints.png", "Fig. 2: robustness against the waypoints",
-                 f"{label}: each dot an evaluation at its waypoint (x, y), coloured by value"))
 
-    gp_run = _pick(runs, "smooth", "bo") or next((r for r in runs if r["optimizer"] == "bo"),
-                                                  None)
-    if gp_run is not None:
-        gevs = evals[gp_run["id"]]
-        figures.fig_surrogate(task, np.array([e.x for e in gevs]),
-                              np.array([e.value for e in gevs]), out / "fig3-surrogate.png",
-                              f"BO surrogate over waypoint 2 after {len(gevs)} evaluations "
-                              f"({gp_run['metric']}, seed {gp_run['seed']})")
-        figs.append(("fig3-surrogate.png", "Fig. 3: the GP surrogate over region B",
-                     "GP mean of the cost and its standard deviation over (x2, y2), the other "
-                     "parameters at the best evaluation; dots = evaluations"))
-    regs = regions(task.formula)
-    if regs:
-        target = regs[-1]
-        opt = "bo" if any(r["optimizer"] == "bo" for r in runs) else runs[0]["optimizer"]
-        series = {}
-        for metric in dict.fromkeys(r["metric"] for r in runs):
-            r = _pick(runs, metric, opt)
-            if r is not None:
-                series[f"{metric} (seed {r['seed']})"] = [
-                    figures.box_distance(decode_trace(e.trace), target) for e in evals[r["id"]]]
-        figures.fig_distance(series, out / "fig4-distance.png",
-                             f"distance to region {target.label} during "
-                             f"[{target.window[0]:g}, {target.window[1]:g}] s, optimiser {opt}")
-        figs.append(("fig4-distance.png", f"Fig. 4: distance to region {target.label}",
-                     f"per evaluation of each metric's {opt} run; 0 = inside the region"))
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)[:40] or "task"
 
+
+def _task(store: Store, runs: list[dict[str, Any]], study: str) -> Any:
+    """The task of ``runs``, rebuilt from the text stored with them."""
+    from ..tasks.task import task_from_toml
+
+    text = store.task_toml(runs[0]["id"])
+    if not text:
+        raise ReportError(f"run {runs[0]['key']!r} stores no task file text (a task made in "
+                          "Python)")
+    try:
+        return task_from_toml(text, source=f"{study}: task {runs[0]['task']}")
+    except ImportError as exc:  # a plug-in environment that is not installed here
+        raise ReportError(f"its environment needs {exc.name or exc}") from None
+
+
+def _label(run: dict[str, Any]) -> str:
+    return f"{run['metric']} + {run['optimizer']}, seed {run['seed']}"
+
+
+def _choose(runs: list[dict[str, Any]], sr: dict[int, float]) -> tuple[dict[str, Any], str]:
+    """The run the task's figures show: the run of highest SR in the cell of highest
+    mean SR; ties go to the cell registered first and the lowest seed. With why."""
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in sorted(runs, key=lambda r: r["id"]):
+        cells.setdefault((r["metric"], r["optimizer"]), []).append(r)
+    means = {k: float(np.mean([sr[r["id"]] for r in v])) for k, v in cells.items()}
+    best = max(means, key=lambda k: means[k])  # the first of equals
+    run = max(sorted(cells[best], key=lambda r: r["seed"]), key=lambda r: sr[r["id"]])
+    if means[best] == 0:
+        return run, ("the study's first run of this task: none of its runs satisfied the "
+                     "specification, so SR cannot choose")
+    why = (f"chosen as the run of highest SR ({100 * sr[run['id']]:.1f}%) in the cell of "
+           f"highest mean SR ({best[0]} + {best[1]}, {100 * means[best]:.1f}%; ties go to "
+           "the metric and optimiser listed first and the lowest seed)")
+    return run, why
+
+
+def _task_figures(store: Store, study: str, runs: list[dict[str, Any]], out: Path,
+                  prefix: str) -> tuple[list[_Figure], str]:
+    """The figures of one task's finished runs, into ``out`` as ``prefix`` + name, and
+    the task's specification."""
+    figs: list[_Figure] = []
+    sr = {r["id"]: success_rate(store.flags(r["id"])) for r in runs}
+    try:
+        task = _task(store, runs, study)
+        spec = task.spec.strip()
+    except Error as exc:
+        task = None
+        why = spec = f"the task could not be rebuilt from the store ({exc})"
+        figs += [_Figure(None, t, why) for t in ("Fig. 1: paths per evaluation",
+                                                  "Fig. 2: robustness against the waypoints",
+                                                  "Fig. 3: a GP surrogate",
+                                                  "Fig. 4: distance to a region")]
+    if task is not None:
+        figs += _paper_figures(store, task, runs, sr, out, prefix)
+    figs += _run_figures(store, runs, out, prefix)
+    return figs, spec
+
+
+def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict[int, float],
+                   out: Path, prefix: str) -> list[_Figure]:
+    figs: list[_Figure] = []
+    regs = regions(task.formula, task.spec)
+    boxes = [r for r in regs if len(r.drawn_channels) >= 2]
+    run, why = _choose(runs, sr)
+    label = _label(run)
+    evs = store.evaluations(run["id"])
+    values = [e.value for e in evs]
+
+    pair = plane(task.formula, regs)
+    title = "Fig. 1: paths per evaluation"
+    if pair is None:
+        figs.append(_Figure(None, title, "the specification reads fewer than two channels: "
+                                         "there is no plane to draw paths in"))
+    else:
+        traces = [decode_trace(e.trace, where=f"run {run['key']!r}: a trace") for e in evs]
+        figures.fig_paths(traces, values, regs, pair, out / f"{prefix}fig1-paths.png",
+                          f"paths in ({pair[0]}, {pair[1]}) per evaluation ({label})")
+        del traces
+        shown = [r for r in regs if r.bounds(pair[0]) and r.bounds(pair[1])]
+        drawn = ("; patches = the regions of the specification" if shown else "") + (
+            " (hatched: to avoid)" if any(r.avoid for r in shown) else "")
+        figs.append(_Figure(f"{prefix}fig1-paths.png", title,
+                            f"{label}, {why}: darker blue = later evaluation, red = the "
+                            f"highest-robustness evaluation{drawn}"))
+
+    wps = figures.waypoints(task.param_names)
+    title = "Fig. 2: robustness against the waypoints"
+    no_wps = "the task's parameters name no waypoints (xK and yK for K = 1, 2, ...)"
+    if not wps:
+        figs.append(_Figure(None, title, no_wps))
+    else:
+        figures.fig_waypoints(task, np.array([e.params for e in evs]), values, regs,
+                              out / f"{prefix}fig2-waypoints.png",
+                              f"robustness ({run['metric']}) at the waypoints tried ({label})")
+        figs.append(_Figure(f"{prefix}fig2-waypoints.png", title,
+                            f"{label} (the run of Fig. 1): each dot an evaluation at its "
+                            "waypoint's position, coloured by its value"))
+
+    title = "Fig. 3: a GP surrogate over a waypoint"
+    if not wps:
+        figs.append(_Figure(None, title, no_wps))
+    else:
+        try:
+            k = figures.fig_surrogate(task, np.array([e.x for e in evs]), np.array(values),
+                                      regs, out / f"{prefix}fig3-surrogate.png",
+                                      f"GP surrogate after {len(evs)} evaluations ({label})")
+        except ImportError:
+            figs.append(_Figure(None, title, "it needs BoTorch: pip install 'stlopt[bo]'"))
+        except (Error, ArithmeticError, ValueError, RuntimeError) as exc:
+            figs.append(_Figure(None, title, f"the GP fit failed ({type(exc).__name__}: "
+                                             f"{exc})"))
+        else:
+            title = f"Fig. 3: a GP surrogate over waypoint {k}"
+            figs.append(_Figure(f"{prefix}fig3-surrogate.png", title,
+                                f"a GP fitted, as BO fits one, to the {len(evs)} evaluations "
+                                f"of {label} (the run of Fig. 1): the mean of the cost and "
+                                f"its standard deviation over waypoint {k}, the waypoint "
+                                "across which the mean varies most, the other parameters at "
+                                "the best evaluation; dots = evaluations"))
+    del evs
+
+    reach = [r for r in boxes if not r.avoid]
+    if not reach:
+        figs.append(_Figure(None, "Fig. 4: distance to a region", "the specification has no "
+                            "region to reach (a box over two channels under F, G or U)"))
+    else:
+        figs.append(_distance_figure(store, runs, run, reach[-1], out, prefix))
+    return figs
+
+
+def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str, Any],
+                     target: Region, out: Path, prefix: str) -> _Figure:
+    """Fig. 4: distance to the specification's last region to reach, in its window, per
+    evaluation of each metric's run (lowest seed) under the optimiser of ``chosen``."""
+    opt = chosen["optimizer"]
+    window = f"[{target.window[0]:g}, {target.window[1]:g}] s"
+    series = {}
+    for metric in dict.fromkeys(r["metric"] for r in sorted(runs, key=lambda r: r["id"])):
+        mine = [r for r in runs if r["metric"] == metric and r["optimizer"] == opt]
+        if mine:
+            r = min(mine, key=lambda r: r["seed"])
+            series[f"{metric} (seed {r['seed']})"] = [
+                figures.box_distance(decode_trace(e.trace, where=f"run {r['key']!r}: a trace"),
+                                     target) for e in store.evaluations(r["id"])]
+    figures.fig_distance(series, out / f"{prefix}fig4-distance.png",
+                         f"distance to region {target.label} during {window}, optimiser {opt}",
+                         f"distance to region {target.label} in {window}")
+    return _Figure(f"{prefix}fig4-distance.png", f"Fig. 4: distance to region {target.label}",
+                   f"the specification's last region to reach, {target.label} in {window}: "
+                   f"its distance per evaluation of each metric's {opt} run (the lowest seed; "
+                   f"{opt} is the optimiser of Fig. 1); 0 = inside the region")
+
+
+def _run_figures(store: Store, runs: list[dict[str, Any]], out: Path,
+                 prefix: str) -> list[_Figure]:
+    """Best so far and the ECDF of TS: figures every task has."""
     curves: dict[tuple[str, str], list[np.ndarray]] = {}
     ts: dict[tuple[str, str], list[int | None]] = {}
-    budget = max(len(v) for v in evals.values())
+    budget = max(int(r["budget"]) for r in runs)
     for r in runs:
-        ev = evals[r["id"]]
+        ev = store.evaluations(r["id"])
         space = np.array([e.values.get("space", np.nan) for e in ev], dtype=float)
         best = np.maximum.accumulate(np.nan_to_num(space, nan=-np.inf))
         if len(best) == budget:
@@ -152,20 +315,27 @@ def _write(store: Store, out: Path, study_name: str | None,
         ts.setdefault((r["metric"], r["optimizer"]), []).append(
             first_success([e.satisfied for e in ev]))
     figures.fig_convergence({k: np.array(v) for k, v in curves.items()},
-                            out / "convergence.png")
-    figs.append(("convergence.png", "Best so far", "best space robustness reached so far (a "
-                 "scale common to every optimised metric), mean and 95% CI over seeds"))
-    figures.fig_ts_ecdf(ts, budget, out / "ts-ecdf.png")
-    figs.append(("ts-ecdf.png", "When runs first succeed", "ECDF of TS: the fraction of runs "
-                 "whose first satisfying evaluation came by each evaluation"))
+                            out / f"{prefix}convergence.png")
+    figures.fig_ts_ecdf(ts, budget, out / f"{prefix}ts-ecdf.png")
+    return [_Figure(f"{prefix}convergence.png", "Best so far", "best space robustness reached "
+                    "so far (a scale common to every optimised metric), mean and 95% CI over "
+                    "seeds"),
+            _Figure(f"{prefix}ts-ecdf.png", "When runs first succeed", "ECDF of TS: the "
+                    "fraction of runs whose first satisfying evaluation came by each "
+                    "evaluation")]
 
-    cells = summarize(store, name)
-    page = _page(name, figs, _html_table(*summary_rows(cells)), config, len(runs),
-                 _table_one(properties), sum(chosen["states"].values()))
-    (out / "table2.md").write_text(format_summary(cells, "md") + "\n")
-    index = out / "index.html"
-    index.write_text(page)
-    return index
+
+def _blocks(figs: list[_Figure]) -> str:
+    out = []
+    for f in figs:
+        if f.file is None:
+            out.append(f'<p class="note"><b>{html.escape(f.title)}</b>: not drawn, '
+                       f"{html.escape(f.caption)}.</p>")
+        else:
+            out.append(f'<figure><img src="{html.escape(f.file)}" alt="{html.escape(f.title)}">'
+                       f"<figcaption><b>{html.escape(f.title)}.</b> {html.escape(f.caption)}"
+                       "</figcaption></figure>")
+    return "\n".join(out)
 
 
 def _html_table(header: list[str], rows: list[list[str]]) -> str:
@@ -175,17 +345,14 @@ def _html_table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{th}</tr></thead><tbody>{trs}</tbody></table>"
 
 
-def _page(name: str, figs: list[tuple[str, str, str]], table_html: str, config: dict[str, Any],
-          n_runs: int, table_one: str, registered: int) -> str:
+def _page(name: str, body: str, config: dict[str, Any], n_runs: int, table_one: str,
+          registered: int) -> str:
     settings = config.get("identity", {k: v for k, v in config.items() if k != "study_toml"})
     partial = ("" if n_runs >= registered else
                f"<p><b>Partial study:</b> {n_runs} of {registered} runs finished (stopped "
                "early, or still running); the tables and figures cover the finished runs, "
                "and re-running <code>stlopt study</code> on the same database resumes the "
                "rest.</p>")
-    blocks = "\n".join(
-        f'<figure><img src="{html.escape(f)}" alt="{html.escape(t)}"><figcaption><b>'
-        f"{html.escape(t)}.</b> {html.escape(c)}</figcaption></figure>" for f, t, c in figs)
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>stlopt report: {html.escape(name)}</title>
 <style>
@@ -194,6 +361,7 @@ figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; border: 1px solid #ddd; }}
 table {{ border-collapse: collapse; font-size: 0.9em; }}
 td, th {{ border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; }}
 pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
+p.note {{ color: #555; }}
 </style>{_CHECK}</head>
 <body>
 <h1>Study {html.escape(name)}</h1>
@@ -201,10 +369,7 @@ pre {{ background: #f6f6f6; padding: 1em; overflow-x: auto; }}
 CI over seeds); TS = first satisfying evaluation (median and IQR over the runs that succeed);
 satisfaction is the Boolean semantics of the specification.</p>
 {partial}
-<h2>Table II</h2>
-{table_html}
-<h2>Figures</h2>
-{blocks}
+{body}
 <h2>Table I, measured</h2>
 {table_one}
 <h2>Settings</h2>

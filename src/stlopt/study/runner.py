@@ -2,7 +2,8 @@
 
 The main process takes the database's lock (one writing study per file), registers
 the study and its runs, refusing a study whose stored configuration differs from the
-file's (`identity.compare_studies`; ``extend=True`` admits added seeds or cells), then
+file's (`identity.compare_studies`, per task for a study of several tasks;
+``extend=True`` admits added seeds, cells or tasks), then
 hands the unfinished runs to an executor: a local process pool (default) or Ray.
 Each worker opens the store itself, replays the run's stored evaluations (a resumed
 run continues exactly where it stopped), and commits every new evaluation in its own
@@ -30,7 +31,7 @@ from .run import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
 
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
-           "worker_threads"]
+           "worker_threads", "stored_identity", "compare_identities"]
 
 EXECUTORS = ("local", "ray", "inline")  # inline: serial, in this process (plug-ins
 # registered from code, debugging)
@@ -149,10 +150,53 @@ def _execute(db: str, study_text: str, source: str, base: str | None, name: str,
         store.close()
 
 
+def stored_identity(study: Study) -> dict[str, Any]:
+    """The identity a study is stored with: `identity.study_identity` for a study of one
+    task (unchanged since before studies could list tasks); for one that lists tasks,
+    each task's by name, ``{"tasks": {name: study_identity of the study on it}}``."""
+    if not study.multi:
+        return study_identity(study)
+    return {"tasks": {s.task.name: study_identity(s) for s in study.per_task()}}
+
+
+def compare_identities(old: dict[str, Any], new: dict[str, Any]
+                       ) -> tuple[list[str], list[str]]:
+    """(changes, additions) of ``new`` against the stored ``old``, as
+    `identity.compare_studies`; for studies that list tasks, an added task is an
+    addition and a removed one a change, and what changed alike for every task is
+    said once."""
+    if ("tasks" in old) != ("tasks" in new):
+        was, now = (("lists tasks (`tasks = [...]`)", "has one (`task = ...`)") if "tasks" in old
+                    else ("has one task (`task = ...`)", "lists tasks (`tasks = [...]`)"))
+        return [f"tasks: the stored study {was}, this one {now}; their runs are named "
+                "differently (TASK/metric/optimizer/seed=N when a study lists tasks)"], []
+    if "tasks" not in new:
+        return compare_studies(old, new)
+    before, after = old["tasks"], new["tasks"]
+    common = [n for n in after if n in before]
+    per = {n: compare_studies(before[n], after[n]) for n in common}
+    changes: list[str] = []
+    first = per[common[0]][0] if common else []
+    if all(per[n][0] == first for n in common):
+        changes += first
+    else:
+        for n in common:
+            if per[n][0]:
+                changes += [f"task {n}:", *(f"  {c}" for c in per[n][0])]
+    additions = list(dict.fromkeys(a for n in common for a in per[n][1]))
+    gone = [n for n in before if n not in after]
+    more = [n for n in after if n not in before]
+    if gone:
+        changes.append(f"tasks: removed {', '.join(gone)}")
+    if more:
+        additions.append(f"tasks: added {', '.join(more)}")
+    return changes, additions
+
+
 def register_study(store: Store, study: Study, *, extend: bool = False) -> int:
     """The study's id, created if new; a stored study of that name must have the same
-    configuration (``extend``: or the same plus seeds, metrics or optimisers)."""
-    identity = study_identity(study)
+    configuration (``extend``: or the same plus seeds, metrics, optimizers or tasks)."""
+    identity = stored_identity(study)
     config = {"identity": identity, "study_toml": study.source_text}
     found = store.find_study(study.name)
     if found is None:
@@ -162,7 +206,7 @@ def register_study(store: Store, study: Study, *, extend: bool = False) -> int:
     if not isinstance(old, dict):
         raise StudyChangedError(f"{store.path}: study {study.name!r} has no recorded "
                                 "configuration; run it under another name or database")
-    changes, additions = compare_studies(old, identity)
+    changes, additions = compare_identities(old, identity)
     if changes or (additions and not extend):
         lines = [*(f"  {c}" for c in changes), *(f"  {a}  (allowed with --extend)"
                                                  for a in additions)]

@@ -1,28 +1,70 @@
 """Boxes and time windows read off a specification, for drawing.
 
-A region is an ``F[a, b]`` (or ``G[a, b]``) whose operand is a conjunction of
-comparisons of a channel with a constant (``0.6 < x < 0.7 & 0.15 < y < 0.25``):
-that is what the paper's figures draw as a patch with its time window. Anything
-else in the formula is simply not drawn.
+A region is a conjunction of comparisons of channels with constants (``0.6 < x < 0.7
+& 0.15 < y < 0.25``) under a temporal operator: ``F[a, b] box`` and ``G[a, b] box``
+are regions to reach (or stay in) during ``[a, b]``, ``G[a, b] !box`` (also written
+``!F[a, b] box``) one to avoid, and ``!B U[a, b] A`` reaches A during ``[a, b]`` and
+avoids B until then. Windows of nested operators are absolute (``G[0, 20] F[0, 5]
+box`` matters during ``[0, 25]``). A region takes the name of the definition it was
+written as (``GOAL := ...; F[5, 9] GOAL`` is region GOAL), else a letter in reading
+order. Anything else in the formula is simply not drawn.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..stl.ast import Always, And, Const, Eventually, Formula, Predicate, Var
-from ..stl.transforms import children
+from ..errors import SpecError
+from ..stl.ast import (
+    Always,
+    And,
+    Const,
+    Eventually,
+    Formula,
+    Not,
+    Predicate,
+    Until,
+    Var,
+    children,
+)
+from ..stl.transforms import channels as formula_channels
+from ..stl.transforms import predicates
 
-__all__ = ["Region", "regions"]
+__all__ = ["Region", "regions", "definitions", "plane"]
 
 
 @dataclass(frozen=True)
 class Region:
     label: str
-    box: dict[str, tuple[float, float]]  # channel -> (lo, hi)
-    window: tuple[float, float]  # seconds
-    kind: str  # "eventually" or "always"
+    box: dict[str, tuple[float, float]]  # channel -> (lo, hi); +-inf where unbounded
+    window: tuple[float, float]  # seconds, from the start of the trace
+    kind: str  # "eventually", "always" (to reach / stay in) or "avoid"
+
+    @property
+    def avoid(self) -> bool:
+        return self.kind == "avoid"
+
+    def bounds(self, channel: str) -> tuple[float, float] | None:
+        """The region's finite (lo, hi) on ``channel``, None where it does not bound it
+        on both sides."""
+        lo_hi = self.box.get(channel)
+        if lo_hi is None or not all(math.isfinite(v) for v in lo_hi):
+            return None
+        return lo_hi
+
+    @property
+    def drawn_channels(self) -> tuple[str, ...]:
+        """The channels the region bounds on both sides: a box figures can draw needs
+        two of them."""
+        return tuple(c for c in self.box if self.bounds(c) is not None)
+
+    def describe(self) -> str:
+        """``GOAL [5, 9] s`` (``avoid O [0, 20] s`` for a region to avoid)."""
+        text = f"{self.label} [{self.window[0]:g}, {self.window[1]:g}] s"
+        return f"avoid {text}" if self.avoid else text
 
 
 def _box(f: Formula) -> dict[str, tuple[float, float]] | None:
@@ -45,20 +87,109 @@ def _box(f: Formula) -> dict[str, tuple[float, float]] | None:
     return {k: (v[0], v[1]) for k, v in box.items()}
 
 
-def regions(f: Formula) -> list[Region]:
-    """Every drawable region, labelled A, B, C, ... in reading order."""
-    found: list[Region] = []
+def _strip_not(f: Formula) -> tuple[Formula, bool]:
+    negated = False
+    while isinstance(f, Not):
+        f, negated = f.child, not negated
+    return f, negated
 
-    def walk(g: Formula) -> None:
+
+_COMMENT = re.compile(r"#[^\n]*")
+_DEFINITION = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*:=")
+
+
+def definitions(spec: str) -> dict[str, Formula]:
+    """The named definitions of specification text (``NAME := ...;``), each parsed to
+    the formula it stands for; ``{}`` for text that does not parse."""
+    from ..stl import parse
+
+    parts = _COMMENT.sub("", spec).split(";")
+    defs = [p for p in parts if _DEFINITION.match(p)]
+    if not defs:
+        return {}
+    head = ";".join(defs) + ";"
+    out: dict[str, Formula] = {}
+    for part in defs:
+        name = _DEFINITION.match(part).group(1)  # type: ignore[union-attr]
+        try:
+            out[name] = parse(f"{head} {name}")
+        except (SpecError, RecursionError):
+            return {}
+    return out
+
+
+def regions(f: Formula, spec: str | None = None) -> list[Region]:
+    """Every drawable region in reading order. ``spec``, the specification's text,
+    names regions after their definitions; the others are lettered A, B, C, ..."""
+    named = definitions(spec) if spec else {}
+    found: list[tuple[str | None, dict[str, tuple[float, float]], tuple[float, float], str]] = []
+
+    def name_of(*nodes: Formula) -> str | None:
+        return next((n for node in nodes for n, d in named.items() if d == node), None)
+
+    def add(nodes: tuple[Formula, ...], box: dict[str, tuple[float, float]],
+            window: tuple[float, float], kind: str) -> None:
+        found.append((name_of(*nodes), box, window, kind))
+
+    def walk(g: Formula, negated: bool, offset: tuple[float, float]) -> None:
+        if isinstance(g, Not):
+            walk(g.child, not negated, offset)
+            return
         if isinstance(g, (Eventually, Always)):
-            box = _box(g.child)
+            window = (offset[0] + g.interval.a, offset[1] + g.interval.b)
+            inner, inner_negated = _strip_not(g.child)
+            box = _box(inner)
             if box:
-                label = chr(ord("A") + len(found)) if len(found) < 26 else f"R{len(found)}"
-                kind = "eventually" if isinstance(g, Eventually) else "always"
-                found.append(Region(label, box, (g.interval.a, g.interval.b), kind))
+                eventually = isinstance(g, Eventually) != negated  # !F = G!, !G = F!
+                if inner_negated == negated:
+                    add((inner, g), box, window, "eventually" if eventually else "always")
+                elif not eventually:  # G !box: avoid it throughout the window
+                    add((inner, g), box, window, "avoid")
                 return
+            walk(g.child, negated, window)
+            return
+        if isinstance(g, Until) and not negated:
+            window = (offset[0] + g.interval.a, offset[1] + g.interval.b)
+            left, left_negated = _strip_not(g.left)
+            right, right_negated = _strip_not(g.right)
+            lbox, rbox = _box(left), _box(right)
+            if lbox:  # !B U A: B avoided until A; B U A: B kept until A
+                add((left,), lbox, (offset[0], window[1]), "avoid" if left_negated else "always")
+            else:
+                walk(g.left, negated, (offset[0], window[1]))
+            if rbox and not right_negated:
+                add((right,), rbox, window, "eventually")
+            elif not rbox:
+                walk(g.right, negated, window)
+            return
         for c in children(g):
-            walk(c)
+            walk(c, negated, offset)
 
-    walk(f)
-    return found
+    walk(f, False, (0.0, 0.0))
+    taken = {n for n, *_ in found if n is not None}
+    letters = (chr(ord("A") + i) for i in range(26))
+    out = []
+    for i, (name, box, window, kind) in enumerate(found):
+        if name is None:
+            name = next((c for c in letters if c not in taken), f"R{i + 1}")
+        out.append(Region(name, box, window, kind))
+    return out
+
+
+def plane(f: Formula, regs: Sequence[Region] | None = None) -> tuple[str, str] | None:
+    """The two channels a figure draws paths in: the pair the most regions bound on
+    both sides (the first seen on a tie), else the first two channels the
+    specification reads; None when it reads fewer than two."""
+    regs = regions(f) if regs is None else regs
+    counts: dict[tuple[str, str], int] = {}
+    for reg in regs:
+        chans = reg.drawn_channels
+        for i, a in enumerate(chans):
+            for b in chans[i + 1:]:
+                counts[(a, b)] = counts.get((a, b), 0) + 1
+    if counts:
+        return max(counts, key=lambda pair: counts[pair])  # max keeps the first of equals
+    seen: list[str] = []
+    for p in predicates(f):
+        seen += [c for c in sorted(formula_channels(p)) if c not in seen]
+    return (seen[0], seen[1]) if len(seen) >= 2 else None
