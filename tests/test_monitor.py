@@ -93,3 +93,27 @@ def test_bad_arguments():
         Monitor("x > 0", "spce", dt=0.1)
     with pytest.raises(stlopt.Error, match="parameter 'k' of metric 'lse'"):
         Monitor("x > 0", "lse", dt=0.1, k=-1)
+
+
+def test_the_monitor_command_streams_csv(monkeypatch, capsys, tmp_path):
+    import io
+
+    from stlopt.cli import main
+
+    monkeypatch.setattr("sys.stdin", io.StringIO("t,x\n0,0.1\n0.5,0.9\n1,0.3\n1.5,0.0\n2,0.2\n"))
+    assert main(["monitor", "F[0, 1] x > 0.5"]) == 0
+    out, err = capsys.readouterr()
+    rows = [line.split(",") for line in out.strip().splitlines()]
+    assert rows[0] == ["t", "value"]
+    assert [(float(t), round(float(v), 12)) for t, v in rows[1:]] == [(0, 0.4), (0.5, 0.4),
+                                                                       (1, -0.2)]
+    assert "3 values from 5 samples" in err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0,0.1\n0.5,0.9\n1.2,0.3\n")
+    assert main(["monitor", "F[0, 1] x > 0.5", "--input", str(bad)]) == 1
+    assert "line 4: sample 2 is at t = 1.2, expected 1" in capsys.readouterr().err
+    bad.write_text("t,y\n0,1\n0.5,2\n")
+    assert main(["monitor", "F[0, 1] x > 0.5", "--input", str(bad)]) == 1
+    assert "reads x, which the header (t,y) does not have" in capsys.readouterr().err
+    assert main(["monitor", "F[0, 1] x > 0.5", "--metric", "time", "--input", str(bad)]) == 1
+    assert "cannot be monitored online" in capsys.readouterr().err

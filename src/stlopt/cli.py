@@ -648,6 +648,101 @@ def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------- episodes
+# ------------------------------------------------------------------- monitor
+def _monitor_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", help="a specification file, or the specification text")
+    p.add_argument("--metric", default="space", help="a metric name (default: space; time "
+                   "robustness cannot be monitored online)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a metric parameter, e.g. k=20 (repeatable)")
+    p.add_argument("--bounds", action="append", default=[], metavar="CH=LO:HI",
+                   help="channel bounds for normalising metrics (repeatable)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="the sample step in seconds (default: the first two time stamps')")
+    p.add_argument("--time-column", default=None, help="the time column (default: t or time)")
+    p.add_argument("--input", default="-", metavar="CSV",
+                   help="read samples from this file instead of standard input")
+
+
+def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
+    """Reads CSV lines (a header first) and writes ``t,value`` lines as each value
+    becomes known, flushing each: usable at the end of a pipe from a running robot."""
+    import csv
+
+    from .monitor import Monitor, MonitorError
+
+    text, source = _read_spec(args.spec)
+    formula = parse(text, source=source)
+    stream = sys.stdin if args.input == "-" else open(args.input, encoding="utf-8")  # noqa: SIM115
+    where = "standard input" if args.input == "-" else args.input
+    params, bounds = _parse_params(args.param), _parse_bounds(args.bounds)
+    rows = csv.reader(stream)
+    try:
+        header = [h.strip().lstrip("\ufeff") for h in next(rows)]
+    except StopIteration:
+        raise UsageError(f"{where}: no CSV header (t,x,y,...)") from None
+    time_col = args.time_column or next((h for h in ("t", "time") if h in header), None)
+    if time_col is None or time_col not in header:
+        raise UsageError(f"{where}: no time column {args.time_column or 't or time'!r} in the "
+                         f"header {','.join(header)}")
+    ti = header.index(time_col)
+    names = [h for h in header if h != time_col]
+    mon: Monitor | None = None
+    pending: list[tuple[float, dict[str, float]]] = []
+    emitted = 0
+    print("t,value", flush=True)
+
+    def feed(t: float, sample: dict[str, float]) -> None:
+        nonlocal emitted
+        for v in mon.update(t, **sample):  # type: ignore[union-attr]
+            print(f"{v.t:.10g},{v.value!r}", flush=True)
+            emitted += 1
+
+    line = 1
+    for row in rows:
+        line += 1
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise UsageError(f"{where}: line {line} has {len(row)} fields, the header "
+                             f"{len(header)}")
+        try:
+            values = [float(c) for c in row]
+        except ValueError:
+            raise UsageError(f"{where}: line {line}: not a number in {row!r}") from None
+        t = values[ti]
+        sample = {n: v for n, v in zip(header, values, strict=True) if n != time_col}
+        if mon is None:
+            dt = args.dt
+            if dt is None:
+                pending.append((t, sample))
+                if len(pending) < 2:
+                    continue
+                dt = pending[1][0] - pending[0][0]
+            try:
+                mon = Monitor(formula, args.metric, dt=dt, bounds=bounds, **params)
+            except MonitorError as exc:
+                raise UsageError(str(exc)) from None
+            missing = [c for c in mon.channels if c not in names]
+            if missing:
+                raise UsageError(f"{where}: the specification reads {', '.join(missing)}, "
+                                 f"which the header ({','.join(header)}) does not have")
+            for pt, ps in pending or [(t, sample)]:
+                feed(pt, ps)
+            pending = []
+            continue
+        try:
+            feed(t, sample)
+        except MonitorError as exc:
+            raise UsageError(f"{where}: line {line}: {exc}") from None
+    if mon is None and pending:
+        raise UsageError(f"{where}: one sample gives no time step; give --dt")
+    n, h = (0, 0) if mon is None else (mon.n, mon.horizon)
+    print(f"stlopt monitor: {emitted} values from {n} samples (horizon {h} samples; the "
+          f"last {min(n, h)} samples' values need samples that did not come)", file=sys.stderr)
+    return {"values": emitted, "samples": n, "horizon_samples": h}
+
+
 def _episodes_args(p: argparse.ArgumentParser) -> None:
     pass
 
@@ -689,6 +784,9 @@ COMMANDS: dict[str, Command] = {
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
+    "monitor": ("monitor a specification online: CSV samples in, robustness values out as "
+                "soon as they are known", _monitor_args, _monitor_run,
+                lambda r: ""),  # the values went out as they came; stdout stays CSV
     "episodes": ("two episodes of the paper task (planar), scored under every metric",
                  _episodes_args, _episodes_run, _episodes_show),
     "demo": ("deprecated name of `episodes`", _episodes_args, _episodes_run, _episodes_show),
@@ -733,7 +831,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             text = json.dumps(_jsonable(result), indent=2)
         else:
             text = show(result)
-        print(text)
+        if text or args.json:
+            print(text)
         sys.stdout.flush()
         if args.command == "study" and result.get("failed"):
             return 1  # the table is printed; the failed runs are listed and stored
