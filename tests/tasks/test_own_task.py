@@ -294,11 +294,12 @@ def test_an_installed_environment_runs_tasks_cli_and_optimisers(user_package, tm
     assert [p.name for p in info.settings] == ["duration", "steps"]
     tr = task.make_env().run(task.nominal)
     assert tr.T == 41 and not satisfied(task.formula, tr)
-    result = stlopt.optimize(task, metric="space", optimizer="cma", budget=12, seed=0)
-    # by hand: a t > 1.5 somewhere in [1, 2] s holds for a > 0.75
-    for ev in result.evaluations:
-        assert ev.satisfied == (ev.params[0] * 2 > 1.5)
-    assert result.first_success is not None
+    for optimizer in ("cma", "bo"):
+        result = stlopt.optimize(task, metric="space", optimizer=optimizer, budget=12, seed=0)
+        # by hand: a t > 1.5 somewhere in [1, 2] s holds for a > 0.75
+        for ev in result.evaluations:
+            assert ev.satisfied == (ev.params[0] * 2 > 1.5)
+        assert result.first_success is not None
     path = tmp_path / "ramp.toml"
     path.write_text(text)
     assert main(["simulate", str(path), "--params", "a=1.0", "--json"]) == 0
