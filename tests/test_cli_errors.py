@@ -154,3 +154,22 @@ def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys):
     assert main(["study", str(study), "--db", str(tmp_path / "r.db"), "--no-progress"]) == 1
     out = capsys.readouterr().out
     assert "1 run(s) failed" in out and "until" in out
+
+
+def test_cli_messages_name_flags_not_python_keywords(tmp_path, capsys):
+    from stlopt.cli import main
+
+    uneven = tmp_path / "u.csv"
+    uneven.write_text("t,x\n0,1\n0.1,2\n0.25,3\n")
+    assert main(["eval", "x > 0", str(uneven)]) == 1
+    assert "pass --resample DT to interpolate" in capsys.readouterr().err
+    no_time = tmp_path / "n.csv"
+    no_time.write_text("a,x\n0,1\n")
+    assert main(["eval", "x > 0", str(no_time)]) == 1
+    err = capsys.readouterr().err
+    assert "--time-column" in err and "time_column=" not in err
+    short = tmp_path / "s.csv"
+    short.write_text("t,x\n0,1\n0.5,2\n")
+    assert main(["eval", "F[0, 5] x > 0", str(short)]) == 1
+    err = capsys.readouterr().err
+    assert "or --at all for the clipped signal" in err and "at='all'" not in err

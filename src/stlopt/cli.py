@@ -806,8 +806,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# messages written for the Python API name its keywords; on the command line, the flags
+_CLI_WORDS = (("pass time_column= to choose", "give --time-column to choose"),
+              ("time_column=", "--time-column"), ("pass resample=DT", "pass --resample DT"),
+              ("at='all'", "--at all"))
+
+
 def _fail(message: str, as_json: bool) -> int:
     """One message, never a traceback; under --json, a JSON object on stdout too."""
+    for api, flag in _CLI_WORDS:
+        message = message.replace(api, flag)
     print(f"stlopt: error: {message}", file=sys.stderr)
     if as_json:
         print(json.dumps({"error": message}))
