@@ -214,6 +214,8 @@ def test_damaged_stores_are_named(tmp_path):
     assert "values is not valid JSON" in damaged("UPDATE evaluations SET \"values\"='['")
     assert "is damaged and cannot be decoded" in damaged("UPDATE evaluations SET trace=x'0102'")
     assert "marked done with 0 of its 3 evaluations" in damaged("DELETE FROM evaluations")
+    assert "3 stored evaluations belong to no run" in damaged(
+        "DELETE FROM runs WHERE id = (SELECT MIN(id) FROM runs)")
 
 
 def test_one_writing_study_per_database(tmp_path):

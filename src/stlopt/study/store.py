@@ -373,6 +373,11 @@ class Store:
     def task_toml(self, run_id: int) -> str:
         return str(self._query("SELECT task_toml FROM runs WHERE id=?", (run_id,))[0][0])
 
+    def orphans(self) -> int:
+        """Evaluations whose run is gone (a deleted runs row): a damaged store."""
+        return int(self._query("SELECT COUNT(*) FROM evaluations WHERE run_id NOT IN "
+                               "(SELECT id FROM runs)")[0][0])
+
     def flags(self, run_id: int) -> list[bool]:
         return [bool(s) for (s,) in self._query(
             "SELECT satisfied FROM evaluations WHERE run_id=? ORDER BY idx", (run_id,))]

@@ -83,6 +83,11 @@ def task_flags(store: Store, study: str) -> dict[tuple[str, str, str], Runs]:
     """(satisfaction flags, optimiser diagnostics) of every finished run of a study,
     keyed by (task, metric, optimizer); the task is the run's (stored with it)."""
     out: dict[tuple[str, str, str], Runs] = {}
+    lost = store.orphans()
+    if lost:
+        raise StoreError(f"{store.path}: {lost} stored evaluations belong to no run (a runs row "
+                         "was deleted): the database is damaged, and a table from it would "
+                         "leave those runs out")
     for run in store.runs(store.study_id(study)):
         if run["state"] != "done":
             continue
