@@ -1,7 +1,16 @@
 """Optimisers on the unit box (ask / tell) and their registry."""
 
-from ..options import choice, integer, positive
+from typing import Any
+
+from ..options import Param, choice, integer, positive
 from .base import OPTIMIZERS, Optimizer, OptimizerInfo, make_optimizer
+
+
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise TypeError(v)
+    return v
+
 
 OPTIMIZERS.register(OptimizerInfo(
     "random", "stlopt.optim.random_search:RandomSearch",
@@ -16,6 +25,16 @@ OPTIMIZERS.register(OptimizerInfo(
      choice("acquisition", "logei", ("logei", "qlognei"), "acquisition function"),
      integer("num_restarts", 8, 1, "restarts of the acquisition optimisation"),
      integer("raw_samples", 256, 1, "raw samples for the restarts' initialisation"))))
+OPTIMIZERS.register(OptimizerInfo(
+    "cbo", "stlopt.optim.composite:CompositeBO",
+    "composite BO: a GP output per top-level sub-formula, composed by the metric's AND / OR",
+    (integer("n_init", 9, 1, "initial design: the nominal plus Sobol points"),
+     integer("num_restarts", 4, 1, "restarts of the acquisition optimisation"),
+     integer("raw_samples", 128, 1, "raw samples for the restarts' initialisation"),
+     integer("mc_samples", 128, 1, "quasi-Monte Carlo samples of the acquisition"),
+     Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
+           "the previous hyperparameters", _bool)),
+    needs_parts=True))
 OPTIMIZERS.register(OptimizerInfo(
     "gradient", "stlopt.optim.gradient:Adam",
     "Adam through the differentiable planar environment (torch)",

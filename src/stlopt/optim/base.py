@@ -41,6 +41,7 @@ class OptimizerBase:
 
     name: ClassVar[str] = "?"
     needs_gradient: ClassVar[bool] = False
+    needs_parts: ClassVar[bool] = False
 
     def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None) -> None:
         self.dim = int(dim)
@@ -61,6 +62,7 @@ class OptimizerInfo:
     summary: str
     option_specs: tuple[Param, ...] = ()
     needs_gradient: bool = False  # told d value / d x: a differentiable environment and metric
+    needs_parts: bool = False  # told the sub-formulas' values too (composite BO)
 
     @property
     def options(self) -> dict[str, Any]:

@@ -86,7 +86,6 @@ class BayesOpt(OptimizerBase):
     def _suggest(self) -> np.ndarray:
         import torch
         from botorch.acquisition import LogExpectedImprovement, qLogNoisyExpectedImprovement
-        from botorch.optim import optimize_acqf
 
         torch.manual_seed(self.seed * 100_003 + len(self.X))
         model = self.fit()
@@ -95,6 +94,13 @@ class BayesOpt(OptimizerBase):
             acq = LogExpectedImprovement(model, best_f=max(self.Y))
         else:
             acq = qLogNoisyExpectedImprovement(model, X_baseline=X)
+        return self._maximize(acq)
+
+    def _maximize(self, acq: Any) -> np.ndarray:
+        """The acquisition's maximiser on the unit box (random restarts)."""
+        import torch
+        from botorch.optim import optimize_acqf
+
         bounds = torch.stack([torch.zeros(self.dim), torch.ones(self.dim)]).double()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

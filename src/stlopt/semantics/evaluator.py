@@ -408,6 +408,50 @@ def robustness(
     return evaluate(f, trace, _semantics(metric, params), at=at, metric_name=metric)
 
 
+def robustness_parts(formula: str | Formula, trace: Trace, metric: str = "space",
+                     **params: Any) -> tuple[str | None, list[Any]]:
+    """The values at the first sample of the top-level conjuncts (``"and"``) or
+    disjuncts (``"or"``) of ``formula`` as the metric sees it (after its NNF), computed
+    in the same evaluation as the formula's value, so that the metric's own AND / OR of
+    the parts is that value exactly. Anything else is one part (``None``). Composite
+    Bayesian optimisation models each part with its own GP output."""
+    f = _formula(formula)
+    sem = _semantics(metric, params)
+    if not isinstance(trace, Trace):
+        raise TraceError(f"the trace must be a stlopt.Trace, got {type(trace).__name__}")
+    _check_channels(f, trace)
+    _check_intervals(f, trace.dt)
+    sem.check(f, trace)
+    if sem.needs_nnf:
+        f = nnf(f)
+    H = _horizon_samples(f, trace.dt)
+    if H > trace.T - 1:
+        evaluate(f, trace, sem, metric_name=metric)  # raises the HorizonError
+    walker = _Walker(trace, sem, sem.prepare(f, trace))
+    kids = children(f) if isinstance(f, And | Or) else (f,)
+    values = []
+    for c in kids:
+        v = walker.run(c, 0, 1)
+        _check_nan(walker.xp, v, c)
+        values.append(v[..., 0])
+    op = "and" if isinstance(f, And) else "or" if isinstance(f, Or) else None
+    return op, values
+
+
+def combine_parts(metric: str, op: str | None, parts: list[Any], **params: Any) -> Any:
+    """The metric's n-ary AND / OR of part values (any array namespace: NumPy, torch),
+    the inverse of `robustness_parts`."""
+    if op is None:
+        (only,) = parts
+        return only
+    sem = _semantics(metric, params)
+    parts = [np.asarray(p, dtype=float) if isinstance(p, float | int) else p for p in parts]
+    xp = namespace(*parts)
+    cols = [xp.expand_dims(p, axis=-1) for p in parts]  # the hooks' layout: time last
+    out = sem.and_(xp, cols) if op == "and" else sem.or_(xp, cols)
+    return out[..., 0]
+
+
 def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = None) -> Any:
     """Boolean satisfaction (strict ``>`` / ``<`` respected), shaped like `robustness`."""
     f = _formula(formula)

@@ -160,6 +160,9 @@ def run_optimization(
     env = task.make_env(spec.env_name)
     opt = make_optimizer(spec.optimizer, task.dim, seed=spec.seed, x0=task.to_unit(task.nominal),
                          **spec.options)
+    parts = _Parts(spec) if OPTIMIZERS[spec.optimizer].needs_parts else None
+    if parts is not None:
+        opt.compose(parts.combine)
     evaluations: list[Evaluation] = []
     replay = list(done or [])
     start = time.perf_counter()
@@ -178,7 +181,10 @@ def run_optimization(
                                    "settings?); start a fresh run")
                 grad = (_gradient(spec, env, x, _noise_seed(spec.seed, i))[1]
                         if opt.needs_gradient else None)
-                opt.tell(x, ev.value, grad=grad)
+                if parts is not None:
+                    opt.tell(x, ev.value, parts=parts.stored(ev, i))
+                else:
+                    opt.tell(x, ev.value, grad=grad)
                 evaluations.append(ev)
                 continue
             t0 = time.perf_counter()
@@ -195,13 +201,74 @@ def run_optimization(
                 raise RunError(f"evaluation {i + 1}: the {spec.metric} robustness gave a "
                                f"non-finite {what} at parameters {at}; an optimiser "
                                "cannot use it")
+            told = parts(trace, value, i) if parts is not None else None
+            if told is not None:  # stored exactly: the stored trace is float32
+                values.update(parts.record(told))
             ev = Evaluation(i, np.asarray(x, dtype=float), params, value, values, sat,
                             time.perf_counter() - t0, encode_trace(trace))
-            opt.tell(x, value, grad=grad)
+            if told is not None:
+                opt.tell(x, value, parts=told)
+            else:
+                opt.tell(x, value, grad=grad)
             evaluations.append(ev)
             if on_evaluation is not None:
                 on_evaluation(ev)
     return RunResult(spec, evaluations, time.perf_counter() - start, opt.stop())
+
+
+class _Parts:
+    """The sub-formulas' values of each evaluation, for optimisers that model them
+    (composite BO), and the metric's AND / OR that composes them again."""
+
+    def __init__(self, spec: RunConfig) -> None:
+        from ..semantics.evaluator import combine_parts
+
+        self.spec = spec
+        self.params = spec.params_for(spec.metric)
+        self.op: str | None = None
+        self.combine_parts = combine_parts
+
+    def combine(self, Z: Any) -> Any:
+        """The metric's composition over the last axis of ``Z`` (torch samples)."""
+        if self.op is None:
+            return Z[..., 0]
+        return self.combine_parts(self.spec.metric, self.op, list(Z.unbind(-1)), **self.params)
+
+    def record(self, parts: list[float]) -> dict[str, float]:
+        """The stored form, beside the values: ``METRIC_part0``, ``METRIC_part1``, ..."""
+        return {f"{self.spec.metric}_part{i}": v for i, v in enumerate(parts)}
+
+    def stored(self, ev: Evaluation, index: int) -> list[float]:
+        """The parts a stored evaluation was told (a resumed run replays them)."""
+        prefix = f"{self.spec.metric}_part"
+        keys = sorted((k for k in ev.values if k.startswith(prefix)),
+                      key=lambda k: int(k[len(prefix):]))
+        if not keys:
+            raise RunError(f"resume: stored evaluation {index + 1} has no sub-formula values "
+                           "(made by another optimiser?); start a fresh run")
+        if self.op is None:  # the composition, known from the formula alone
+            from ..semantics.evaluator import robustness_parts
+
+            self.op = robustness_parts(self.spec.task.formula, decode_trace(ev.trace),
+                                       self.spec.metric, **self.params)[0]
+        return [float(ev.values[k]) for k in keys]
+
+    def __call__(self, trace: Trace, value: float, index: int) -> list[float]:
+        from ..semantics.evaluator import robustness_parts
+
+        op, values = robustness_parts(self.spec.task.formula, trace, self.spec.metric,
+                                      **self.params)
+        self.op = op
+        out = [float(v) for v in values]
+        if not all(math.isfinite(v) for v in out):
+            raise RunError(f"evaluation {index + 1}: a sub-formula's {self.spec.metric} value "
+                           f"is not finite ({out}); composite BO cannot model it")
+        back = float(self.combine_parts(self.spec.metric, op, [np.float64(v) for v in out],
+                                        **self.params))
+        if not math.isclose(back, value, rel_tol=1e-9, abs_tol=1e-12):
+            raise RunError(f"evaluation {index + 1}: the {self.spec.metric} AND / OR of the "
+                           f"parts ({back!r}) is not the formula's value ({value!r})")
+        return out
 
 
 def _gradient(spec: RunConfig, env: Any, x: np.ndarray, seed: int | None
