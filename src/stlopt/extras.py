@@ -15,7 +15,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "missing_extra"]
 EXTRAS = {
     "torch": "torch", "botorch": "bo", "gpytorch": "bo", "linear_operator": "bo",
     "cma": "cma", "mujoco": "sim", "gymnasium_robotics": "sim", "gymnasium": "gym",
-    "matplotlib": "plot", "ray": "dist", "pandas": "test", "rtamt": "test",
+    "matplotlib": "plot", "optuna": "peers", "ray": "dist", "pandas": "test", "rtamt": "test",
 }
 
 

@@ -10,7 +10,9 @@ from stlopt.study.run import RunError, first_success, success_rate
 from stlopt.tasks import paper_task
 
 BLACK_BOX = ["random", "cma", "bo"]
-FAST = {"bo": {"num_restarts": 2, "raw_samples": 64}}
+FAST = {"bo": {"num_restarts": 2, "raw_samples": 64},
+        "cbo": {"num_restarts": 2, "raw_samples": 64, "mc_samples": 32}}
+SLOW = ("bo", "cbo", "optuna-gp")  # a GP per suggestion: a shorter budget
 
 
 def sphere(x):
@@ -23,12 +25,17 @@ def sphere_grad(x):
 
 def drive(name, f, budget, seed=0, dim=4):
     opt = make_optimizer(name, dim, seed=seed, x0=np.full(dim, 0.2), **FAST.get(name, {}))
+    if opt.needs_parts:  # one part: the function itself
+        opt.compose(lambda Z: Z[..., 0])
     xs, ys = [], []
     while len(xs) < budget:
         for x in opt.ask_batch()[: budget - len(xs)]:
             assert x.shape == (dim,) and np.all((x >= 0) & (x <= 1)), "stays in the box"
             y = f(x)
-            opt.tell(x, y, grad=sphere_grad(x) if opt.needs_gradient else None)
+            if opt.needs_parts:
+                opt.tell(x, y, parts=[y])
+            else:
+                opt.tell(x, y, grad=sphere_grad(x) if opt.needs_gradient else None)
             xs.append(x)
             ys.append(y)
     return np.array(xs), np.array(ys)
@@ -36,7 +43,7 @@ def drive(name, f, budget, seed=0, dim=4):
 
 @pytest.mark.parametrize("name", list(OPTIMIZERS))
 def test_improves_on_a_known_function(name):
-    budget = 30 if name == "bo" else 60
+    budget = 30 if name in SLOW else 60
     _, ys = drive(name, sphere, budget)
     start = sphere(np.full(4, 0.2))
     assert ys.max() > start + 0.5  # start is -1.0; the optimum is 0
@@ -65,7 +72,8 @@ def test_bad_options_name_themselves():
     with pytest.raises(stlopt.ParameterError, match="must be one of logei, qlognei"):
         make_optimizer("bo", 3, seed=0, acquisition="ucb")
     with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
-                       r"'cma'\?\); available optimizers: random, cma, bo, gradient"):
+                       r"'cma'\?\); available optimizers: random, cma, bo, cbo, optuna-tpe, "
+                       r"optuna-gp, gradient"):
         make_optimizer("cmaes", 3, seed=0)
 
 
@@ -78,7 +86,8 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
     assert result.best.value > nominal
     evs = result.evaluations
     assert len(evs) == 20 and [e.index for e in evs] == list(range(20))
-    assert set(stlopt.METRICS) <= set(evs[0].values) <= {*stlopt.METRICS, "agm_clipped"}
+    parts = {f"new_part{i}" for i in range(3)} if OPTIMIZERS[name].needs_parts else set()
+    assert set(stlopt.METRICS) <= set(evs[0].values) <= {*stlopt.METRICS, "agm_clipped", *parts}
     assert all(e.values["new"] == e.value for e in evs)
     # satisfaction is the Boolean semantics, not the metric's sign
     from stlopt.study.run import decode_trace

@@ -36,6 +36,14 @@ OPTIMIZERS.register(OptimizerInfo(
            "the previous hyperparameters", _bool)),
     needs_parts=True))
 OPTIMIZERS.register(OptimizerInfo(
+    "optuna-tpe", "stlopt.optim.optuna_peer:OptunaTPE",
+    "peer: Optuna's multivariate TPE sampler (the peers extra)",
+    (integer("n_startup", 9, 1, "random trials before TPE (the nominal first)"),)))
+OPTIMIZERS.register(OptimizerInfo(
+    "optuna-gp", "stlopt.optim.optuna_peer:OptunaGP",
+    "peer: Optuna's Gaussian-process sampler (the peers extra)",
+    (integer("n_startup", 9, 1, "random trials before the GP (the nominal first)"),)))
+OPTIMIZERS.register(OptimizerInfo(
     "gradient", "stlopt.optim.gradient:Adam",
     "Adam through the differentiable planar environment (torch)",
     (positive("lr", 0.02, "learning rate, in unit-box units"),), needs_gradient=True))
