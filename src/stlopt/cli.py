@@ -648,6 +648,32 @@ def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------- episodes
+# ------------------------------------------------------------------- export
+def _export_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("db", help="a study database")
+    p.add_argument("out", help="the new database file to write")
+
+
+def _export_run(args: argparse.Namespace) -> dict[str, Any]:
+    from .study.store import Store
+
+    with Store(args.db, readonly=True) as store:
+        studies = store.studies()
+        store.export(args.out)
+    return {"out": args.out, "studies": [
+        {"name": s["name"], "runs": s.get("states", {})} for s in studies]}
+
+
+def _export_show(r: dict[str, Any]) -> str:
+    lines = [f"wrote {r['out']}"]
+    for s in r["studies"]:
+        states = ", ".join(f"{n} {k}" for k, n in sorted(s["runs"].items())) or "no runs"
+        lines.append(f"  study {s['name']!r}: {states}")
+    lines.append("resume anywhere with the same study file and stlopt version: "
+                 f"stlopt study STUDY.toml --db {r['out']}")
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------------- monitor
 def _monitor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", help="a specification file, or the specification text")
@@ -784,6 +810,8 @@ COMMANDS: dict[str, Command] = {
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
+    "export": ("copy a study database into one consistent file (to resume or report "
+               "elsewhere)", _export_args, _export_run, _export_show),
     "monitor": ("monitor a specification online: CSV samples in, robustness values out as "
                 "soon as they are known", _monitor_args, _monitor_run,
                 lambda r: ""),  # the values went out as they came; stdout stays CSV

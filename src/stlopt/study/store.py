@@ -373,6 +373,21 @@ class Store:
     def task_toml(self, run_id: int) -> str:
         return str(self._query("SELECT task_toml FROM runs WHERE id=?", (run_id,))[0][0])
 
+    def export(self, dest: str | Path) -> Path:
+        """A consistent copy of the whole database in one file (``VACUUM INTO``: the WAL's
+        committed transactions included, nothing half-written), for resuming or reporting
+        on another machine. A study running meanwhile is copied as of its last commit."""
+        dest = Path(dest)
+        if dest.exists():
+            raise StoreError(f"{dest} exists: export writes a new file")
+        if not dest.parent.is_dir():
+            raise StoreError(f"{dest}: the folder {str(dest.parent)!r} does not exist")
+        try:
+            self.db.execute("VACUUM INTO ?", (str(dest),))
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"cannot export {self.path} to {dest}: {exc}") from None
+        return dest
+
     def orphans(self) -> int:
         """Evaluations whose run is gone (a deleted runs row): a damaged store."""
         return int(self._query("SELECT COUNT(*) FROM evaluations WHERE run_id NOT IN "
