@@ -399,7 +399,7 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.run import RunConfig, check_seed, run_optimization
-    from .study.runner import execute_run, single_thread
+    from .study.runner import single_thread
     from .tasks import load_task
 
     single_thread()  # one BLAS / torch thread, as in study workers
@@ -413,45 +413,34 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     if args.study and not args.db:
         raise UsageError("--study names where --db stores the run: give --db too")
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
-    store = run_id = lock = None
-    if args.db:
-        from .study.config import run_key
-        from .study.store import Store, StoreLock
+    bars: list[Any] = []
+    state = {"best": -math.inf, "sat": False}
 
-        store = Store(args.db)
-        lock = StoreLock(args.db)
-        try:
-            lock.acquire()
-            name = args.study or f"optimize-{task.name}-{spec.env_name}"
-            found = store.find_study(name)
-            sid = found[0] if found else store.create_study(name, {"command": "optimize"})
-            run_id = store.run(sid, run_key(spec), spec)
-        except BaseException:
-            store.close()
-            lock.release()
-            raise
-    done = store.evaluations(run_id) if store is not None else []
-    bar = _progress(args.budget, initial=len(done), disable=args.no_progress or args.json)
-    state = {"best": max((e.value for e in done), default=-math.inf),
-             "sat": any(e.satisfied for e in done)}
+    def before(done: list[Any]) -> None:  # the stored evaluations of a resumed run
+        state["best"] = max((e.value for e in done), default=-math.inf)
+        state["sat"] = any(e.satisfied for e in done)
+        bars.append(_progress(args.budget, initial=len(done),
+                              disable=args.no_progress or args.json))
 
     def seen(ev: Any) -> None:
         state["best"] = max(state["best"], ev.value)
         state["sat"] = state["sat"] or ev.satisfied
         sat = "yes" if state["sat"] else "no"
-        bar.set_postfix_str(f"best {state['best']:.4g}, satisfied {sat}")
-        bar.update(1)
+        bars[0].set_postfix_str(f"best {state['best']:.4g}, satisfied {sat}")
+        bars[0].update(1)
 
     try:
-        if store is not None:
-            result = execute_run(store, run_id, spec, on_evaluation=seen)
+        if args.db:
+            from .api import run_stored
+
+            result = run_stored(spec, args.db, study=args.study, on_evaluation=seen,
+                                before=before)
         else:
+            before([])
             result = run_optimization(spec, on_evaluation=seen)
     finally:
-        bar.close()
-        if store is not None:
-            store.close()
-            lock.release()
+        for bar in bars:
+            bar.close()
     best = result.best
     return {
         "task": task.name, "environment": spec.env_name, "metric": spec.metric,
