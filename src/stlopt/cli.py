@@ -536,6 +536,8 @@ def _summary_args(p: argparse.ArgumentParser) -> None:
                    "runs' states")
     p.add_argument("--cross-task", action="store_true", help="only the cross-task view of a "
                    "study of several tasks: each metric's mean rank of SR per optimiser")
+    p.add_argument("--matrix", action="store_true", help="compact: a row per (task, "
+                   "optimiser), a column per metric, each cell 'SR (median TS)'")
 
 
 def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
@@ -570,6 +572,10 @@ def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError("--cross-task: no study of the selection has finished runs on "
                              "more than one task")
         return {"text": format_cross_task(cells, fmt), "cells": len(cells)}
+    if args.matrix:
+        from .study.summary import format_matrix
+
+        return {"text": format_matrix(cells, fmt), "cells": len(cells)}
     return {"text": format_summary(cells, fmt), "cells": len(cells)}
 
 

@@ -216,3 +216,20 @@ def test_cross_task_ranks_average_ties_and_count_shared_wins():
     assert "task t3 is not ranked for cma" in text
     assert [ln.split()[:3] for ln in text.splitlines() if ln.startswith("bo ")][-3:] == [
         ["bo", "b", "1.67"], ["bo", "a", "2.17"], ["bo", "c", "2.17"]]
+
+
+def test_the_matrix_form_of_table_two():
+    from stlopt.study.summary import Cell, format_matrix
+
+    def cell(task, opt, metric, sr, ts):
+        return Cell("s", metric, opt, runs=2, evaluations=10, sr_mean=sr, sr_lo=None,
+                    sr_hi=None, ts_median=ts, ts_q1=None, ts_q3=None, never=0, task=task)
+
+    cells = [cell("a", "bo", "space", 0.25, 4.0), cell("a", "bo", "new", 0.0, None),
+             cell("b", "bo", "space", 0.5, 2.5), cell("a", "cma", "new", 0.1, 7.0)]
+    text = format_matrix(cells, "md").splitlines()
+    assert text[0] == "| task | optimizer | space | new |"
+    assert text[2] == "| a | bo | 25.0% (4) | 0.0% (fail) |"
+    assert text[3] == "| b | bo | 50.0% (2.5) | - |"  # no run of new on b
+    assert text[4] == "| a | cma | - | 10.0% (7) |"
+    assert format_matrix(cells, "csv").splitlines()[1] == "a,bo,25.0% (4),0.0% (fail)"

@@ -292,6 +292,36 @@ _CSV_COLS = ("study", "optimizer", "metric", "runs", "evaluations", "sr_mean", "
              "sr_hi", "ts_median", "ts_q1", "ts_q3", "never")
 
 
+def format_matrix(cells: Sequence[Cell], fmt: str = "table") -> str:
+    """The compact form of Table II for many tasks: a row per (task, optimiser), a
+    column per metric, each cell ``SR (median TS)``; "-" where a cell has no finished
+    run (a metric that cannot evaluate a task's spec, a run not done yet)."""
+    from ..tables import render
+
+    metrics = list(dict.fromkeys(c.metric for c in cells))
+    keys = list(dict.fromkeys((c.task, c.optimizer) for c in cells))
+    by = {(c.task, c.optimizer, c.metric): c for c in cells}
+    rows = []
+    for task, opt in keys:
+        row = [task, opt]
+        for m in metrics:
+            c = by.get((task, opt, m))
+            if c is None:
+                row.append("-")
+                continue
+            ts = "fail" if c.ts_median is None else f"{c.ts_median:g}"
+            row.append(f"{100 * c.sr_mean:.1f}% ({ts})")
+        rows.append(row)
+    if fmt == "csv":
+        buf = io.StringIO()
+        csv.writer(buf).writerows([["task", "optimizer", *metrics], *rows])
+        return buf.getvalue().rstrip("\n")
+    if fmt == "json":
+        return json.dumps([dict(zip(["task", "optimizer", *metrics], r, strict=True))
+                           for r in rows], indent=2)
+    return render(["task", "optimizer", *metrics], rows, fmt)
+
+
 def format_summary(cells: list[Cell], fmt: str = "table") -> str:
     """Table II in ``fmt``. When the cells cover more than one task they carry a task
     column (field); when a study among them has several tasks, table, Markdown and JSON
