@@ -210,10 +210,13 @@ def test_cross_task_ranks_average_ties_and_count_shared_wins():
     assert got[("bo", "a")] == (round((1.5 + 3 + 2) / 3, 4), 2, 3)
     assert got[("bo", "b")] == (round((1.5 + 1.5 + 2) / 3, 4), 3, 3)
     assert got[("bo", "c")] == (round((3 + 1.5 + 2) / 3, 4), 2, 3)
-    assert got[("cma", "c")] == (1.0, 2, 2) and got[("cma", "a")] == (3.0, 0, 2)
-    assert notes == ["task t3 is not ranked for cma: no finished run of b, c"]
+    # cma: t3 ranks only a (the one metric that ran there): rank 1 and a win for a; b and c
+    # are ranked over the two tasks they ran on
+    assert got[("cma", "c")] == (1.0, 2, 2) and got[("cma", "a")] == (round(7 / 3, 4), 1, 3)
+    assert notes == ["cma on task t3: no finished run of b, c; the task ranks the other 1 "
+                     "metrics"]
     text = format_summary(cells, "table")
-    assert "task t3 is not ranked for cma" in text
+    assert "cma on task t3: no finished run of b, c" in text
     assert [ln.split()[:3] for ln in text.splitlines() if ln.startswith("bo ")][-3:] == [
         ["bo", "b", "1.67"], ["bo", "a", "2.17"], ["bo", "c", "2.17"]]
 

@@ -211,8 +211,9 @@ CROSS_TASK_NOTE = (
 
 def cross_task(cells: Sequence[Cell]) -> tuple[list[Rank], list[str]]:
     """The cross-task view of every study whose cells cover more than one task, and
-    notes on the tasks left out (a task is ranked for an optimiser only when every
-    metric of the optimiser has a finished run on it)."""
+    notes on the metrics without finished runs on a task (avg outside its fragment, a
+    run not done): each task ranks the metrics that ran on it, and a metric's mean rank
+    is over the tasks it ran on (its ``tasks`` count says how many)."""
     from scipy.stats import rankdata
 
     ranks: list[Rank] = []
@@ -228,22 +229,25 @@ def cross_task(cells: Sequence[Cell]) -> tuple[list[Rank], list[str]]:
                 if c.optimizer == opt:
                     srs.setdefault(c.task, {})[c.metric] = c.sr_mean
             metrics = sorted({m for row in srs.values() for m in row})
-            ranked = {t: row for t, row in srs.items() if len(row) == len(metrics)}
-            for t in (t for t in srs if t not in ranked):
-                missing = ", ".join(m for m in metrics if m not in srs[t])
-                notes.append(f"{'' if len(studies) == 1 else f'study {study}: '}task {t} is "
-                             f"not ranked for {opt}: no finished run of {missing}")
-            if not ranked:
-                continue
-            per_task = {}
-            for t, row in ranked.items():
-                values = [round(row[m], 12) for m in metrics]  # equal SRs tie exactly
-                per_task[t] = (rankdata([-v for v in values], method="average"),
-                               [v == max(values) for v in values])
-            for i, m in enumerate(metrics):
-                ranks.append(Rank(study, opt, m,
-                                  float(np.mean([r[i] for r, _ in per_task.values()])),
-                                  sum(w[i] for _, w in per_task.values()), len(per_task)))
+            for t, row in srs.items():
+                missing = [m for m in metrics if m not in row]
+                if missing:
+                    notes.append(f"{'' if len(studies) == 1 else f'study {study}: '}"
+                                 f"{opt} on task {t}: no finished run of {', '.join(missing)}; "
+                                 f"the task ranks the other {len(row)} metrics")
+            got: dict[str, list[float]] = {m: [] for m in metrics}
+            won: dict[str, int] = dict.fromkeys(metrics, 0)
+            for row in srs.values():
+                present = [m for m in metrics if m in row]
+                values = [round(row[m], 12) for m in present]  # equal SRs tie exactly
+                for m, r, v in zip(present, rankdata([-v for v in values], method="average"),
+                                   values, strict=True):
+                    got[m].append(float(r))
+                    won[m] += v == max(values)
+            for m in metrics:
+                if got[m]:
+                    ranks.append(Rank(study, opt, m, float(np.mean(got[m])), won[m],
+                                      len(got[m])))
     return ranks, notes
 
 
