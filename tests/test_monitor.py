@@ -5,6 +5,7 @@ formulas and traces for every metric it supports, fed sample by sample and in ch
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,3 +118,15 @@ def test_the_monitor_command_streams_csv(monkeypatch, capsys, tmp_path):
     assert "reads x, which the header (t,y) does not have" in capsys.readouterr().err
     assert main(["monitor", "F[0, 1] x > 0.5", "--metric", "time", "--input", str(bad)]) == 1
     assert "cannot be monitored online" in capsys.readouterr().err
+
+
+def test_the_monitor_command_names_a_missing_input(capsys):
+    from stlopt.cli import main
+
+    assert main(["monitor", "F[0, 1] x > 0.5", "--input", "/no/such.csv"]) == 1
+    out, err = capsys.readouterr()
+    assert out == "" and "cannot read /no/such.csv: No such file or directory" in err
+    ok = Path(__file__).parent.parent / "examples" / "paper-nominal.csv"
+    assert main(["monitor", "F[0, 1] x > 0.5", "--dt", "-1", "--input", str(ok)]) == 1
+    out, err = capsys.readouterr()  # refused before the header or any value is written
+    assert out == "" and "dt must be a finite number of seconds > 0, got -1.0" in err

@@ -694,8 +694,11 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
 
     text, source = _read_spec(args.spec)
     formula = parse(text, source=source)
-    stream = sys.stdin if args.input == "-" else open(args.input, encoding="utf-8")  # noqa: SIM115
     where = "standard input" if args.input == "-" else args.input
+    try:
+        stream = sys.stdin if args.input == "-" else open(args.input, encoding="utf-8")  # noqa: SIM115
+    except OSError as exc:
+        raise UsageError(f"cannot read {args.input}: {exc.strerror or exc}") from None
     params, bounds = _parse_params(args.param), _parse_bounds(args.bounds)
     rows = csv.reader(stream)
     try:
@@ -708,17 +711,33 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
                          f"header {','.join(header)}")
     ti = header.index(time_col)
     names = [h for h in header if h != time_col]
-    mon: Monitor | None = None
     pending: list[tuple[float, dict[str, float]]] = []
     emitted = 0
-    print("t,value", flush=True)
 
-    def feed(t: float, sample: dict[str, float]) -> None:
+    def start(dt: float) -> Monitor:
+        """The monitor, checked against the header, before anything is written."""
+        try:
+            made = Monitor(formula, args.metric, dt=dt, bounds=bounds, **params)
+        except MonitorError as exc:
+            raise UsageError(str(exc)) from None
+        missing = [c for c in made.channels if c not in names]
+        if missing:
+            raise UsageError(f"{where}: the specification reads {', '.join(missing)}, which "
+                             f"the header ({','.join(header)}) does not have")
+        print("t,value", flush=True)
+        return made
+
+    def feed(t: float, sample: dict[str, float], line: int) -> None:
         nonlocal emitted
-        for v in mon.update(t, **sample):  # type: ignore[union-attr]
+        try:
+            verdicts = mon.update(t, **sample)  # type: ignore[union-attr]
+        except MonitorError as exc:
+            raise UsageError(f"{where}: line {line}: {exc}") from None
+        for v in verdicts:
             print(f"{v.t:.10g},{v.value!r}", flush=True)
             emitted += 1
 
+    mon: Monitor | None = None if args.dt is None else start(args.dt)
     line = 1
     for row in rows:
         line += 1
@@ -731,33 +750,23 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
             values = [float(c) for c in row]
         except ValueError:
             raise UsageError(f"{where}: line {line}: not a number in {row!r}") from None
-        t = values[ti]
         sample = {n: v for n, v in zip(header, values, strict=True) if n != time_col}
-        if mon is None:
-            dt = args.dt
-            if dt is None:
-                pending.append((t, sample))
-                if len(pending) < 2:
-                    continue
-                dt = pending[1][0] - pending[0][0]
-            try:
-                mon = Monitor(formula, args.metric, dt=dt, bounds=bounds, **params)
-            except MonitorError as exc:
-                raise UsageError(str(exc)) from None
-            missing = [c for c in mon.channels if c not in names]
-            if missing:
-                raise UsageError(f"{where}: the specification reads {', '.join(missing)}, "
-                                 f"which the header ({','.join(header)}) does not have")
-            for pt, ps in pending or [(t, sample)]:
-                feed(pt, ps)
+        if mon is None:  # the step comes from the first two time stamps
+            pending.append((values[ti], sample))
+            if len(pending) < 2:
+                continue
+            mon = start(pending[1][0] - pending[0][0])
+            for k, (pt, ps) in enumerate(pending):
+                feed(pt, ps, line - 1 + k)
             pending = []
             continue
-        try:
-            feed(t, sample)
-        except MonitorError as exc:
-            raise UsageError(f"{where}: line {line}: {exc}") from None
+        feed(values[ti], sample, line)
+    if stream is not sys.stdin:
+        stream.close()
     if mon is None and pending:
         raise UsageError(f"{where}: one sample gives no time step; give --dt")
+    if mon is None:
+        print("t,value", flush=True)  # no samples: the header alone
     n, h = (0, 0) if mon is None else (mon.n, mon.horizon)
     print(f"stlopt monitor: {emitted} values from {n} samples (horizon {h} samples; the "
           f"last {min(n, h)} samples' values need samples that did not come)", file=sys.stderr)

@@ -90,6 +90,8 @@ def test_optimize_with_a_database_stores_resumes_and_checks_identity(tmp_path):
         stlopt.optimize(changed, metric="space", optimizer="random", budget=6, seed=2, db=db)
     with pytest.raises(stlopt.Error, match="give db= too"):
         stlopt.optimize(task, study="x")
+    with pytest.raises(stlopt.Error, match="an integer number of evaluations, got '6'"):
+        stlopt.optimize(task, budget="6")
 
 
 def test_a_stored_python_task_reads_back_detached():

@@ -121,7 +121,10 @@ def _check(spec: RunConfig) -> None:
     METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
     info = OPTIMIZERS[spec.optimizer]
     info.resolve_options(spec.options)
-    if not isinstance(spec.budget, int) or isinstance(spec.budget, bool) or spec.budget < 1:
+    if not isinstance(spec.budget, int) or isinstance(spec.budget, bool):
+        raise RunError(f"the budget must be an integer number of evaluations, got "
+                       f"{spec.budget!r}")
+    if spec.budget < 1:
         raise RunError(f"the budget must be at least 1 evaluation, got {spec.budget}")
     if info.needs_gradient:
         able = METRICS.differentiable()
