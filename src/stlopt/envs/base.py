@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from typing import Any, Protocol, runtime_checkable
 
-import numpy as np
-
 from ..trace import Trace
 
 __all__ = ["Environment", "split_params", "sample_counts", "plan_arrays"]
@@ -40,11 +38,7 @@ def split_params(params: Any, n_segments: int = 3) -> tuple[Any, Any]:
                          f"{params.shape[-1]}")
     durations = params[..., :S]
     waypoints = params[..., S:]
-    if isinstance(waypoints, np.ndarray):
-        waypoints = waypoints.reshape(*waypoints.shape[:-1], S, 2)
-    else:
-        waypoints = waypoints.reshape(*waypoints.shape[:-1], S, 2)
-    return durations, waypoints
+    return durations, waypoints.reshape(*waypoints.shape[:-1], S, 2)
 
 
 def plan_arrays(inputs: Any, axes: tuple[str, ...], batched: bool) -> tuple[Any, Any]:

@@ -58,6 +58,12 @@ class BayesOpt(OptimizerBase):
 
     def fit(self) -> Any:
         """The GP on the observations so far (also used by the report's Fig. 3)."""
+        return self._fit_gp(np.array(self.Y)[:, None])
+
+    def _fit_gp(self, Y: np.ndarray, state: dict[str, Any] | None = None) -> Any:
+        """A `SingleTaskGP` on the observed points and the ``n x m`` outcomes ``Y``
+        (standardised), its hyperparameters fitted by marginal likelihood from
+        ``state`` when given; a failed fit keeps its start values and is counted."""
         import torch
         from botorch.fit import fit_gpytorch_mll
         from botorch.models import SingleTaskGP
@@ -65,21 +71,24 @@ class BayesOpt(OptimizerBase):
         from gpytorch.mlls import ExactMarginalLogLikelihood
 
         X = torch.tensor(np.array(self.X), dtype=torch.float64)
-        Y = torch.tensor(self.Y, dtype=torch.float64).unsqueeze(-1)
-        model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1))
+        Yt = torch.tensor(Y, dtype=torch.float64)
+        model = SingleTaskGP(X, Yt, outcome_transform=Standardize(m=Yt.shape[-1]))
+        if state is not None:
+            model.load_state_dict(state, strict=False)
         mll = ExactMarginalLogLikelihood(model.likelihood, model)
         failure = None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # gpytorch's numerical chatter
             try:
                 fit_gpytorch_mll(mll)
-            except Exception as exc:  # the GP keeps its prior hyperparameters
+            except Exception as exc:  # the GP keeps its start hyperparameters
                 failure = exc
         if failure is not None:
             self.fit_failures += 1
-            warnings.warn(f"bo: fitting the GP failed at {len(self.X)} observations "
-                          f"({failure}); using the prior hyperparameters", RuntimeWarning,
-                          stacklevel=2)
+            start = "previous" if state is not None else "prior"
+            warnings.warn(f"{self.name}: fitting the GP failed at {len(self.X)} observations "
+                          f"({failure}); using the {start} hyperparameters", RuntimeWarning,
+                          stacklevel=3)
         self.model = model
         return model
 

@@ -17,7 +17,6 @@ which cuts the optimiser's iterations once the model has settled.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -54,35 +53,12 @@ class CompositeBO(BayesOpt):
         self.P.append(np.asarray(parts, dtype=float).reshape(-1))
 
     def fit(self) -> Any:
-        import torch
-        from botorch.fit import fit_gpytorch_mll
-        from botorch.models import SingleTaskGP
-        from botorch.models.transforms.outcome import Standardize
-        from gpytorch.mlls import ExactMarginalLogLikelihood
-
-        X = torch.tensor(np.array(self.X), dtype=torch.float64)
-        P = torch.tensor(np.array(self.P), dtype=torch.float64)
-        model = SingleTaskGP(X, P, outcome_transform=Standardize(m=P.shape[-1]))
-        if self.warm_start and self._state is not None:
-            model.load_state_dict(self._state, strict=False)
-        mll = ExactMarginalLogLikelihood(model.likelihood, model)
-        failure = None
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                fit_gpytorch_mll(mll)
-            except Exception as exc:
-                failure = exc
-        if failure is not None:
-            self.fit_failures += 1
-            warnings.warn(f"cbo: fitting the GP failed at {len(self.X)} observations "
-                          f"({failure}); using the previous or prior hyperparameters",
-                          RuntimeWarning, stacklevel=2)
+        state = self._state if self.warm_start else None
+        model = self._fit_gp(np.array(self.P), state)
         # the hyperparameters only: the training data and the outcome transform's
         # statistics are the next fit's own
         self._state = {k: v.detach().clone() for k, v in model.state_dict().items()
                        if "raw_" in k or k.endswith("constant")}
-        self.model = model
         return model
 
     def _suggest(self) -> np.ndarray:

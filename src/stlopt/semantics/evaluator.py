@@ -333,8 +333,11 @@ def evaluate(
     *,
     at: float | str | None = None,
     metric_name: str = "?",
+    parts: bool = False,
 ) -> Any:
-    """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls)."""
+    """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls).
+    ``parts``: instead of the value at ``at``, ``(op, values)`` of the top-level
+    conjuncts or disjuncts of the formula the metric sees (`robustness_parts`)."""
     if not isinstance(trace, Trace):
         raise TraceError(
             f"the trace must be a stlopt.Trace (Trace.from_arrays, Trace.from_csv, ...), got "
@@ -362,9 +365,20 @@ def evaluate(
             f"samples up to {t + hrz:g} s (the specification's horizon is {hrz:g} s); "
             "use a longer trace, or at='all' for the clipped signal"
         )
+    if parts:
+        kids = children(formula) if isinstance(formula, And | Or) else (formula,)
+        values = [walker.run(c, k, k + 1)[..., 0] for c in kids]
+        for c, v in zip(kids, values, strict=True):
+            _check_nan(walker.xp, v, c)
+        return parts_operator(formula), values
     value = walker.run(formula, k, k + 1)[..., 0]
     _check_nan(walker.xp, value, formula)
     return value
+
+
+def parts_operator(formula: Formula) -> str | None:
+    """How the top-level parts of ``formula`` compose: ``"and"``, ``"or"`` or None."""
+    return "and" if isinstance(formula, And) else "or" if isinstance(formula, Or) else None
 
 
 def _check_nan(xp: Any, values: Any, formula: Formula) -> None:
@@ -415,27 +429,15 @@ def robustness_parts(formula: str | Formula, trace: Trace, metric: str = "space"
     in the same evaluation as the formula's value, so that the metric's own AND / OR of
     the parts is that value exactly. Anything else is one part (``None``). Composite
     Bayesian optimisation models each part with its own GP output."""
+    return evaluate(_formula(formula), trace, _semantics(metric, params), metric_name=metric,
+                    parts=True)
+
+
+def parts_of(formula: str | Formula, metric: str = "space", **params: Any) -> str | None:
+    """How `robustness_parts` of ``formula`` compose under ``metric``, known from the
+    formula alone (after the metric's NNF)."""
     f = _formula(formula)
-    sem = _semantics(metric, params)
-    if not isinstance(trace, Trace):
-        raise TraceError(f"the trace must be a stlopt.Trace, got {type(trace).__name__}")
-    _check_channels(f, trace)
-    _check_intervals(f, trace.dt)
-    sem.check(f, trace)
-    if sem.needs_nnf:
-        f = nnf(f)
-    H = _horizon_samples(f, trace.dt)
-    if H > trace.T - 1:
-        evaluate(f, trace, sem, metric_name=metric)  # raises the HorizonError
-    walker = _Walker(trace, sem, sem.prepare(f, trace))
-    kids = children(f) if isinstance(f, And | Or) else (f,)
-    values = []
-    for c in kids:
-        v = walker.run(c, 0, 1)
-        _check_nan(walker.xp, v, c)
-        values.append(v[..., 0])
-    op = "and" if isinstance(f, And) else "or" if isinstance(f, Or) else None
-    return op, values
+    return parts_operator(nnf(f) if _semantics(metric, params).needs_nnf else f)
 
 
 def combine_parts(metric: str, op: str | None, parts: list[Any], **params: Any) -> Any:

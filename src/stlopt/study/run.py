@@ -224,11 +224,11 @@ class _Parts:
     (composite BO), and the metric's AND / OR that composes them again."""
 
     def __init__(self, spec: RunConfig) -> None:
-        from ..semantics.evaluator import combine_parts
+        from ..semantics.evaluator import combine_parts, parts_of
 
         self.spec = spec
         self.params = spec.params_for(spec.metric)
-        self.op: str | None = None
+        self.op = parts_of(spec.task.formula, spec.metric, **self.params)
         self.combine_parts = combine_parts
 
     def combine(self, Z: Any) -> Any:
@@ -249,11 +249,6 @@ class _Parts:
         if not keys:
             raise RunError(f"resume: stored evaluation {index + 1} has no sub-formula values "
                            "(made by another optimiser?); start a fresh run")
-        if self.op is None:  # the composition, known from the formula alone
-            from ..semantics.evaluator import robustness_parts
-
-            self.op = robustness_parts(self.spec.task.formula, decode_trace(ev.trace),
-                                       self.spec.metric, **self.params)[0]
         return [float(ev.values[k]) for k in keys]
 
     def __call__(self, trace: Trace, value: float, index: int) -> list[float]:
@@ -261,7 +256,6 @@ class _Parts:
 
         op, values = robustness_parts(self.spec.task.formula, trace, self.spec.metric,
                                       **self.params)
-        self.op = op
         out = [float(v) for v in values]
         if not all(math.isfinite(v) for v in out):
             raise RunError(f"evaluation {index + 1}: a sub-formula's {self.spec.metric} value "

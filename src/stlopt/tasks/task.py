@@ -330,8 +330,7 @@ class TaskEnv:
         return f"TaskEnv({self.env!r}, task={self.task.name!r})"
 
     def inputs(self, params: Any) -> Any:
-        p = self.task.parameterization
-        return p(params, self.task.param_names) if p.kind != "identity" else params
+        return self.task.parameterization(params, self.task.param_names)
 
     def run(self, params: Any, seed: int | None = None) -> Trace:
         return _as_trace(self.env.run(self.inputs(params), seed=seed), self.info)
@@ -530,7 +529,7 @@ class FunctionEnv:
     def run(self, params: Any, seed: int | None = None) -> Trace:
         values = {n: float(v) for n, v in zip(self.names, np.asarray(params, dtype=float),
                                                strict=True)}
-        return self._trace(self._call(self.fn, values), batched=False)
+        return self._trace(self.fn(values), batched=False)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
         P = np.asarray(params, dtype=float)
@@ -539,19 +538,16 @@ class FunctionEnv:
 
             return stack_traces([self.run(p, seed) for p in P])
         values = {n: P[:, i] for i, n in enumerate(self.names)}
-        tr = self._trace(self._call(self.fn_batch, values), batched=True)
+        tr = self._trace(self.fn_batch(values), batched=True)
         if tr.batch_shape != (P.shape[0],):
             raise TaskError(f"{self.where}: the batched form returned batch shape "
                             f"{tr.batch_shape} for {P.shape[0]} parameter sets")
         return tr
 
-    def _call(self, fn: Callable[..., Any], values: Mapping[str, Any]) -> Any:
-        return fn(values)
-
     def _trace(self, out: Any, *, batched: bool) -> Trace:
         from ..errors import TraceError
 
-        bounds = {k: v for k, v in self.bounds.items()}
+        bounds = self.bounds
         try:
             if isinstance(out, Trace):
                 tr = out
