@@ -10,9 +10,9 @@ from stlopt.study.run import RunError, first_success, success_rate
 from stlopt.tasks import paper_task
 
 BLACK_BOX = ["random", "cma", "bo"]
-FAST = {"bo": {"num_restarts": 2, "raw_samples": 64},
-        "cbo": {"num_restarts": 2, "raw_samples": 64, "mc_samples": 32}}
-SLOW = ("bo", "cbo", "optuna-gp")  # a GP per suggestion: a shorter budget
+FAST = {"bo-botorch": {"num_restarts": 2, "raw_samples": 64},
+        "cbo": {"mc_samples": 32}}
+SLOW = ("bo-botorch", "optuna-gp")  # a GP per suggestion: a shorter budget
 
 
 def sphere(x):
@@ -70,10 +70,10 @@ def test_bad_options_name_themselves():
                        "be an integer >= 1, got 0"):
         make_optimizer("bo", 3, seed=0, n_init=0)
     with pytest.raises(stlopt.ParameterError, match="must be one of logei, qlognei"):
-        make_optimizer("bo", 3, seed=0, acquisition="ucb")
+        make_optimizer("bo-botorch", 3, seed=0, acquisition="ucb")
     with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
-                       r"'cma'\?\); available optimizers: random, cma, bo, cbo, optuna-tpe, "
-                       r"optuna-gp, gradient"):
+                       r"'cma'\?\); available optimizers: random, cma, bo, cbo, bo-botorch, "
+                       r"optuna-tpe, optuna-gp, gradient"):
         make_optimizer("cmaes", 3, seed=0)
 
 
@@ -94,7 +94,7 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
 
     for e in evs[:3]:
         assert e.satisfied == bool(stlopt.satisfied(task.formula, decode_trace(e.trace)))
-    if name in ("random", "bo"):  # both start with the nominal parameters
+    if name in ("random", "bo", "cbo", "bo-botorch"):  # all start with the nominal parameters
         np.testing.assert_allclose(evs[0].params, task.nominal)
 
 

@@ -19,22 +19,31 @@ OPTIMIZERS.register(OptimizerInfo(
     "cma", "stlopt.optim.cmaes:CMAES", "CMA-ES (pycma) from the nominal parameters",
     (positive("sigma0", 0.2, "initial step size, in unit-box units"),
      integer("popsize", None, 2, "population (default: pycma's, 10 for 9 parameters)"))))
+_BO_OPTIONS = (
+    integer("n_init", 5, 1, "initial design: the nominal plus Sobol points"),
+    integer("num_restarts", 3, 1, "best candidates polished by L-BFGS-B"),
+    integer("raw_samples", 128, 1, "Sobol candidates per suggestion"),
+    integer("local_samples", 1024, 0, "candidates around the best observations"),
+    integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
+    Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
+          "the previous hyperparameters", _bool))
+
 OPTIMIZERS.register(OptimizerInfo(
-    "bo", "stlopt.optim.bo:BayesOpt", "Bayesian optimisation (BoTorch GP + log EI)",
+    "bo", "stlopt.optim.bo:BayesOpt", "Bayesian optimisation (GP + log EI, NumPy)",
+    _BO_OPTIONS))
+OPTIMIZERS.register(OptimizerInfo(
+    "cbo", "stlopt.optim.composite:CompositeBO",
+    "composite BO: a GP per top-level sub-formula, composed by the metric's AND / OR",
+    (*_BO_OPTIONS, integer("mc_samples", 128, 1, "quasi-Monte Carlo samples of the "
+                           "acquisition")),
+    needs_parts=True))
+OPTIMIZERS.register(OptimizerInfo(
+    "bo-botorch", "stlopt.optim.bo_botorch:BoTorchBO",
+    "the BoTorch implementation bo replaced (GP + log EI; the bo extra)",
     (integer("n_init", 9, 1, "initial design: the nominal plus Sobol points"),
      choice("acquisition", "logei", ("logei", "qlognei"), "acquisition function"),
      integer("num_restarts", 8, 1, "restarts of the acquisition optimisation"),
      integer("raw_samples", 256, 1, "raw samples for the restarts' initialisation"))))
-OPTIMIZERS.register(OptimizerInfo(
-    "cbo", "stlopt.optim.composite:CompositeBO",
-    "composite BO: a GP output per top-level sub-formula, composed by the metric's AND / OR",
-    (integer("n_init", 9, 1, "initial design: the nominal plus Sobol points"),
-     integer("num_restarts", 4, 1, "restarts of the acquisition optimisation"),
-     integer("raw_samples", 128, 1, "raw samples for the restarts' initialisation"),
-     integer("mc_samples", 128, 1, "quasi-Monte Carlo samples of the acquisition"),
-     Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
-           "the previous hyperparameters", _bool)),
-    needs_parts=True))
 OPTIMIZERS.register(OptimizerInfo(
     "optuna-tpe", "stlopt.optim.optuna_peer:OptunaTPE",
     "peer: Optuna's multivariate TPE sampler (the peers extra)",

@@ -1,18 +1,15 @@
-"""Composite (structure-aware) Bayesian optimisation: one GP output per sub-formula.
+"""Composite (structure-aware) Bayesian optimisation: one GP per sub-formula.
 
 A specification such as ``F[3,4] A & F[8,10] B & F[13,15] C`` is the AND of parts
 that each depend on a few parameters and are far smoother than their AND, whose
-minimum switches between them. So the model is a multi-output GP over the parts'
-robustness values (the top-level conjuncts or disjuncts, as the metric evaluates
-them: `semantics.evaluator.robustness_parts`), and the acquisition composes sampled
-parts through the chosen metric's own AND / OR (`combine_parts`) inside a Monte
-Carlo expected improvement (BoTorch's composite objectives: a `GenericMCObjective`
-over a multi-output model, with `qLogNoisyExpectedImprovement`). The metric then
+minimum switches between them. So the model is one GP per part's robustness value
+(the top-level conjuncts or disjuncts, as the metric evaluates them:
+`semantics.evaluator.robustness_parts`), and the acquisition is the expected
+improvement of the parts composed by the chosen metric's own AND / OR
+(`combine_parts`), estimated over quasi-Monte Carlo samples of the parts' posteriors
+(`acquisition.CompositeLogEI`; Astudillo and Frazier's EI-CF). The metric then
 decides how the parts are combined: min for space, a soft-min for smooth, and so on.
 A formula with one part is plain BO with a Monte Carlo acquisition.
-
-Fitting is warm-started: each GP fit starts from the previous fit's hyperparameters,
-which cuts the optimiser's iterations once the model has settled.
 """
 
 from __future__ import annotations
@@ -22,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from .acquisition import CompositeLogEI, normal_base_samples
 from .bo import BayesOpt
+from .gp import GP
 
 __all__ = ["CompositeBO"]
 
@@ -31,15 +30,15 @@ class CompositeBO(BayesOpt):
     name = "cbo"
     needs_parts = True
 
-    def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None, n_init: int = 9,
-                 num_restarts: int = 4, raw_samples: int = 128, mc_samples: int = 128,
-                 warm_start: bool = True) -> None:
-        super().__init__(dim, seed=seed, x0=x0, n_init=n_init, acquisition="qlognei",
-                         num_restarts=num_restarts, raw_samples=raw_samples)
-        self.mc_samples, self.warm_start = mc_samples, warm_start
+    def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None, n_init: int = 5,
+                 num_restarts: int = 3, raw_samples: int = 128, local_samples: int = 1024,
+                 mc_samples: int = 128, batch: int = 1, warm_start: bool = True) -> None:
+        super().__init__(dim, seed=seed, x0=x0, n_init=n_init, num_restarts=num_restarts,
+                         raw_samples=raw_samples, local_samples=local_samples, batch=batch,
+                         warm_start=warm_start)
+        self.mc_samples = mc_samples
         self.P: list[np.ndarray] = []
         self.combine: Callable[[Any], Any] | None = None
-        self._state: dict[str, Any] | None = None
 
     def compose(self, combine: Callable[[Any], Any]) -> None:
         """``combine(Z)``: the metric's AND / OR over the last axis of part samples."""
@@ -52,30 +51,20 @@ class CompositeBO(BayesOpt):
         super().tell(x, y)
         self.P.append(np.asarray(parts, dtype=float).reshape(-1))
 
-    def fit(self) -> Any:
-        state = self._state if self.warm_start else None
-        model = self._fit_gp(np.array(self.P), state)
-        # the hyperparameters only: the training data and the outcome transform's
-        # statistics are the next fit's own
-        self._state = {k: v.detach().clone() for k, v in model.state_dict().items()
-                       if "raw_" in k or k.endswith("constant")}
-        return model
+    def outcomes(self) -> np.ndarray:
+        return np.array(self.P)
 
-    def _suggest(self) -> np.ndarray:
-        import torch
-        from botorch.acquisition import qLogNoisyExpectedImprovement
-        from botorch.acquisition.objective import GenericMCObjective
-        from botorch.sampling import SobolQMCNormalSampler
+    def _values(self, Y: np.ndarray) -> np.ndarray:
+        return np.asarray(self._combine()(Y), dtype=float)
 
+    def _combine(self) -> Callable[[Any], Any]:
         if self.combine is None:
             raise RuntimeError("cbo: compose() was not called (the run loop does it)")
-        torch.manual_seed(self.seed * 100_003 + len(self.X))
-        model = self.fit()
-        X = torch.tensor(np.array(self.X), dtype=torch.float64)
-        combine = self.combine
-        objective = GenericMCObjective(lambda Z, X=None: combine(Z))
-        sampler = SobolQMCNormalSampler(torch.Size([self.mc_samples]),
-                                        seed=self.seed * 7 + len(self.X))
-        acq = qLogNoisyExpectedImprovement(model, X_baseline=X, objective=objective,
-                                           sampler=sampler, prune_baseline=True)
-        return self._maximize(acq)
+        return self.combine
+
+    def acquisition(self, gps: list[GP], best: float, rng: np.random.Generator) -> Any:
+        base = normal_base_samples(self.mc_samples, len(gps), int(rng.integers(2**31)))
+        # the softplus temperature: small beside the composed value's spread
+        values = self._values(self.outcomes())
+        tau = 1e-3 * max(float(np.std(values)), 1e-9)
+        return CompositeLogEI(gps, self._combine(), best, base, tau)

@@ -138,15 +138,10 @@ def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Regio
     """Fig. 3: a GP fitted to a run's evaluations (as BO fits one at the end of a
     run), over the (x, y) of the waypoint across which its mean varies most, the
     other parameters at the best evaluation. Returns that waypoint's number."""
-    import torch
-
-    from ..optim.bo import BayesOpt
+    from ..optim.gp import fit_gp
 
     plt = _plt()
-    bo = BayesOpt(task.dim, seed=0)
-    for x, y in zip(X, Y, strict=True):
-        bo.tell(x, float(y))
-    model = bo.fit()
+    model = fit_gp(X, Y)
     names = list(task.param_names)
     g = np.linspace(0, 1, 60)
     U, V = np.meshgrid(g, g)
@@ -156,10 +151,8 @@ def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Regio
         xi, yi = names.index(px), names.index(py)
         grid = np.tile(base, (U.size, 1))
         grid[:, xi], grid[:, yi] = U.ravel(), V.ravel()
-        with torch.no_grad():
-            post = model.posterior(torch.tensor(grid, dtype=torch.float64))
-            mean = post.mean.numpy().reshape(U.shape)
-            std = post.variance.clamp_min(0).sqrt().numpy().reshape(U.shape)
+        mu, var = model.predict(grid)
+        mean, std = mu.reshape(U.shape), np.sqrt(var).reshape(U.shape)
         slices.append((float(np.ptp(mean)), k, px, py, xi, yi, mean, std))
     _, k, px, py, xi, yi, mean, std = max(slices, key=lambda s: s[0])  # the first on a tie
     gx = task.lower[xi] + U * (task.upper[xi] - task.lower[xi])

@@ -253,8 +253,6 @@ def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict
             k = figures.fig_surrogate(task, np.array([e.x for e in evs]), np.array(values),
                                       regs, out / f"{prefix}fig3-surrogate.png",
                                       f"GP surrogate after {len(evs)} evaluations ({label})")
-        except ImportError:
-            figs.append(_Figure(None, title, "it needs BoTorch: pip install 'stlopt[bo]'"))
         except (Error, ArithmeticError, ValueError, RuntimeError) as exc:
             figs.append(_Figure(None, title, f"the GP fit failed ({type(exc).__name__}: "
                                              f"{exc})"))

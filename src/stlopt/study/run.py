@@ -232,10 +232,11 @@ class _Parts:
         self.combine_parts = combine_parts
 
     def combine(self, Z: Any) -> Any:
-        """The metric's composition over the last axis of ``Z`` (torch samples)."""
+        """The metric's composition over the last axis of ``Z`` (samples of the parts)."""
         if self.op is None:
             return Z[..., 0]
-        return self.combine_parts(self.spec.metric, self.op, list(Z.unbind(-1)), **self.params)
+        parts = [Z[..., k] for k in range(Z.shape[-1])]
+        return self.combine_parts(self.spec.metric, self.op, parts, **self.params)
 
     def record(self, parts: list[float]) -> dict[str, float]:
         """The stored form, beside the values: ``METRIC_part0``, ``METRIC_part1``, ..."""
