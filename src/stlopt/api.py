@@ -30,6 +30,7 @@ def optimize(
     db: str | Path | None = None,
     study: str | None = None,
     on_evaluation: Callable[[Evaluation], None] | None = None,
+    threads: int = 1,
 ) -> RunResult:
     """Maximise ``metric`` over ``task``'s parameters with ``optimizer``.
 
@@ -39,7 +40,14 @@ def optimize(
     With ``db=`` the run is stored as ``stlopt optimize --db`` stores it (in study
     ``study``, default ``optimize-TASK-ENV``) and a stopped run resumes where it
     stopped; a run of the same name with another configuration is refused.
+    ``threads`` > 1 simulates the points of one batch concurrently (``options=
+    {"batch": q}`` for bo / cbo; a CMA-ES generation): worth it for a slow simulator
+    that releases the GIL, such as MuJoCo. The results do not depend on it.
     """
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        from .study.run import RunError
+
+        raise RunError(f"threads must be an integer >= 1, got {threads!r}")
     if not isinstance(task, Task):
         raise TypeError(f"optimize takes a stlopt.Task, got {type(task).__name__}")
     spec = RunConfig(task=task, metric=metric, optimizer=optimizer, seed=seed, budget=budget,
@@ -51,13 +59,14 @@ def optimize(
             from .study.run import RunError
 
             raise RunError("study= names where db= stores the run: give db= too")
-        return run_optimization(spec, on_evaluation=on_evaluation)
-    return run_stored(spec, db, study=study, on_evaluation=on_evaluation)
+        return run_optimization(spec, on_evaluation=on_evaluation, threads=threads)
+    return run_stored(spec, db, study=study, on_evaluation=on_evaluation, threads=threads)
 
 
 def run_stored(spec: RunConfig, db: str | Path, *, study: str | None = None,
                on_evaluation: Callable[[Evaluation], None] | None = None,
-               before: Callable[[list[Evaluation]], None] | None = None) -> RunResult:
+               before: Callable[[list[Evaluation]], None] | None = None,
+               threads: int = 1) -> RunResult:
     """Register ``spec`` in ``db`` (checked against what is stored), then carry it out
     or resume it; ``before`` sees the evaluations already stored."""
     from .study.config import run_key
@@ -74,7 +83,7 @@ def run_stored(spec: RunConfig, db: str | Path, *, study: str | None = None,
         run_id = store.run(sid, run_key(spec), spec)
         if before is not None:
             before(store.evaluations(run_id))
-        return execute_run(store, run_id, spec, on_evaluation=on_evaluation)
+        return execute_run(store, run_id, spec, on_evaluation=on_evaluation, threads=threads)
     finally:
         store.close()
         lock.release()

@@ -383,7 +383,10 @@ def _simulate_show(result: dict[str, Any]) -> str:
 def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("task", help="a task file (TOML)")
     p.add_argument("--metric", default="smooth", help="the metric to maximise (default smooth)")
-    p.add_argument("--optimizer", default="bo", help="bo, cma, random or gradient (default bo)")
+    from .optim import OPTIMIZERS
+
+    p.add_argument("--optimizer", default="bo",
+                   help=f"one of {', '.join(OPTIMIZERS)} (default bo)")
     p.add_argument("--budget", type=int, default=60, help="evaluations (default 60)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env", default=None, help="planar or panda (default: the task's)")
@@ -394,6 +397,8 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", default=None, help="store the run's evaluations in this SQLite file")
     p.add_argument("--study", default=None, help="with --db: the study the run is stored in "
                    "(default optimize-TASK-ENV)")
+    p.add_argument("--threads", type=int, default=1, help="simulate the points of one batch "
+                   "(--option batch=Q, a CMA-ES generation) on this many threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -412,6 +417,8 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
                    options=_parse_params(args.option))
     if args.study and not args.db:
         raise UsageError("--study names where --db stores the run: give --db too")
+    if args.threads < 1:
+        raise UsageError(f"--threads must be at least 1, got {args.threads}")
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
     bars: list[Any] = []
     state = {"best": -math.inf, "sat": False}
@@ -434,10 +441,10 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
             from .api import run_stored
 
             result = run_stored(spec, args.db, study=args.study, on_evaluation=seen,
-                                before=before)
+                                before=before, threads=args.threads)
         else:
             before([])
-            result = run_optimization(spec, on_evaluation=seen)
+            result = run_optimization(spec, on_evaluation=seen, threads=args.threads)
     finally:
         for bar in bars:
             bar.close()

@@ -112,6 +112,23 @@ def check_seed(seed: object) -> int:
     return int(seed)
 
 
+def _simulate_ahead(env: Any, task: Task, X: np.ndarray, first: int, n_replay: int,
+                    seed: int, threads: int, needs_gradient: bool) -> dict[int, Trace]:
+    """The traces of the batch's points not replayed, simulated on ``threads`` threads
+    (empty when there is nothing to run concurrently)."""
+    fresh = [(first + k, x) for k, x in enumerate(X) if first + k >= n_replay]
+    if threads <= 1 or len(fresh) <= 1 or needs_gradient:
+        return {}
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(item: tuple[int, np.ndarray]) -> Trace:
+        i, x = item
+        return env.run(task.from_unit(x), seed=_noise_seed(seed, i))
+
+    with ThreadPoolExecutor(min(threads, len(fresh))) as pool:
+        return dict(zip((i for i, _ in fresh), pool.map(one, fresh), strict=True))
+
+
 def _noise_seed(seed: int, index: int) -> int:
     return (seed * 1_000_003 + index) % (2**32)
 
@@ -153,11 +170,15 @@ def run_optimization(
     *,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     done: list[Evaluation] | None = None,
+    threads: int = 1,
 ) -> RunResult:
     """Carry out ``spec``; ``on_evaluation`` sees each evaluation as it completes (the
     store commits it there). ``done`` replays evaluations already made (a resumed run):
     they are told to the optimiser again instead of being recomputed, so the run
-    continues exactly where it stopped."""
+    continues exactly where it stopped. ``threads`` > 1 simulates the points of one
+    ``ask_batch`` concurrently (a slow simulator that releases the GIL, as MuJoCo
+    does); each evaluation keeps its own noise seed, so the results do not depend on
+    it."""
     _check(spec)
     task = spec.task
     env = task.make_env(spec.env_name)
@@ -171,6 +192,9 @@ def run_optimization(
     start = time.perf_counter()
     while len(evaluations) < spec.budget:
         X = opt.ask_batch()[: spec.budget - len(evaluations)]
+        first = len(evaluations)
+        sims = _simulate_ahead(env, task, X, first, len(replay), spec.seed, threads,
+                               opt.needs_gradient)
         for x in X:
             i = len(evaluations)
             if i < len(replay):
@@ -195,6 +219,8 @@ def run_optimization(
             grad = None
             if opt.needs_gradient:
                 trace, grad = _gradient(spec, env, x, seed=_noise_seed(spec.seed, i))
+            elif i in sims:
+                trace = sims[i]
             else:
                 trace = env.run(params, seed=_noise_seed(spec.seed, i))
             value, values, sat = _score(spec, trace)

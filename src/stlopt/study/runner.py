@@ -106,7 +106,8 @@ def _describe(exc: BaseException) -> str:
 
 
 def execute_run(store: Store, run_id: int, spec: RunConfig,
-                on_evaluation: Callable[[Any], None] | None = None) -> RunResult:
+                on_evaluation: Callable[[Any], None] | None = None,
+                threads: int = 1) -> RunResult:
     """Carry out (or resume) one registered run into the store: the one function the
     study workers and ``stlopt optimize --db`` share. An error marks the run failed
     with its message; an interrupt leaves it resumable."""
@@ -118,7 +119,7 @@ def execute_run(store: Store, run_id: int, spec: RunConfig,
             on_evaluation(ev)
 
     try:
-        result = run_optimization(spec, on_evaluation=seen, done=done)
+        result = run_optimization(spec, on_evaluation=seen, done=done, threads=threads)
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
