@@ -3,12 +3,15 @@
 #                 reduced paper study on the planar environment, write report/ and
 #                 print Table II
 #   make test   - create .venv, install the test extras, run ruff and the tests
+#                 (the tests include the documentation's code blocks and its build)
+#   make docs   - create .venv, install the docs extras, draw the figures, write the
+#                 CLI reference and build the site into site/ (mkdocs --strict)
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip --disable-pip-version-check
 
-.PHONY: demo test lint bench clean system-deps
+.PHONY: demo test lint bench clean system-deps docs
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +24,11 @@ $(VENV)/.stamp-demo: pyproject.toml | $(PY)
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
 	$(PIP) install --quiet -e '.[test]'
+	touch $@
+
+# the site's figures are drawn with matplotlib (the plot extra)
+$(VENV)/.stamp-docs: pyproject.toml | $(PY)
+	$(PIP) install --quiet -e '.[docs,plot]'
 	touch $@
 
 DEMO_DB ?= results-demo.db
@@ -54,6 +62,12 @@ system-deps:
 test: $(VENV)/.stamp-test system-deps
 	$(VENV)/bin/ruff check src tests bench
 	$(PY) -m pytest -q
+
+# NO_MKDOCS_2_WARNING: Material's notice about its successor, printed on every build
+docs: $(VENV)/.stamp-docs
+	$(PY) docs/gen_figures.py
+	$(PY) docs/gen_cli.py
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict -d site
 
 bench: $(VENV)/.stamp-test
 	$(PY) bench/robustness.py

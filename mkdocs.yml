@@ -1,0 +1,89 @@
+# The documentation site: `make docs` draws the figures (docs/gen_figures.py), writes
+# the CLI reference (docs/gen_cli.py) and builds into site/ with --strict. Everything
+# builds offline (the README's study figures in docs/ are left out of the site).
+# Formulas are typeset in the browser by MathJax, loaded when a page is viewed;
+# without a network they show as their TeX source.
+site_name: stlopt
+site_description: Signal Temporal Logic robustness (seven metrics) and STL-driven robot task optimisation
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  font: false  # system fonts: no fetch at view time
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      primary: indigo
+      toggle: {icon: material/brightness-4, name: dark mode}
+    - scheme: slate
+      primary: indigo
+      toggle: {icon: material/brightness-7, name: light mode}
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Guide:
+      - The specification language: specification.md
+      - Metrics: metrics.md
+      - Tasks and environments: tasks.md
+      - Optimisers: optimizers.md
+      - Studies, the store and the report: studies.md
+      - Online monitoring: monitoring.md
+  - Reference:
+      - Semantics of the metrics: semantics.md
+      - Command line: cli.md
+      - Python API: api.md
+      - Measured performance: performance.md
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+exclude_docs: |
+  gen_*.py
+  paper-study-*.png
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            show_symbol_type_heading: true
+            members_order: source
+            heading_level: 3
+            separate_signature: true
+            show_signature_annotations: true
+            signature_crossrefs: false
+            filters: ["!^_"]
+            merge_init_into_class: true
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+  - pymdownx.arithmatex:
+      generic: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
