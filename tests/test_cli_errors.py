@@ -173,3 +173,16 @@ def test_cli_messages_name_flags_not_python_keywords(tmp_path, capsys):
     assert main(["eval", "F[0, 5] x > 0", str(short)]) == 1
     err = capsys.readouterr().err
     assert "or --at all for the clipped signal" in err and "at='all'" not in err
+
+
+def test_simulate_names_a_short_episode_without_suggesting_eval_flags(tmp_path, capsys):
+    text = (ROOT / "src" / "stlopt" / "tasks" / "suite" / "obstacle.toml").read_text()
+    task = tmp_path / "long.toml"
+    task.write_text(text.replace("G[0, 16] !O & F[10, 14] G[0, 1] GOAL", "G[0, 30] !O"))
+    err = fails(capsys, ["simulate", str(task)], "needs samples up to 30 s",
+                "lengthen the episode")
+    assert "--at" not in err
+
+
+def test_optimize_refuses_threads_below_one(capsys):
+    fails(capsys, ["optimize", TASK, "--threads", "0"], "--threads must be at least 1, got 0")

@@ -286,7 +286,8 @@ def _eval_show(result: dict[str, Any]) -> str:
 # ------------------------------------------------------------------- simulate
 def _simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("task", help="a task file (TOML), e.g. src/stlopt/tasks/paper.toml")
-    p.add_argument("--env", default=None, help="planar or panda (default: the task's)")
+    p.add_argument("--env", default=None,
+                   help="an environment the task can run on (default: the task's)")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--nominal", action="store_true", help="the task's nominal parameters "
                        "(the default)")
@@ -349,7 +350,15 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
         "sim_seconds": sim_seconds,
         "metrics": {},
     }
-    scores = score(task.formula, trace, task.metric_params)
+    from .errors import HorizonError
+
+    try:
+        scores = score(task.formula, trace, task.metric_params)
+    except HorizonError as exc:  # at='all' is not this command's: the episode is short
+        raise HorizonError(str(exc).replace("use a longer trace, or at='all' for the clipped "
+                                            "signal", f"lengthen the episode (the "
+                                            f"{env.name} environment's duration setting)")
+                           ) from None
     result["satisfied"] = scores.satisfied
     for name, value in scores.values.items():  # a metric that cannot score says why
         result["metrics"][name] = value if value is not None else f"n/a: {scores.reasons[name]}"
@@ -389,9 +398,10 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
                    help=f"one of {', '.join(OPTIMIZERS)} (default bo)")
     p.add_argument("--budget", type=int, default=60, help="evaluations (default 60)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--env", default=None, help="planar or panda (default: the task's)")
+    p.add_argument("--env", default=None,
+                   help="an environment the task can run on (default: the task's)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="a parameter of the metric, e.g. k1=20 (repeatable)")
+                   help="a parameter of the metric, e.g. k=20 for lse (repeatable)")
     p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="an optimiser option, e.g. sigma0=0.3 (repeatable)")
     p.add_argument("--db", default=None, help="store the run's evaluations in this SQLite file")

@@ -319,3 +319,9 @@ def test_a_missing_factory_is_named(tmp_path):
         task_from_toml(text)
     with pytest.raises(TaskError, match="unknown environment 'rampp'"):
         task_from_toml(RAMP_TASK.replace("ENV", "rampp"))
+
+
+def test_the_gradient_optimizer_names_a_function_task_as_not_differentiable():
+    with pytest.raises(stlopt.Error, match=r"optimizer 'gradient' needs a differentiable "
+                       r"environment \(planar\); 'python:test_own_task:wave' has no gradients"):
+        stlopt.optimize(wave_task(), metric="space", optimizer="gradient", budget=2)

@@ -1,7 +1,8 @@
 """Random search on a scrambled Sobol sequence: the baseline every table includes.
 
 The first point is the start point (the task's nominal parameters) when one is
-given, so that every optimiser's first evaluation is the same existing task.
+given, as for bo, cbo and the Optuna samplers (CMA-ES centres its first generation
+there), so that a run is judged from the task as written.
 """
 
 from __future__ import annotations

@@ -150,7 +150,7 @@ def _check(spec: RunConfig) -> None:
                            f"({', '.join(able)}); {spec.metric!r} has none")
         from ..envs import ENVIRONMENTS
 
-        if not ENVIRONMENTS[spec.env_name].differentiable:
+        if not spec.task.env_info(spec.env_name).differentiable:
             able = [n for n, e in ENVIRONMENTS.items() if e.differentiable]
             raise RunError(f"optimizer {spec.optimizer!r} needs a differentiable environment "
                            f"({', '.join(able)}); {spec.env_name!r} has no gradients")
