@@ -19,9 +19,16 @@ def env(task):
 
 
 def test_home_posture_points_down_at_the_task_height(env):
-    from stlopt.envs.panda import _IK, _R_DOWN
+    import mujoco
 
-    pos, R = _IK(env.model).fk(env.q_home)
+    from stlopt.envs.panda import _R_DOWN
+
+    # MuJoCo's own kinematics (the environment's are NumPy's)
+    data = mujoco.MjData(env.model)
+    data.qpos[:7] = env.q_home
+    mujoco.mj_kinematics(env.model, data)
+    site = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_SITE, "end_effector")
+    pos, R = data.site_xpos[site], data.site_xmat[site].reshape(3, 3)
     np.testing.assert_allclose(pos, [0.5, 0.0, 0.4], atol=1e-4)
     np.testing.assert_allclose(R, _R_DOWN, atol=1e-3)
 
@@ -81,11 +88,11 @@ def test_render_shows_arm_regions_and_path(task, env, tmp_path):
     [1, 1, 1, 0.75, 0.35, 0.3, -0.35, 0.75, -0.35],  # every corner, as fast as allowed
 ])
 def test_unreachable_or_fast_references_do_not_throw_the_arm_around(env, params):
-    """Near the workspace's edge the damped least squares damps more and the joints keep
-    their speed limits: the path may lag or stop short, but stays near the box (it
-    left it by up to 1.2 m before) and ends within 10 cm of the last waypoint. (The
-    height is still left by up to 0.23 m in these two cases, where the servos of
-    joints 2 and 4 saturate: a known defect.)"""
+    """At the workspace's edge the path may lag, but stays near the box (it left it by
+    up to 1.2 m before the IK damped near singularities) and ends within 10 cm of the
+    last waypoint; the height holds within 1 cm (it was left by up to 0.23 m in these
+    two cases while the servos of joints 2 and 4 saturated, before the time scaling)."""
     out, ref, _ = env._simulate(params)
     assert out[0].min() > 0.25 and out[0].max() < 0.80 and np.abs(out[1]).max() < 0.40
     assert np.linalg.norm(out[:2, -1] - ref[:2, -1]) < 0.10
+    assert np.abs(out[2] - 0.4).max() < 0.01
