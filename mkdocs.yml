@@ -1,8 +1,8 @@
 # The documentation site: `make docs` draws the figures (docs/gen_figures.py), writes
 # the CLI reference (docs/gen_cli.py) and builds into site/ with --strict. Everything
 # builds offline (the README's study figures in docs/ are left out of the site).
-# Formulas are typeset in the browser by MathJax, loaded when a page is viewed;
-# without a network they show as their TeX source.
+# Formulas ($...$, $$...$$) become MathML at build time (docs/hooks/mathml.py, with
+# latex2mathml), which browsers typeset natively: no script, no network.
 site_name: stlopt
 site_description: Signal Temporal Logic robustness (seven metrics) and STL-driven robot task optimisation
 docs_dir: docs
@@ -49,6 +49,7 @@ validation:
 
 exclude_docs: |
   gen_*.py
+  /hooks/
   paper-study-*.png
 
 plugins:
@@ -81,9 +82,8 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.highlight
   - pymdownx.inlinehilite
-  - pymdownx.arithmatex:
+  - pymdownx.arithmatex:  # keeps the TeX from Markdown; the hook converts it
       generic: true
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - docs/hooks/mathml.py

@@ -28,10 +28,12 @@ from the repository's root work):
   evident from the text around it.
 
 A failure names the page and the line. Also here: the site builds with
-``mkdocs build --strict`` (no warning), every page the documentation promises exists
+``mkdocs build --strict`` (no warning), its formulas are MathML made at build time
+(``docs/hooks/mathml.py``: no TeX left, no script or stylesheet from another host, so it
+reads the same offline), every page the documentation promises exists
 and is in the navigation, every image a page shows is one `docs/gen_figures.py`
-draws, the committed CLI reference is the one `docs/gen_cli.py` generates, and every row of
-the measured tables is the README's.
+draws, and the committed CLI reference and performance page are the ones `docs/gen_cli.py`
+and `docs/gen_performance.py` generate (the latter from the README's Measured section).
 """
 
 from __future__ import annotations
@@ -373,14 +375,17 @@ def test_every_image_is_drawn_by_the_figure_script():
     assert not pasted, f"images no script draws (pasted, or stale): {sorted(pasted)}"
 
 
-def test_performance_tables_are_the_readmes():
-    """Measured numbers are recorded once, in the README; the page copies them exactly."""
-    readme = set((ROOT / "README.md").read_text(encoding="utf-8").splitlines())
-    rows = [line for line in (DOCS / "performance.md").read_text(encoding="utf-8").splitlines()
-            if line.startswith("|")]
-    assert len(rows) > 100
-    stale = [row for row in rows if row not in readme]
-    assert not stale, f"docs/performance.md rows not in README.md (copy them again): {stale}"
+def test_the_performance_page_is_the_readmes_measured_section():
+    """Measured numbers are recorded once, in the README; the page is generated from it."""
+    spec = importlib.util.spec_from_file_location("gen_performance", DOCS / "gen_performance.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    page = (DOCS / "performance.md").read_text(encoding="utf-8")
+    assert page == module.render(), (
+        "docs/performance.md is stale: README.md's Measured section changed; run "
+        "`python docs/gen_performance.py` (make docs does) and commit docs/performance.md")
+    assert sum(line.startswith("|") for line in page.splitlines()) > 100
 
 
 def test_the_cli_reference_is_generated_from_the_parser():
@@ -394,12 +399,21 @@ def test_the_cli_reference_is_generated_from_the_parser():
         "(make docs does) and commit docs/cli.md")
 
 
-def test_the_site_builds_without_a_warning(tmp_path):
-    for module in ("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python"):
+def _require(*modules: str) -> None:
+    for module in modules:
         if importlib.util.find_spec(module) is None:
             pytest.skip(f"{module} is not installed: pip install -e '.[docs]' to build the "
                         "site (the test extra includes it)")
-    shutil.copytree(DOCS, tmp_path / "docs", ignore=shutil.ignore_patterns("figures"))
+
+
+@pytest.fixture(scope="module")
+def built_site(tmp_path_factory) -> tuple[Path, str]:
+    """The site, built once from a copy of docs/ with --strict: (its folder, the log)."""
+    _require("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python",
+             "latex2mathml")
+    tmp_path = tmp_path_factory.mktemp("site")
+    shutil.copytree(DOCS, tmp_path / "docs",
+                    ignore=shutil.ignore_patterns("figures", "__pycache__"))
     shutil.copy(ROOT / "mkdocs.yml", tmp_path / "mkdocs.yml")
     (tmp_path / "src").symlink_to(ROOT / "src", target_is_directory=True)
     env = _environment()
@@ -413,7 +427,127 @@ def test_the_site_builds_without_a_warning(tmp_path):
                            cwd=tmp_path, env=env, text=True, capture_output=True, timeout=600)
     log = built.stdout + built.stderr
     assert built.returncode == 0, log
+    return tmp_path / "site", log
+
+
+def test_the_site_builds_without_a_warning(built_site):
+    site, log = built_site
     assert "WARNING" not in log, log
     for page in REQUIRED:
         html = "index.html" if page == "index.md" else f"{page[:-3]}/index.html"
-        assert (tmp_path / "site" / html).is_file(), f"no {html} in the built site"
+        assert (site / html).is_file(), f"no {html} in the built site"
+
+
+# ------------------------------------------------------------------ formulas, offline
+# where TeX may legitimately stay in a built page: code, and the theme's inline scripts
+_NOT_PROSE = re.compile(r"<(pre|code|script|style)\b.*?</\1>", re.S)
+_RAW_TEX = re.compile(r"\$|\\[()[\]]|\\begin\b|\\[A-Za-z]+\{")
+_EXTERNAL = re.compile(r"""<(?:script\b[^>]*\bsrc|link\b[^>]*\bhref)\s*=\s*["']?"""
+                       r"""((?:https?:)?//[^"'\s>]+)""", re.I)
+# semantics.md has 274 formulas (15 displayed); a floor, so that a counter that finds
+# nothing cannot pass
+SEMANTICS_FORMULAS = 250
+
+
+def formulas(path: Path) -> tuple[int, int]:
+    """(inline, display) formulas of a page's Markdown: $...$ and $$...$$ outside code."""
+    text = re.sub(r"^(`{3,}|~{3,}).*?^\1", "", path.read_text(encoding="utf-8"),
+                  flags=re.M | re.S)
+    text = re.sub(r"`[^`]*`", "", text)
+    display = len(re.findall(r"\$\$.+?\$\$", text, re.S))
+    text = re.sub(r"\$\$.+?\$\$", "", text, flags=re.S)
+    return len(re.findall(r"\$[^$]+\$", text)), display
+
+
+def test_formulas_are_mathml_and_nothing_is_fetched(built_site):
+    """Formulas are typeset at build time (docs/hooks/mathml.py): no TeX is left in a
+    page, each formula of the source is one <math>, and no page loads anything from
+    another host, so the site reads the same offline."""
+    site, _ = built_site
+    pages = sorted(site.rglob("*.html"))
+    assert len(pages) > len(REQUIRED)
+    for page in pages:
+        html = page.read_text(encoding="utf-8")
+        name = page.relative_to(site)
+        prose = _NOT_PROSE.sub("", html)
+        raw = [prose[max(0, m.start() - 40):m.end() + 40] for m in _RAW_TEX.finditer(prose)]
+        assert not raw, f"{name}: TeX left in the page (not typeset): {raw[:5]}"
+        assert 'class="arithmatex">\\' not in html, f"{name}: a formula left as TeX"
+        fetched = _EXTERNAL.findall(html)
+        assert not fetched, f"{name}: loads from another host (not offline): {fetched}"
+        for math in re.findall(r"<math\b.*?</math>", html, re.S):
+            assert "\\" not in math, f"{name}: TeX inside MathML: {math[:300]}"
+    for source in PAGES:
+        inline, display = formulas(DOCS / source)
+        html = (site / ("index.html" if source == "index.md"
+                        else f"{source[:-3]}/index.html")).read_text(encoding="utf-8")
+        found = len(re.findall(r"<math\b", html))
+        shown = len(re.findall(r'<div class="arithmatex"><math\b[^>]*display="block"', html))
+        assert (found, shown) == (inline + display, display), (
+            f"{source}: {inline} inline and {display} displayed formulas in the source, "
+            f"{found - shown} and {shown} <math> elements in the page")
+    assert sum(formulas(DOCS / "semantics.md")) >= SEMANTICS_FORMULAS
+    stylesheet = site / "assets" / "stylesheets" / "mathml.css"
+    assert stylesheet.is_file(), "the hook's stylesheet is missing"
+    semantics = (site / "semantics" / "index.html").read_text(encoding="utf-8")
+    assert "assets/stylesheets/mathml.css" in semantics
+
+
+def _math_hook():
+    _require("mkdocs", "latex2mathml")
+    spec = importlib.util.spec_from_file_location("mathml_hook", DOCS / "hooks" / "mathml.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_math_hook_converts_to_mathml_core():
+    hook = _math_hook()
+    mathml = hook.to_mathml(r"\frac{a}{\Delta t} = \max(r, 0) + \sum_{i=1}^m r_{k'}", True)
+    assert mathml.startswith('<math xmlns="http://www.w3.org/1998/Math/MathML" '
+                             'display="block">'), mathml
+    assert "<mfrac>" in mathml and "<munderover>" in mathml and "<msub>" in mathml
+    assert '<mi mathvariant="normal">\u0394</mi>' in mathml  # capital Greek upright
+    assert '<mo lspace="0" rspace="0">max</mo>' in mathml  # no space before "("
+    assert '<mo lspace="0" rspace="0">\u2032</mo>' in mathml  # k' as k then a prime
+    unary = hook.to_mathml(r"x = -\infty", False)
+    assert '<mo lspace="0" rspace="0">\u2212</mo><mi>\u221e</mi>' in unary, unary
+    assert "mathspace" not in hook.to_mathml(r"-\!\wedge(-r)", False)
+    aligned = hook.to_mathml(r"\begin{split} a &= b,\\ c &= d \end{split}", True)
+    assert aligned.count("<mtr>") == 2 and 'columnalign="right"' in aligned
+
+
+@pytest.mark.parametrize(("tex", "why"), [
+    (r"\begin{aligned} a &= b \end{aligned}", r"environment \{aligned\}"),
+    (r"\begin{cases} a & b,\\[6pt] c & d \end{cases}", "row spacing"),
+    (r"\foo(x)", r"does not know \\foo"),
+    (r"\operatorname{expm1}(x)", r"\\mathrm"),
+    (r"\boldsymbol{x}", "mathvariant"),
+    (r"a \\ b", "line break"),
+])
+def test_the_math_hook_refuses_what_it_cannot_convert(tex, why):
+    hook = _math_hook()
+    with pytest.raises(hook.FormulaError, match=why):
+        hook.to_mathml(tex, display=True)
+
+
+def test_the_math_hook_fails_the_build_with_the_page_and_line():
+    from types import SimpleNamespace
+
+    from mkdocs.exceptions import PluginError
+
+    hook = _math_hook()
+    page = SimpleNamespace(file=SimpleNamespace(src_uri="page.md"),
+                           markdown="# x\n\nfine $x$,\nnot $\\foo$.\n")
+    ok = hook.on_page_content('<p>fine <span class="arithmatex">\\(x\\)</span></p>',
+                              page=page)
+    assert ok.startswith("<p>fine <math ") and "\\(" not in ok
+    bad = ('<p><span class="arithmatex">\\(x\\)</span> '
+           '<span class="arithmatex">\\(\\foo\\)</span></p>')
+    with pytest.raises(PluginError, match=r"page\.md:4: .*\\foo[\s\S]*formula: \\foo"):
+        hook.on_page_content(bad, page=page)
+    for stray in ("<p>costs $5</p>", r"<p>not taken: \(x\)</p>"):
+        with pytest.raises(PluginError, match="TeX that is not a formula"):
+            hook.on_page_content(stray, page=page)
+    assert hook.on_page_content("<pre><code>$ stlopt eval</code></pre>", page=page)
