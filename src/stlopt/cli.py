@@ -539,6 +539,10 @@ def _study_show(r: dict[str, Any]) -> str:
              f"{r['wall_time']:.1f} s, stored in {r['db']}", "", r["table"]]
     if r["failed"]:
         lines += ["", f"{len(r['failed'])} run(s) failed:"] + [f"  {e}" for e in r["failed"]]
+    if r.get("skipped"):
+        cells = ", ".join(f"{c['metric']} on {c['task']}" for c in r["skipped"])
+        lines += ["", f"not run (the metric cannot evaluate the task's specification; "
+                      f"docs/semantics.md says which formulas each metric takes): {cells}"]
     return "\n".join(lines)
 
 

@@ -236,3 +236,22 @@ def test_the_matrix_form_of_table_two():
     assert text[3] == "| b | bo | 50.0% (2.5) | - |"  # no run of new on b
     assert text[4] == "| a | cma | - | 10.0% (7) |"
     assert format_matrix(cells, "csv").splitlines()[1] == "a,bo,25.0% (4),0.0% (fail)"
+
+
+def test_cells_a_metric_cannot_evaluate_are_not_run_and_are_named(files, capsys):
+    # avg takes no temporal operator under another: the "until" suite task's spec is
+    # outside its fragment, the paper's is inside
+    text = STUDY.replace('tasks = ["avoid.toml", "reach.toml"]', 'tasks = ["paper", "until"]')
+    text = text.replace('metrics = ["space", "smooth"]', 'metrics = ["space", "avg"]')
+    text = text.replace("seeds = 2", "seeds = 1").replace('["random", "cma"]', '["random"]')
+    study = study_from_toml(text, base=files)
+    assert study.skipped() == [("until", "avg")]
+    keys = [k for k, _ in study.runs()]
+    assert keys == ["paper/space/random/seed=0", "paper/avg/random/seed=0",
+                    "until/space/random/seed=0"]
+    (files / "skip.toml").write_text(text)
+    assert main(["study", str(files / "skip.toml"), "--db", str(files / "skip.db"),
+                 "--executor", "inline", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "3 runs" in out and "not run (the metric cannot evaluate" in out
+    assert "avg on until" in out and "failed" not in out

@@ -202,7 +202,7 @@ def test_a_killed_bo_run_resumes_to_the_uninterrupted_evaluations(tmp_path):
     text = """
 [study]
 name = "bo-kill"
-budget = 14
+budget = 60
 seeds = 1
 metrics = ["smooth"]
 optimizers = ["bo"]
@@ -223,12 +223,12 @@ raw_samples = 64
                             stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not (killed.exists() and _evaluations(killed) >= 8):
-        time.sleep(0.1)
+        time.sleep(0.01)  # a BO suggestion takes ~0.02 s: poll faster than that
     assert proc.poll() is None, "the run finished before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     part = _evaluations(killed)
-    assert 8 <= part < 14
+    assert 8 <= part < 60
     final = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert final.returncode == 0, final.stderr
     assert dump(killed) == dump(clean)

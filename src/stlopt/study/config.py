@@ -87,15 +87,25 @@ class Study:
         so a long study stopped early holds the first seeds of every cell (a balanced
         partial Table II), not all seeds of the first metrics (or tasks)."""
         out = []
+        skip = set(self.skipped())
         for s in self.seeds:
             for task, env in zip(self.tasks, self.environments, strict=True):
                 for m in self.metrics:
+                    if (task.name, m) in skip:
+                        continue
                     for o in self.optimizers:
                         spec = RunConfig(task, m, o, seed=s, budget=self.budget, env=env,
                                          metric_params=dict(self.metric_params.get(m, {})),
                                          options=dict(self.options.get(o, {})))
                         out.append((run_key(spec, with_task=self.multi), spec))
         return out
+
+    def skipped(self) -> list[tuple[str, str]]:
+        """(task, metric) cells of the grid that the metric cannot evaluate (the task's
+        specification is outside its fragment, e.g. avg and an until): they are not run,
+        rather than registered to fail at their first evaluation."""
+        return [(task.name, m) for task in self.tasks for m in self.metrics
+                if not METRICS[m].accepts(task.formula)]
 
     def per_task(self) -> list[Study]:
         """The study restricted to each of its tasks in turn (a study of one task: itself):

@@ -277,7 +277,8 @@ def run_study(
         store.close()
         lock.release()
     return {"study": study.name, "db": db, "runs": len(grid), "resumed_from": len(grid) -
-            len(pending), "failed": errors, "wall_time": time.perf_counter() - start}
+            len(pending), "failed": errors, "wall_time": time.perf_counter() - start,
+            "skipped": [{"task": t, "metric": m} for t, m in study.skipped()]}
 
 
 def _bar(total: int, enabled: bool) -> Any:
