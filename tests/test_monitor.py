@@ -64,6 +64,48 @@ def test_online_values_equal_the_offline_signal(metric):
     assert checked >= 20
 
 
+@pytest.mark.parametrize("metric", [m for m in METRICS if m not in UNSUPPORTED])
+def test_held_is_the_value_if_the_signal_held_its_last_sample(metric):
+    """Before a value is known, `held` is the offline value on the samples so far padded
+    by their last one to the horizon; after, it moves to the next pending sample."""
+    rng, nrng = random.Random(5), np.random.default_rng(5)
+    checked = 0
+    for case in range(40):
+        f = random_formula(rng, depth=2, dt=DT)
+        data = {k: np.clip(v, -3, 3) for k, v in random_trace_arrays(nrng, 12).items()}
+        try:  # a formula the metric cannot take offline is no case for this test
+            stlopt.robustness(f, stlopt.Trace.from_arrays(dt=DT, bounds=BOUNDS, **data),
+                              metric, at="all")
+        except stlopt.Error:
+            continue
+        for route in ("auto", "window"):
+            try:
+                mon = Monitor(f, metric, dt=DT, bounds=BOUNDS, route=route)
+            except stlopt.Error:
+                break
+            assert mon.held() is None
+            H = mon.horizon
+            for n in range(1, 13):
+                mon.update((n - 1) * DT, **{k: v[n - 1] for k, v in data.items()})
+                first = mon.emitted  # the first sample whose value is not yet out
+                if first == n:  # every value is out (a formula without a horizon)
+                    assert mon.held() is None
+                    continue
+                window = {k: v[first:n] for k, v in data.items()}
+                padded = {k: np.concatenate([w, np.full(max(H + 1 - w.size, 0), w[-1])])
+                          for k, w in window.items()}
+                tr = stlopt.Trace.from_arrays(dt=DT, bounds=BOUNDS, t0=first * DT, **padded)
+                try:
+                    want = float(stlopt.robustness(f, tr, metric))
+                except stlopt.Error:
+                    continue
+                held = mon.held()
+                assert held.t == pytest.approx(first * DT)
+                assert held.value == pytest.approx(want, rel=1e-12, abs=1e-12), (case, n, f)
+                checked += 1
+    assert checked >= 100
+
+
 def test_space_streams_and_until_uses_the_window_route():
     assert Monitor("G[0, 1] (x > 0 | F[0, 2] y < 1)", dt=0.1).route == "streaming"
     assert Monitor("x > 0 U[0, 1] y > 0", dt=0.1).route == "window"
@@ -130,3 +172,8 @@ def test_the_monitor_command_names_a_missing_input(capsys):
     assert main(["monitor", "F[0, 1] x > 0.5", "--dt", "-1", "--input", str(ok)]) == 1
     out, err = capsys.readouterr()  # refused before the header or any value is written
     assert out == "" and "dt must be a finite number of seconds > 0, got -1.0" in err
+
+
+def test_a_formula_outside_the_metrics_fragment_is_refused_at_once():
+    with pytest.raises(MonitorError, match="avg' does not support nested temporal"):
+        Monitor("F[0, 1] G[0, 1] x > 0", "avg", dt=0.5)

@@ -32,9 +32,11 @@ robustness reads a predicate's run to the trace end, so under ``time`` every ste
 evaluates the whole prefix (O(t) per step). An episode that ends before the horizon is
 scored on its trace padded the same way, in both modes.
 
-stlopt's `Monitor` (``stlopt.monitor``) is not used for the step mode: it gives the
-value at a sample once that sample's horizon has been seen, which for the first sample
-is step H, whereas a dense reward needs a value at every step before that.
+The step mode runs on stlopt's online `Monitor` (``stlopt.monitor``), fed each sample
+once it is final: ``rho_t`` is the monitor's `held` value of the first sample (the
+padding above) until the horizon has arrived, then that sample's value, so a step
+costs one bounded-window evaluation (space robustness streams). Time robustness,
+which the monitor cannot take, evaluates the prefix instead.
 
 The robustness goes into ``info["stl_robustness"]`` (in step mode at every step and at
 the reset; in terminal mode at the last step). ``keep_reward=True`` adds the wrapped
@@ -135,6 +137,9 @@ class STLReward(gymnasium.Wrapper):
         self._buf: dict[str, np.ndarray] = {}
         self._n = 0  # samples recorded in this episode (0: no reset yet)
         self._rho: float | None = None  # the last prefix value (step mode)
+        self._monitor: Any = None  # the step mode's online monitor (None: time robustness)
+        self._first: float | None = None  # sample 0's value, once the monitor knows it
+        self._fed = 0  # samples given to the monitor
         self._late: list[str] = []  # channels of sample 0 waiting for step 1's info
 
     # ------------------------------------------------------------ set-up
@@ -241,12 +246,31 @@ class STLReward(gymnasium.Wrapper):
         return float(evaluate(self.formula, tr, self._sem, metric_name=self.metric))
 
     def _prefix_value(self) -> float:
-        """``rho_t`` of the step mode: unchanged once the horizon is recorded (for the
-        metrics whose windows read only it)."""
-        n, need = self._n, self.horizon + 1
-        if self._local and n > need and self._rho is not None:
-            return self._rho
-        return self._value(min(n, need) if self._local else n)
+        """``rho_t`` of the step mode: the monitor's held value of sample 0, then its
+        value (time robustness: the padded prefix, evaluated whole)."""
+        if self._monitor is None:
+            return self._value(self._n)
+        if self._first is None:
+            lo, hi = self._fed, self._n
+            out = self._monitor.update_many(
+                t=np.arange(lo, hi) * self.dt, **{c: b[lo:hi] for c, b in self._buf.items()})
+            self._fed = hi
+            if out:
+                self._first = out[0].value
+        if self._first is not None:
+            return self._first
+        held = self._monitor.held()
+        assert held is not None
+        return held.value
+
+    def _start_monitor(self) -> None:
+        from .monitor import Monitor
+
+        self._monitor = None
+        self._first, self._fed = None, 0
+        if self.mode == "step" and self._local:
+            self._monitor = Monitor(self.formula, self.metric, dt=self.dt, bounds=self.bounds,
+                                    **self.metric_params)
 
     # ------------------------------------------------------------ the Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -254,8 +278,9 @@ class STLReward(gymnasium.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self._n, self._rho, self._late = 0, None, []
         self._record(obs, info, 0)
+        self._start_monitor()
         if self.mode == "step" and not self._late:
-            self._rho = self._value(1)
+            self._rho = self._prefix_value()
             info = {**info, "stl_robustness": self._rho}
         return obs, info
 

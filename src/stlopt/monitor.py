@@ -15,6 +15,11 @@ window: an update that brings m samples evaluates a window of H + m samples, O(H
 vectorised work for m values, so O(1) amortised per sample when updates come in
 chunks of at least H samples and O(H) per sample when they come one at a time.
 
+Before a value is determined, `held` gives the value it would have if every channel
+held its last sample to the horizon: a provisional value that becomes the value once
+the horizon has arrived (what a dense reward needs at every step; `STLReward`'s step
+mode is this).
+
 Not supported: time robustness (``time``), whose predicates look to the end of the
 current run of equal truth values, which may lie arbitrarily far ahead (section 5.2),
 so no bounded window determines it.
@@ -23,6 +28,7 @@ so no bounded window determines it.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -80,6 +86,16 @@ class Monitor:
             raise MonitorError(f"metric {metric!r} cannot be monitored online: "
                                f"{UNSUPPORTED[metric]}")
         METRICS[metric].resolve_params(params)
+        if not METRICS[metric].accepts(self.formula):  # refused now, not at the horizon
+            from .semantics.evaluator import _semantics
+
+            probe = Trace({c: np.zeros(1) for c in formula_channels(self.formula)} or
+                          {"_": np.zeros(1)}, dt=1.0)
+            try:
+                _semantics(metric, params).check(self.formula, probe)
+            except Error as exc:
+                raise MonitorError(str(exc)) from None
+            raise MonitorError(f"metric {metric!r} cannot evaluate {self.formula}")
         if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
                 or dt <= 0:
             raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")
@@ -104,6 +120,8 @@ class Monitor:
         if can_stream and route != "window":
             self.route = "streaming"
             self._root = build(self.formula, self.dt, expression_value)
+            # the pending samples, for `held` (the streaming nodes keep values, not samples)
+            self._recent = {c: deque(maxlen=self.horizon + 1) for c in self._store}
 
     def __repr__(self) -> str:
         return (f"Monitor({str(self.formula)!r}, metric={self.metric!r}, dt={self.dt}, "
@@ -159,8 +177,32 @@ class Monitor:
         self.n += times.size
         return self._flush()
 
+    def held(self) -> Verdict | None:
+        """The value at the first sample not yet determined, if every channel held its
+        last sample up to that sample's horizon (None while every sample received has
+        its value: before the first, or always for a formula without a horizon). It is
+        the sample's value as soon as its horizon has arrived, and it reads the same
+        bounded window, so it costs one window evaluation."""
+        if self.n == self.emitted:
+            return None
+        if self.route == "streaming":
+            keep = self.n - self.emitted
+            window = {c: np.fromiter(q, float)[len(q) - keep:] for c, q in self._recent.items()}
+        else:
+            window = {c: b[self.emitted - self._first:] for c, b in self._buf.items()}
+        need = self.horizon + 1
+        window = {c: np.concatenate([w, np.full(need - w.size, w[-1])]) if w.size < need else w
+                  for c, w in window.items()}
+        t = self.t0 + self.emitted * self.dt
+        trace = Trace(window, dt=self.dt, t0=t,
+                      bounds={k: v for k, v in self.bounds.items() if k in window})
+        value = robustness(self.formula, trace, self.metric, **self.params)
+        return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
+
     def _stream(self, times: np.ndarray, new: Mapping[str, np.ndarray]) -> list[Verdict]:
         out = []
+        for c in self._store:
+            self._recent[c].extend(new[c].tolist() if c in new else [0.0] * times.size)
         cols = [new[c].tolist() for c in self.channels]
         late = self.horizon * self.dt
         for i in range(times.size):
