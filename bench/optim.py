@@ -4,6 +4,7 @@
     python bench/optim.py sr [--seeds 10] [--seed-offset 100] [--metric space] [--jobs 2]
                              [--config NAME[:JSON]]...
     python bench/optim.py cma-sweep [--seeds 10] [--seed-offset 100] [--metric space]
+    python bench/optim.py batch [--env panda] [--optimizer cbo] [--q 1 2 4] [--seeds 5]
 
 ``speed``: seconds per BO suggestion (GP fit + acquisition) at 10, 30 and 60
 observations in 9 dimensions, ``bo`` beside ``bo-botorch`` (the BoTorch
@@ -13,6 +14,8 @@ implementation it replaced) and ``cbo`` (three parts), and the wall time of one
 specification), first success (TS) and runs without a success, per configuration
 (``NAME`` an optimiser, ``JSON`` its options), runs spread over ``--jobs`` processes.
 ``cma-sweep``: the same table for CMA-ES over sigma0 x population.
+``batch``: one run at a time, ``q`` points per suggestion (``batch = q``) simulated on
+``q`` threads: wall time per run and SR, at each q (seeds 0..N-1).
 
 Tuning is done on seeds 100 and up (``--seed-offset``), so that the studies' seeds
 0-19 measure settings chosen without them.
@@ -89,6 +92,29 @@ def sr_table(configs: list[tuple[str, dict]], metric: str, seeds: range, budget:
               f"{np.mean([r[2] for r in rows]):>9.2f}", flush=True)
 
 
+def batch_table(env: str, optimizer: str, qs: list[int], seeds: range, metric: str,
+                budget: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    print(f"{optimizer}, {budget} evaluations, {metric}, {env} environment, seeds "
+          f"{seeds.start}-{seeds.stop - 1}, one run at a time, q threads")
+    print(f"{'q':>3}{'wall s / run':>14}{'SR mean':>9}{'TS median':>11}{'no success':>12}")
+    for q in qs:
+        walls, srs, tss = [], [], []
+        for seed in seeds:
+            r = run_optimization(RunConfig(paper_task(), metric, optimizer, seed=seed,
+                                           budget=budget, env=env, options={"batch": q}),
+                                 threads=q)
+            walls.append(r.wall_time)
+            srs.append(r.success_rate)
+            tss.append(r.first_success)
+        med = statistics.median(t if t is not None else budget + 1 for t in tss)
+        ts = f"{med:g}" if med <= budget else "none"
+        print(f"{q:>3}{np.mean(walls):>14.2f}{100 * np.mean(srs):>8.1f}%{ts:>11}"
+              f"{sum(t is None for t in tss):>12}", flush=True)
+
+
 def _config(text: str) -> tuple[str, dict]:
     name, _, opts = text.partition(":")
     return name, json.loads(opts) if opts else {}
@@ -99,6 +125,13 @@ def main() -> None:
     sub = ap.add_subparsers(dest="what", required=True)
     sp = sub.add_parser("speed")
     sp.add_argument("--repeat", type=int, default=3)
+    bp = sub.add_parser("batch")
+    bp.add_argument("--env", default="panda")
+    bp.add_argument("--optimizer", default="cbo")
+    bp.add_argument("--q", type=int, nargs="+", default=[1, 2, 4])
+    bp.add_argument("--seeds", type=int, default=5)
+    bp.add_argument("--metric", default="space")
+    bp.add_argument("--budget", type=int, default=60)
     for name in ("sr", "cma-sweep"):
         p = sub.add_parser(name)
         p.add_argument("--seeds", type=int, default=10)
@@ -124,6 +157,10 @@ def main() -> None:
         for name in ("bo-botorch", "bo", "cbo"):
             r = run_optimization(RunConfig(paper_task(), "space", name, seed=0, budget=60))
             print(f"  {name:<12}{r.wall_time:>8.2f} s")
+        return
+    if args.what == "batch":
+        batch_table(args.env, args.optimizer, args.q, range(args.seeds), args.metric,
+                    args.budget)
         return
     seeds = range(args.seed_offset, args.seed_offset + args.seeds)
     if args.what == "cma-sweep":

@@ -363,10 +363,7 @@ def test_every_promised_page_exists_and_is_in_the_navigation():
 
 
 def test_every_image_is_drawn_by_the_figure_script():
-    spec = importlib.util.spec_from_file_location("gen_figures", DOCS / "gen_figures.py")
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _docs_script(DOCS / "gen_figures.py")
     drawn = {f"figures/{name}" for name in module.FIGURES}
     shown = {m for p in PAGES for m in re.findall(r"!\[[^\]]*\]\(([^)\s]+)",
                                                   (DOCS / p).read_text(encoding="utf-8"))}
@@ -377,10 +374,7 @@ def test_every_image_is_drawn_by_the_figure_script():
 
 def test_the_performance_page_is_the_readmes_measured_section():
     """Measured numbers are recorded once, in the README; the page is generated from it."""
-    spec = importlib.util.spec_from_file_location("gen_performance", DOCS / "gen_performance.py")
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _docs_script(DOCS / "gen_performance.py")
     page = (DOCS / "performance.md").read_text(encoding="utf-8")
     assert page == module.render(), (
         "docs/performance.md is stale: README.md's Measured section changed; run "
@@ -389,10 +383,7 @@ def test_the_performance_page_is_the_readmes_measured_section():
 
 
 def test_the_cli_reference_is_generated_from_the_parser():
-    spec = importlib.util.spec_from_file_location("gen_cli", DOCS / "gen_cli.py")
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _docs_script(DOCS / "gen_cli.py")
     committed = (DOCS / "cli.md").read_text(encoding="utf-8")
     assert committed == module.render(), (
         "docs/cli.md is stale: the CLI's arguments changed; run `python docs/gen_cli.py` "
@@ -495,7 +486,12 @@ def test_formulas_are_mathml_and_nothing_is_fetched(built_site):
 
 def _math_hook():
     _require("mkdocs", "latex2mathml")
-    spec = importlib.util.spec_from_file_location("mathml_hook", DOCS / "hooks" / "mathml.py")
+    return _docs_script(DOCS / "hooks" / "mathml.py")
+
+
+def _docs_script(path: Path):
+    """A script of docs/ (not a package) imported as a module."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

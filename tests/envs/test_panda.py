@@ -5,17 +5,6 @@ import pytest
 
 import stlopt
 from stlopt.episodes import SATISFYING
-from stlopt.tasks import paper_task
-
-
-@pytest.fixture(scope="module")
-def task():
-    return paper_task()
-
-
-@pytest.fixture(scope="module")
-def env(task):
-    return task.make_env("panda")
 
 
 def test_home_posture_points_down_at_the_task_height(env):

@@ -9,19 +9,9 @@ import pytest
 
 from stlopt.envs.panda_check import LIMITS, check_motion
 from stlopt.envs.panda_timing import DATASHEET, MARGIN, scale_segments
-from stlopt.tasks import packaged_task, paper_task
+from stlopt.tasks import packaged_task
 
 pytest.importorskip("mujoco")  # MUJOCO_GL: conftest
-
-
-@pytest.fixture(scope="module")
-def task():
-    return paper_task()
-
-
-@pytest.fixture(scope="module")
-def env(task):
-    return task.make_env("panda")
 
 
 def test_numpy_kinematics_are_mujocos(env):
