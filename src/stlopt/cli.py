@@ -668,6 +668,9 @@ def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
 def _export_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", help="a study database")
     p.add_argument("out", help="the new database file to write")
+    p.add_argument("--compact", action="store_true", help="keep the traces of only the runs "
+                   "the report draws (every value is kept): a small file to report from, "
+                   "not to resume")
 
 
 def _export_run(args: argparse.Namespace) -> dict[str, Any]:
@@ -675,8 +678,13 @@ def _export_run(args: argparse.Namespace) -> dict[str, Any]:
 
     with Store(args.db, readonly=True) as store:
         studies = store.studies()
-        store.export(args.out)
-    return {"out": args.out, "studies": [
+        keep = None
+        if args.compact:
+            from .report.html import traced_runs
+
+            keep = traced_runs(store)
+        store.export(args.out, keep_traces=keep)
+    return {"out": args.out, "compact": args.compact, "studies": [
         {"name": s["name"], "runs": s.get("states", {})} for s in studies]}
 
 
@@ -685,8 +693,12 @@ def _export_show(r: dict[str, Any]) -> str:
     for s in r["studies"]:
         states = ", ".join(f"{n} {k}" for k, n in sorted(s["runs"].items())) or "no runs"
         lines.append(f"  study {s['name']!r}: {states}")
-    lines.append("resume anywhere with the same study file and stlopt version: "
-                 f"stlopt study STUDY.toml --db {r['out']}")
+    if r.get("compact"):
+        lines.append(f"a compact copy (traces of the report's runs only): stlopt report "
+                     f"{r['out']} -o report, stlopt summary {r['out']}")
+    else:
+        lines.append("resume anywhere with the same study file and stlopt version: "
+                     f"stlopt study STUDY.toml --db {r['out']}")
     return "\n".join(lines)
 
 

@@ -57,3 +57,30 @@ def test_export_refuses_what_it_cannot_write(tmp_path):
     Store(db).close()
     with Store(db, readonly=True) as store, pytest.raises(StoreError, match="does not exist"):
         store.export(tmp_path / "nowhere" / "x.db")
+
+
+def test_a_compact_export_keeps_every_value_and_the_reports_traces(tmp_path, capsys):
+    from stlopt.report.html import traced_runs
+    from stlopt.study.codec import decode_trace
+    from stlopt.study.summary import format_summary, summarize
+
+    full = tmp_path / "full.db"
+    run_study(study_from_toml(TINY), full, workers=1, progress=False)
+    small = tmp_path / "small.db"
+    assert main(["export", str(full), str(small), "--compact"]) == 0
+    assert "a compact copy" in capsys.readouterr().out
+    with Store(full, readonly=True) as a, Store(small, readonly=True) as b:
+        keep = traced_runs(a)
+        assert keep and keep == traced_runs(b)
+        name = a.studies()[0]["name"]
+        assert format_summary(summarize(a, name), "csv") == format_summary(summarize(b, name),
+                                                                            "csv")
+        for run in a.runs(a.studies()[0]["id"]):
+            for ea, eb in zip(a.evaluations(run["id"]), b.evaluations(run["id"]), strict=True):
+                assert (ea.value, ea.values, ea.satisfied) == (eb.value, eb.values, eb.satisfied)
+                assert (eb.trace == ea.trace) if run["id"] in keep else eb.trace == b""
+        dropped = next(r["id"] for r in b.runs(b.studies()[0]["id"]) if r["id"] not in keep)
+        with pytest.raises(StoreError, match="compact export"):
+            decode_trace(b.evaluations(dropped)[0].trace)
+    assert main(["report", str(small), "-o", str(tmp_path / "rep")]) == 0
+    assert (tmp_path / "rep" / "fig1-paths.png").stat().st_size > 1000

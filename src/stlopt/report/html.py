@@ -275,6 +275,30 @@ def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict
     return figs
 
 
+def _distance_runs(runs: list[dict[str, Any]], opt: str) -> list[dict[str, Any]]:
+    """Fig. 4's runs: each metric's run of lowest seed under optimiser ``opt``."""
+    out = []
+    for metric in dict.fromkeys(r["metric"] for r in sorted(runs, key=lambda r: r["id"])):
+        mine = [r for r in runs if r["metric"] == metric and r["optimizer"] == opt]
+        if mine:
+            out.append(min(mine, key=lambda r: r["seed"]))
+    return out
+
+
+def traced_runs(store: Store) -> set[int]:
+    """The runs whose traces a report of any study in ``store`` draws (Fig. 1's run and
+    Fig. 4's): what a compact export (`stlopt export --compact`) keeps traces of."""
+    keep: set[int] = set()
+    for study in store.studies():
+        done = [r for r in store.runs(study["id"]) if r["state"] == "done"]
+        for task in dict.fromkeys(r["task"] for r in done):
+            mine = [r for r in done if r["task"] == task]
+            sr = {r["id"]: success_rate(store.flags(r["id"])) for r in mine}
+            chosen, _ = _choose(mine, sr)
+            keep |= {chosen["id"]} | {r["id"] for r in _distance_runs(mine, chosen["optimizer"])}
+    return keep
+
+
 def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str, Any],
                      target: Region, out: Path, prefix: str) -> _Figure:
     """Fig. 4: distance to the specification's last region to reach, in its window, per
@@ -282,13 +306,10 @@ def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str,
     opt = chosen["optimizer"]
     window = f"[{target.window[0]:g}, {target.window[1]:g}] s"
     series = {}
-    for metric in dict.fromkeys(r["metric"] for r in sorted(runs, key=lambda r: r["id"])):
-        mine = [r for r in runs if r["metric"] == metric and r["optimizer"] == opt]
-        if mine:
-            r = min(mine, key=lambda r: r["seed"])
-            series[f"{metric} (seed {r['seed']})"] = [
-                figures.box_distance(decode_trace(e.trace, where=f"run {r['key']!r}: a trace"),
-                                     target) for e in store.evaluations(r["id"])]
+    for r in _distance_runs(runs, opt):
+        series[f"{r['metric']} (seed {r['seed']})"] = [
+            figures.box_distance(decode_trace(e.trace, where=f"run {r['key']!r}: a trace"),
+                                 target) for e in store.evaluations(r["id"])]
     figures.fig_distance(series, out / f"{prefix}fig4-distance.png",
                          f"distance to region {target.label} during {window}, optimiser {opt}",
                          f"distance to region {target.label} in {window}")

@@ -28,6 +28,10 @@ def encode_trace(trace: Trace) -> bytes:
 
 
 def decode_trace(blob: bytes, *, where: str = "a stored trace") -> Trace:
+    if len(blob) == 0:
+        raise StoreError(f"{where} is not in this store: it is a compact export (stlopt "
+                         "export --compact keeps the traces a report draws only); use the "
+                         "full database")
     try:
         raw = zlib.decompress(blob)
         n = int.from_bytes(raw[:4], "little")

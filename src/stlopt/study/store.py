@@ -373,10 +373,13 @@ class Store:
     def task_toml(self, run_id: int) -> str:
         return str(self._query("SELECT task_toml FROM runs WHERE id=?", (run_id,))[0][0])
 
-    def export(self, dest: str | Path) -> Path:
+    def export(self, dest: str | Path, *, keep_traces: set[int] | None = None) -> Path:
         """A consistent copy of the whole database in one file (``VACUUM INTO``: the WAL's
         committed transactions included, nothing half-written), for resuming or reporting
-        on another machine. A study running meanwhile is copied as of its last commit."""
+        on another machine. A study running meanwhile is copied as of its last commit.
+        ``keep_traces``: a compact copy, with the traces of only these runs (the others'
+        emptied: every value, flag and parameter is kept, so summaries and reports work,
+        but not a resume, which the traces are not needed for either, nor re-scoring)."""
         dest = Path(dest)
         if dest.exists():
             raise StoreError(f"{dest} exists: export writes a new file")
@@ -384,6 +387,15 @@ class Store:
             raise StoreError(f"{dest}: the folder {str(dest.parent)!r} does not exist")
         try:
             self.db.execute("VACUUM INTO ?", (str(dest),))
+            if keep_traces is not None:
+                out = sqlite3.connect(dest)
+                try:
+                    ids = ",".join(str(int(i)) for i in sorted(keep_traces)) or "-1"
+                    out.execute(f"UPDATE evaluations SET trace = x'' WHERE run_id NOT IN ({ids})")
+                    out.commit()
+                    out.execute("VACUUM")
+                finally:
+                    out.close()
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"cannot export {self.path} to {dest}: {exc}") from None
         return dest
