@@ -503,8 +503,8 @@ def _study_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", default="results.db", help="the SQLite store (default results.db)")
     p.add_argument("--name", default=None, help="store the study under this name instead of "
                    "the file's [study] name (e.g. after changing it)")
-    p.add_argument("--extend", action="store_true", help="allow seeds, metrics or optimizers "
-                   "added to a stored study whose configuration is otherwise unchanged")
+    p.add_argument("--extend", action="store_true", help="allow seeds, metrics, optimizers or "
+                   "tasks added to a stored study whose configuration is otherwise unchanged")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

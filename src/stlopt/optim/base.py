@@ -2,7 +2,8 @@
 
 An optimiser maximises. ``ask()`` returns one point of ``[0, 1]^d``, ``tell(x, y)``
 reports its value; ``ask_batch()`` returns the points the algorithm would like
-evaluated together (a CMA-ES generation; one point elsewhere). ``stop()`` says why
+evaluated together (a CMA-ES generation, bo's and cbo's ``batch`` points; one point
+elsewhere). ``stop()`` says why
 it would stop (an empty dict while it wants to go on). Gradient-based optimisers set
 ``needs_gradient`` and receive ``grad`` (d/dx of the value on the unit box) in ``tell``.
 The run loop, the study runner and the CLI use only these methods.
