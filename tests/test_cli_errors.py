@@ -108,7 +108,8 @@ def test_a_missing_extra_names_its_install_command(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "botorch", None)  # import botorch now fails
     with pytest.raises(MissingExtraError, match=r"pip install 'stlopt\[bo\]'"):
-        make_optimizer("bo", 3, seed=0)
+        make_optimizer("bo-botorch", 3, seed=0)
+    make_optimizer("bo", 3, seed=0)  # bo and cbo need no extra
     monkeypatch.setitem(sys.modules, "cma", None)
     with pytest.raises(MissingExtraError, match=r"pip install 'stlopt\[cma\]'"):
         make_optimizer("cma", 3, seed=0)
@@ -143,7 +144,30 @@ def test_red_team_round_two(tmp_path, capsys):
             _table_one(bad)
 
 
-def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys):
+def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys, monkeypatch):
+    # a plug-in simulator that breaks at run time (imported by name, run inline)
+    (tmp_path / "broken_sim.py").write_text(
+        "from stlopt.envs.planar import PlanarEnv\n"
+        "class Broken(PlanarEnv):\n"
+        "    def run(self, params, seed=None):\n"
+        "        raise RuntimeError('the simulator lost its licence')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from stlopt.tasks import paper_task
+
+    task = tmp_path / "b.toml"
+    task.write_text(paper_task().text.replace('environment = "planar"',
+                                              'environment = "broken_sim:Broken"', 1))
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nname = "f"\ntask = "b.toml"\nbudget = 2\nseeds = 1\n'
+                     'metrics = ["space"]\noptimizers = ["random"]\n')
+    assert main(["study", str(study), "--db", str(tmp_path / "r.db"), "--no-progress",
+                 "--executor", "inline"]) == 1
+    out = capsys.readouterr().out
+    assert "1 run(s) failed" in out and "RuntimeError raised outside stlopt: the simulator " \
+        "lost its licence at broken_sim.py:4" in out
+
+
+def test_a_study_with_nothing_a_metric_can_evaluate_says_so(tmp_path, capsys):
     task = tmp_path / "u.toml"
     from stlopt.tasks import paper_task
 
@@ -151,9 +175,8 @@ def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys):
     study = tmp_path / "s.toml"
     study.write_text('[study]\nname = "f"\ntask = "u.toml"\nbudget = 2\nseeds = 1\n'
                      'metrics = ["avg"]\noptimizers = ["random"]\n')
-    assert main(["study", str(study), "--db", str(tmp_path / "r.db"), "--no-progress"]) == 1
-    out = capsys.readouterr().out
-    assert "1 run(s) failed" in out and "until" in out
+    fails(capsys, ["study", str(study), "--db", str(tmp_path / "r.db"), "--no-progress"],
+          "has no run to do", "avg on paper")
 
 
 def test_cli_messages_name_flags_not_python_keywords(tmp_path, capsys):

@@ -102,6 +102,10 @@ def _describe(exc: BaseException) -> str:
         return str(exc)
     frame = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
     where = f" at {Path(frame[0].filename).name}:{frame[0].lineno}" if frame else ""
+    ours = Path(__file__).resolve().parents[1]  # src/stlopt
+    if frame and ours not in Path(frame[0].filename).resolve().parents:
+        # raised by the user's code (a simulator, a plug-in), not by stlopt
+        return f"{type(exc).__name__} raised outside stlopt: {exc}{where}"
     return f"internal error {type(exc).__name__}: {exc}{where} (please report it)"
 
 
@@ -240,6 +244,11 @@ def run_study(
     if executor not in EXECUTORS:
         raise Error(f"unknown executor {executor!r}; executors: {', '.join(EXECUTORS)}")
     db = str(db)
+    if not study.runs():
+        cells = ", ".join(f"{m} on {t}" for t, m in study.skipped())
+        raise Error(f"study {study.name!r} has no run to do: every cell is one its metric cannot "
+                    f"evaluate ({cells}; docs/semantics.md says which formulas each metric "
+                    "takes)")
     lock = StoreLock(db)
     store = Store(db)  # checks the file before the lock file is made beside it
     try:
