@@ -152,8 +152,11 @@ def test_a_study_whose_runs_fail_exits_1(tmp_path, capsys, monkeypatch):
         "    def run(self, params, seed=None):\n"
         "        raise RuntimeError('the simulator lost its licence')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    from stlopt.envs import ENVIRONMENTS
     from stlopt.tasks import paper_task
 
+    # the plug-in registers on first use: undone after this test, not left to later ones
+    monkeypatch.setattr(ENVIRONMENTS, "_entries", dict(ENVIRONMENTS._entries))
     task = tmp_path / "b.toml"
     task.write_text(paper_task().text.replace('environment = "planar"',
                                               'environment = "broken_sim:Broken"', 1))
