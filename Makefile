@@ -1,5 +1,5 @@
 # Two entry points, both self-contained on a fresh machine:
-#   make demo   - create .venv, install stlopt with BO / CMA-ES / plotting, run the
+#   make demo   - create .venv, install stlopt with torch / CMA-ES / plotting, run the
 #                 reduced paper study on the planar environment, write report/ and
 #                 print Table II
 #   make test   - create .venv, install the test extras, run ruff and the tests
@@ -18,8 +18,9 @@ $(PY):
 	$(PIP) install --quiet --upgrade pip
 
 # stamp files: reinstall only when the project's own metadata changes
+# bo and cbo need no extra; torch is for the property audit (stlopt properties)
 $(VENV)/.stamp-demo: pyproject.toml | $(PY)
-	$(PIP) install --quiet -e '.[torch,bo,cma,plot]'
+	$(PIP) install --quiet -e '.[torch,cma,plot]'
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
