@@ -212,3 +212,9 @@ def test_simulate_names_a_short_episode_without_suggesting_eval_flags(tmp_path, 
 
 def test_optimize_refuses_threads_below_one(capsys):
     fails(capsys, ["optimize", TASK, "--threads", "0"], "--threads must be at least 1, got 0")
+
+
+def test_a_report_folder_is_made_only_inside_one_that_exists(tmp_path, capsys):
+    fails(capsys, ["report", str(tmp_path / "r.db"), "-o", str(tmp_path / "no" / "such" / "rep")],
+          "cannot make the folder", "does not exist")
+    assert not (tmp_path / "no").exists()

@@ -74,6 +74,10 @@ def _output(path: str, *, folder: bool = False) -> Path:
     probe = parent if parent.exists() else None
     if probe is None and not folder:
         raise UsageError(f"cannot write {out}: the folder {str(parent)!r} does not exist")
+    if probe is None and not out.parent.is_dir():  # a new output folder, made in one that exists
+        raise UsageError(f"cannot make the folder {out}: {str(out.parent)!r} does not exist")
+    if probe is None:
+        probe = out.parent
     import os
 
     if probe is not None and not os.access(probe, os.W_OK):
