@@ -372,22 +372,19 @@ def test_every_image_is_drawn_by_the_figure_script():
     assert not pasted, f"images no script draws (pasted, or stale): {sorted(pasted)}"
 
 
-def test_the_performance_page_is_the_readmes_measured_section():
-    """Measured numbers are recorded once, in the README; the page is generated from it."""
-    module = _docs_script(DOCS / "gen_performance.py")
-    page = (DOCS / "performance.md").read_text(encoding="utf-8")
-    assert page == module.render(), (
-        "docs/performance.md is stale: README.md's Measured section changed; run "
-        "`python docs/gen_performance.py` (make docs does) and commit docs/performance.md")
-    assert sum(line.startswith("|") for line in page.splitlines()) > 100
-
-
-def test_the_cli_reference_is_generated_from_the_parser():
-    module = _docs_script(DOCS / "gen_cli.py")
-    committed = (DOCS / "cli.md").read_text(encoding="utf-8")
-    assert committed == module.render(), (
-        "docs/cli.md is stale: the CLI's arguments changed; run `python docs/gen_cli.py` "
-        "(make docs does) and commit docs/cli.md")
+@pytest.mark.parametrize("page, script, source", [
+    ("cli.md", "gen_cli.py", "the CLI's arguments"),
+    ("performance.md", "gen_performance.py", "README.md's Measured section"),
+])
+def test_generated_pages_are_current(page, script, source):
+    """Generated pages are never edited: the CLI reference comes from the parser, the
+    performance page from the README (measured numbers are recorded once, there)."""
+    committed = (DOCS / page).read_text(encoding="utf-8")
+    assert committed == _docs_script(DOCS / script).render(), (
+        f"docs/{page} is stale: {source} changed; run `python docs/{script}` (make docs "
+        f"does) and commit docs/{page}")
+    if page == "performance.md":
+        assert sum(line.startswith("|") for line in committed.splitlines()) > 100
 
 
 def _require(*modules: str) -> None:
