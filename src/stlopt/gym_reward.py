@@ -60,7 +60,7 @@ from .semantics import METRICS
 from .semantics.evaluator import _check_intervals, evaluate, horizon_samples
 from .stl import Formula, nnf, parse
 from .stl.transforms import channels as formula_channels
-from .trace import Trace
+from .trace import Trace, hold_last
 
 gymnasium = gymnasium_module("stlopt.gym_reward (STLReward)")
 
@@ -236,12 +236,7 @@ class STLReward(gymnasium.Wrapper):
     def _value(self, n: int) -> float:
         """Robustness at the first sample of the first ``n`` recorded samples, padded to
         the horizon by holding the last one."""
-        need = self.horizon + 1
-        if n >= need:
-            chans = {c: b[:n] for c, b in self._buf.items()}
-        else:
-            chans = {c: np.concatenate([b[:n], np.full(need - n, b[n - 1])])
-                     for c, b in self._buf.items()}
+        chans = hold_last({c: b[:n] for c, b in self._buf.items()}, self.horizon + 1)
         tr = Trace(chans, dt=self.dt, bounds=self.bounds)
         return float(evaluate(self.formula, tr, self._sem, metric_name=self.metric))
 

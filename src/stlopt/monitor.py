@@ -40,7 +40,7 @@ from .semantics.evaluator import expression_value, horizon_samples, robustness
 from .semantics.kernels.streaming import build, streamable
 from .stl import Formula, parse
 from .stl.transforms import channels as formula_channels
-from .trace import Trace
+from .trace import Trace, hold_last
 
 __all__ = ["Monitor", "MonitorError", "Verdict", "UNSUPPORTED"]
 
@@ -190,9 +190,7 @@ class Monitor:
             window = {c: np.fromiter(q, float)[len(q) - keep:] for c, q in self._recent.items()}
         else:
             window = {c: b[self.emitted - self._first:] for c, b in self._buf.items()}
-        need = self.horizon + 1
-        window = {c: np.concatenate([w, np.full(need - w.size, w[-1])]) if w.size < need else w
-                  for c, w in window.items()}
+        window = hold_last(window, self.horizon + 1)
         t = self.t0 + self.emitted * self.dt
         trace = Trace(window, dt=self.dt, t0=t,
                       bounds={k: v for k, v in self.bounds.items() if k in window})

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import TraceError, did_you_mean
 
-__all__ = ["Trace", "resample", "stack_traces"]
+__all__ = ["Trace", "resample", "stack_traces", "hold_last"]
 
 _UNIFORM_RTOL = 1e-6
 _MAX_SAMPLES = 10**7  # resample's grid: 80 MB per channel (10^9 asked for 8 GB each and
@@ -428,6 +428,14 @@ class Trace:
         batch = f", batch_shape={self.batch_shape}" if self.batch_shape else ""
         return (f"Trace(channels={list(self.channels)}, T={self.T}, dt={self.dt:g}, "
                 f"t0={self.t0:g}{batch})")
+
+
+def hold_last(channels: Mapping[str, np.ndarray], length: int) -> dict[str, np.ndarray]:
+    """Channels (1-D, non-empty) extended to ``length`` samples by holding each one's last
+    sample: the convention for a trace that stops before its horizon (an episode that
+    ends early, a prefix scored as if the system stayed where it is)."""
+    return {c: np.concatenate([v, np.full(length - v.size, v[-1])]) if v.size < length else v
+            for c, v in channels.items()}
 
 
 def stack_traces(traces: list[Trace]) -> Trace:

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import Error, did_you_mean
 from ..options import Param
-from ..trace import Trace, stack_traces
+from ..trace import Trace, hold_last, stack_traces
 from .registry import MAX_SAMPLES
 
 __all__ = ["GymEnv", "GymEpisodeError", "SETTINGS", "check_settings", "channels_for",
@@ -417,9 +417,8 @@ class GymEnv:
                                   "reset and the episode ended before a step")
         data = {k: np.array([r[k] for r in rows], dtype=float) for k in self.channels}
         T = self.steps + 1
-        if len(rows) < T:  # ended early: hold the last sample
-            data = {k: np.concatenate([v, np.full(T - len(v), v[-1])]) for k, v in data.items()}
-        return Trace(data, dt=self.dt, bounds=self.bounds)
+        # an episode that ended early holds its last sample
+        return Trace(hold_last(data, T), dt=self.dt, bounds=self.bounds)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
         """Episodes one by one (a Gymnasium environment steps one state), stacked."""

@@ -71,9 +71,6 @@ class BayesOpt(OptimizerBase):
         self.X.append(np.asarray(x, dtype=float))
         self.Y.append(float(y))
 
-    def stop(self) -> dict[str, Any]:
-        return {}
-
     # the model ----------------------------------------------------------------------
     def outcomes(self) -> np.ndarray:
         """The ``n x m`` outcomes the GPs model (here the value: m = 1)."""
