@@ -244,7 +244,8 @@ def run_study(
     if executor not in EXECUTORS:
         raise Error(f"unknown executor {executor!r}; executors: {', '.join(EXECUTORS)}")
     db = str(db)
-    if not study.runs():
+    grid = study.runs()
+    if not grid:
         cells = ", ".join(f"{m} on {t}" for t, m in study.skipped())
         raise Error(f"study {study.name!r} has no run to do: every cell is one its metric cannot "
                     f"evaluate ({cells}; docs/semantics.md says which formulas each metric "
@@ -254,7 +255,6 @@ def run_study(
     try:
         lock.acquire()
         sid = register_study(store, study, extend=extend)
-        grid = study.runs()
         for key, spec in grid:
             store.run(sid, key, spec)
         states = {r["key"]: r["state"] for r in store.runs(sid)}
