@@ -41,8 +41,9 @@ def optimize(
     ``study``, default ``optimize-TASK-ENV``) and a stopped run resumes where it
     stopped; a run of the same name with another configuration is refused.
     ``threads`` > 1 simulates the points of one batch concurrently (``options=
-    {"batch": q}`` for bo / cbo; a CMA-ES generation): worth it for a slow simulator
-    that releases the GIL, such as MuJoCo. The results do not depend on it.
+    {"batch": q}`` for bo / cbo; a CMA-ES generation): worth it for a simulator that
+    spends its time outside Python (on the Panda, whose inverse kinematics holds the
+    GIL, q = 4 saves only 6-8%). The results do not depend on it.
     """
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         from .study.run import RunError

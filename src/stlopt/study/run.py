@@ -176,9 +176,9 @@ def run_optimization(
     store commits it there). ``done`` replays evaluations already made (a resumed run):
     they are told to the optimiser again instead of being recomputed, so the run
     continues exactly where it stopped. ``threads`` > 1 simulates the points of one
-    ``ask_batch`` concurrently (a slow simulator that releases the GIL, as MuJoCo
-    does); each evaluation keeps its own noise seed, so the results do not depend on
-    it."""
+    ``ask_batch`` concurrently (it pays for a simulator whose time is spent outside
+    Python's GIL); each evaluation keeps its own noise seed, so the results do not
+    depend on it."""
     _check(spec)
     task = spec.task
     env = task.make_env(spec.env_name)
