@@ -21,7 +21,7 @@ def optimize(
     task: Task,
     *,
     metric: str = "smooth",
-    optimizer: str = "cma",
+    optimizer: str = "auto",
     budget: int = 60,
     seed: int = 0,
     environment: str | None = None,
@@ -33,6 +33,10 @@ def optimize(
     threads: int = 1,
 ) -> RunResult:
     """Maximise ``metric`` over ``task``'s parameters with ``optimizer``.
+
+    ``optimizer="auto"`` (the default) chooses the algorithm from the task's number of
+    parameters, the budget and the metric (`stlopt.optim.auto.choose`); the choice and
+    its reason are in ``result.stop["auto"]``.
 
     Returns the run: ``.evaluations`` (each with its parameters, value, the value
     under every metric and whether the specification holds), ``.best``,

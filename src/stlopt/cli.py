@@ -398,8 +398,9 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--metric", default="smooth", help="the metric to maximise (default smooth)")
     from .optim import OPTIMIZERS
 
-    p.add_argument("--optimizer", default="bo",
-                   help=f"one of {', '.join(OPTIMIZERS)} (default bo)")
+    p.add_argument("--optimizer", default="auto",
+                   help=f"one of {', '.join(OPTIMIZERS)} (default auto: chosen from the "
+                   "task's parameters, the budget and the metric, and printed)")
     p.add_argument("--budget", type=int, default=60, help="evaluations (default 60)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env", default=None,
@@ -470,7 +471,9 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
         "best_params": dict(zip(task.param_names, map(float, best.params), strict=True)),
         "best_satisfied": best.satisfied,
         "SR": result.success_rate, "TS": result.first_success,
-        "wall_time": result.wall_time, "db": args.db, "optimizer_notes": result.stop,
+        "wall_time": result.wall_time, "db": args.db,
+        "optimizer_choice": result.stop.get("auto"),
+        "optimizer_notes": {k: v for k, v in result.stop.items() if k != "auto"},
         "values": [e.value for e in result.evaluations],
         "satisfied": [e.satisfied for e in result.evaluations],
     }
@@ -486,7 +489,9 @@ def _progress(total: int, *, initial: int, disable: bool) -> Any:
 def _optimize_show(r: dict[str, Any]) -> str:
     params = ", ".join(f"{k}={v:.4g}" for k, v in r["best_params"].items())
     ts = r["TS"] if r["TS"] is not None else "fail"
-    return "\n".join([
+    choice = r["optimizer_choice"]
+    chose = (f"auto chose {choice['optimizer']}: {choice['reason']}" if choice else None)
+    return "\n".join(([chose] if chose else []) + [
         f"{r['optimizer']} on {r['task']} ({r['environment']}), metric {r['metric']}, "
         f"seed {r['seed']}: {r['budget']} evaluations in {r['wall_time']:.1f} s",
         f"best {r['metric']} = {r['best_value']:.6g} at evaluation {r['best_index']} "

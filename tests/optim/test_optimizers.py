@@ -5,14 +5,22 @@ import pytest
 
 import stlopt
 from stlopt.optim import OPTIMIZERS, make_optimizer
+from stlopt.optim.trace_objective import TraceObjective
+from stlopt.stl import parse
 from stlopt.study import RunConfig, run_optimization
 from stlopt.study.run import RunError, first_success, success_rate
 from stlopt.tasks import paper_task
+from stlopt.trace import Trace
 
 BLACK_BOX = ["random", "cma", "bo"]
+ALGORITHMS = [n for n in OPTIMIZERS if not OPTIMIZERS[n].chooses]  # "auto" picks one of them
 FAST = {"bo-botorch": {"num_restarts": 2, "raw_samples": 64},
         "cbo": {"mc_samples": 32}}
 SLOW = ("bo-botorch", "optuna-gp")  # a GP per suggestion: a shorter budget
+
+
+def value_trace(y):
+    return Trace.from_arrays(dt=0.1, y=np.full(3, y))
 
 
 def sphere(x):
@@ -27,6 +35,8 @@ def drive(name, f, budget, seed=0, dim=4):
     opt = make_optimizer(name, dim, seed=seed, x0=np.full(dim, 0.2), **FAST.get(name, {}))
     if opt.needs_parts:  # one part: the function itself
         opt.compose(lambda Z: Z[..., 0])
+    if opt.needs_trace:  # the trace: the value as a channel, composed by "y > 0" at 0
+        opt.compose_trace(TraceObjective(parse("y > 0"), "space", {}, value_trace(0.0)))
     xs, ys = [], []
     while len(xs) < budget:
         for x in opt.ask_batch()[: budget - len(xs)]:
@@ -34,6 +44,8 @@ def drive(name, f, budget, seed=0, dim=4):
             y = f(x)
             if opt.needs_parts:
                 opt.tell(x, y, parts=[y])
+            elif opt.needs_trace:
+                opt.tell(x, y, trace=value_trace(y))
             else:
                 opt.tell(x, y, grad=sphere_grad(x) if opt.needs_gradient else None)
             xs.append(x)
@@ -41,7 +53,7 @@ def drive(name, f, budget, seed=0, dim=4):
     return np.array(xs), np.array(ys)
 
 
-@pytest.mark.parametrize("name", list(OPTIMIZERS))
+@pytest.mark.parametrize("name", ALGORITHMS)
 def test_improves_on_a_known_function(name):
     budget = 30 if name in SLOW else 60
     _, ys = drive(name, sphere, budget)
@@ -51,7 +63,7 @@ def test_improves_on_a_known_function(name):
         assert ys.max() > -0.05
 
 
-@pytest.mark.parametrize("name", list(OPTIMIZERS))
+@pytest.mark.parametrize("name", ALGORITHMS)
 def test_seeded_reproducibility(name):
     budget = 12
     a, _ = drive(name, sphere, budget, seed=5)
@@ -72,12 +84,12 @@ def test_bad_options_name_themselves():
     with pytest.raises(stlopt.ParameterError, match="must be one of logei, qlognei"):
         make_optimizer("bo-botorch", 3, seed=0, acquisition="ucb")
     with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
-                       r"'cma'\?\); available optimizers: random, cma, bo, cbo, bo-botorch, "
-                       r"optuna-tpe, optuna-gp, gradient"):
+                       r"'cma'\?\); available optimizers: auto, random, cma, bo, cbo, tbo, "
+                       r"bo-botorch, optuna-tpe, optuna-gp, gradient"):
         make_optimizer("cmaes", 3, seed=0)
 
 
-@pytest.mark.parametrize("name", list(OPTIMIZERS))
+@pytest.mark.parametrize("name", ALGORITHMS)
 def test_small_run_on_the_planar_paper_task_beats_nominal(name):
     task = paper_task()
     result = run_optimization(RunConfig(task, "new", name, seed=1, budget=20,
@@ -94,7 +106,7 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
 
     for e in evs[:3]:
         assert e.satisfied == bool(stlopt.satisfied(task.formula, decode_trace(e.trace)))
-    if name in ("random", "bo", "cbo", "bo-botorch"):  # all start with the nominal parameters
+    if name in ("random", "bo", "cbo", "tbo", "bo-botorch"):  # all start with the nominal
         np.testing.assert_allclose(evs[0].params, task.nominal)
 
 

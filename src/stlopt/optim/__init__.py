@@ -13,6 +13,11 @@ def _bool(v: Any) -> bool:
 
 
 OPTIMIZERS.register(OptimizerInfo(
+    "auto", "stlopt.optim.auto:choose",
+    "the default: chosen from the run's parameters, budget and metric (tbo for up to "
+    "30 parameters and 400 evaluations, CMA-ES or Adam beyond); the choice and its "
+    "reason are stored with the run", chooses=True))
+OPTIMIZERS.register(OptimizerInfo(
     "random", "stlopt.optim.random_search:RandomSearch",
     "scrambled Sobol points (the nominal first): the baseline"))
 OPTIMIZERS.register(OptimizerInfo(
@@ -37,6 +42,21 @@ OPTIMIZERS.register(OptimizerInfo(
     (*_BO_OPTIONS, integer("mc_samples", 128, 1, "quasi-Monte Carlo samples of the "
                            "acquisition")),
     needs_parts=True))
+OPTIMIZERS.register(OptimizerInfo(
+    "tbo", "stlopt.optim.trace_bo:TraceBO",
+    "trace composite BO: a GP model of the trace the formula reads, composed by the "
+    "metric's robustness of the whole formula",
+    (integer("n_init", 5, 1, "initial design: the nominal plus Sobol points"),
+     integer("raw_samples", 256, 1, "Sobol candidates per suggestion"),
+     integer("local_samples", 768, 0, "candidates around the best observations"),
+     integer("screen_samples", 8, 1, "trace samples per candidate when screening"),
+     integer("mc_samples", 64, 1, "trace samples per finalist"),
+     integer("finalists", 32, 1, "candidates scored with mc_samples"),
+     integer("components", 32, 1, "directions of the traces' covariance sampled, at most"),
+     integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
+     Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
+           "the previous hyperparameters", _bool)),
+    needs_trace=True))
 OPTIMIZERS.register(OptimizerInfo(
     "bo-botorch", "stlopt.optim.bo_botorch:BoTorchBO",
     "the BoTorch implementation bo replaced (GP + log EI; the bo extra)",

@@ -29,7 +29,8 @@ from scipy.stats import norm, qmc
 
 from .gp import GP
 
-__all__ = ["log_ei", "CompositeLogEI", "maximize", "normal_base_samples"]
+__all__ = ["log_ei", "CompositeLogEI", "candidates", "maximize", "normal_base_samples",
+           "log_mean_softplus"]
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -86,20 +87,23 @@ class CompositeLogEI:
         mean = np.stack([s[0] for s in stats], axis=-1)  # N x m
         sd = np.sqrt(np.stack([s[1] for s in stats], axis=-1))
         Z = mean[:, None, :] + sd[:, None, :] * self.base[None, :, :]  # N x S x m
-        v = (np.asarray(self.combine(Z), dtype=float) - self.best) / self.tau
-        logs = _log_softplus(v) + math.log(self.tau)
-        top = logs.max(axis=1, keepdims=True)
-        return (top[:, 0] + np.log(np.exp(logs - top).mean(axis=1)))
+        return log_mean_softplus(np.asarray(self.combine(Z), dtype=float), self.best,
+                                 self.tau)
 
 
-def maximize(acq: Callable[[np.ndarray], np.ndarray], dim: int, *, rng: np.random.Generator,
-             X: np.ndarray, Y: np.ndarray, n_raw: int = 512, n_local: int = 512,
-             restarts: int = 3, maxiter: int = 40) -> np.ndarray:
-    """A maximiser of ``acq`` (vectorised over rows) on ``[0, 1]^dim``.
+def log_mean_softplus(values: np.ndarray, best: float, tau: float) -> np.ndarray:
+    """log of the mean over the last axis of softplus_tau(values - best): a Monte Carlo
+    log EI from samples ``values`` (N x S) of the composed objective."""
+    logs = _log_softplus((values - best) / tau) + math.log(tau)
+    top = logs.max(axis=1, keepdims=True)
+    return (top[:, 0] + np.log(np.exp(logs - top).mean(axis=1)))
 
-    Candidates: ``n_raw`` Sobol points and ``n_local`` perturbations of the five best
-    observations ``X`` (by ``Y``) at scales 0.01-0.3 of the box; the ``restarts`` best
-    candidates are polished by L-BFGS-B and the best point found is returned."""
+
+def candidates(dim: int, *, rng: np.random.Generator, X: np.ndarray, Y: np.ndarray,
+               n_raw: int, n_local: int) -> np.ndarray:
+    """``n_raw`` Sobol points of ``[0, 1]^dim`` and ``n_local`` perturbations of the
+    five best rows of ``X`` (by ``Y``, mostly the best) at scales 0.01-0.3 of the box,
+    half of them in all coordinates and half in a random few."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         raw = qmc.Sobol(dim, scramble=True, seed=rng).random(n_raw)
@@ -112,7 +116,18 @@ def maximize(acq: Callable[[np.ndarray], np.ndarray], dim: int, *, rng: np.rando
     few[np.arange(n_local), rng.integers(0, dim, n_local)] = True
     mask = np.where((np.arange(n_local) % 2 == 0)[:, None], True, few)
     local = np.clip(centres[pick] + step * mask, 0.0, 1.0)
-    cand = np.vstack([raw, local])
+    return np.vstack([raw, local])
+
+
+def maximize(acq: Callable[[np.ndarray], np.ndarray], dim: int, *, rng: np.random.Generator,
+             X: np.ndarray, Y: np.ndarray, n_raw: int = 512, n_local: int = 512,
+             restarts: int = 3, maxiter: int = 40) -> np.ndarray:
+    """A maximiser of ``acq`` (vectorised over rows) on ``[0, 1]^dim``.
+
+    Candidates: ``n_raw`` Sobol points and ``n_local`` perturbations of the five best
+    observations ``X`` (by ``Y``) at scales 0.01-0.3 of the box; the ``restarts`` best
+    candidates are polished by L-BFGS-B and the best point found is returned."""
+    cand = candidates(dim, rng=rng, X=X, Y=Y, n_raw=n_raw, n_local=n_local)
     values = acq(cand)
     values = np.where(np.isfinite(values), values, -np.inf)
     best_x, best_v = cand[int(np.argmax(values))], float(np.max(values))

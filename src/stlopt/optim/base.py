@@ -5,7 +5,9 @@ reports its value; ``ask_batch()`` returns the points the algorithm would like
 evaluated together (a CMA-ES generation, bo's and cbo's ``batch`` points; one point
 elsewhere). ``stop()`` says why
 it would stop (an empty dict while it wants to go on). Gradient-based optimisers set
-``needs_gradient`` and receive ``grad`` (d/dx of the value on the unit box) in ``tell``.
+``needs_gradient`` and receive ``grad`` (d/dx of the value on the unit box) in ``tell``;
+``needs_parts`` ones the sub-formulas' values (``parts=``), ``needs_trace`` ones the
+evaluation's trace (``trace=``, after ``compose_trace``).
 The run loop, the study runner and the CLI use only these methods.
 """
 
@@ -17,6 +19,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import Error
 from ..options import Param, resolve
 from ..registry import Registry, load
 
@@ -43,6 +46,7 @@ class OptimizerBase:
     name: ClassVar[str] = "?"
     needs_gradient: ClassVar[bool] = False
     needs_parts: ClassVar[bool] = False
+    needs_trace: ClassVar[bool] = False
 
     def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None) -> None:
         self.dim = int(dim)
@@ -64,6 +68,8 @@ class OptimizerInfo:
     option_specs: tuple[Param, ...] = ()
     needs_gradient: bool = False  # told d value / d x: a differentiable environment and metric
     needs_parts: bool = False  # told the sub-formulas' values too (composite BO)
+    needs_trace: bool = False  # told each evaluation's trace, composed with the formula
+    chooses: bool = False  # names no algorithm: the run chooses one (optimizer "auto")
 
     @property
     def options(self) -> dict[str, Any]:
@@ -71,6 +77,10 @@ class OptimizerInfo:
 
     def resolve_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
         return resolve(f"optimizer {self.name!r}", self.option_specs, given)
+
+
+class OptimizerChoiceError(Error, ValueError):
+    """``make_optimizer("auto", ...)``: auto needs the run (budget, metric) to choose."""
 
 
 class OptimizerRegistry(Registry):
@@ -84,6 +94,11 @@ def make_optimizer(name: str, dim: int, *, seed: int, x0: np.ndarray | None = No
                    **options: Any) -> Any:
     """A fresh optimiser ``name`` on ``[0, 1]^dim`` with validated options."""
     info = OPTIMIZERS[name]
+    if info.chooses:
+        raise OptimizerChoiceError(
+            f"optimizer {name!r} is chosen by the run from its budget and metric: pass it "
+            "to stlopt.optimize / RunConfig, or name an algorithm here "
+            "(stlopt.optim.auto.choose tells which one auto picks)")
     resolved = info.resolve_options(options)
     try:
         cls = load(info.target)

@@ -26,12 +26,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
 from scipy.optimize import minimize
 
-__all__ = ["GP", "fit_gp", "prior_mode"]
+__all__ = ["GP", "SharedGP", "fit_gp", "fit_gp_shared", "prior_mode"]
 
 _MIN_LENGTHSCALE = 0.025
 _MIN_NOISE = 1e-4
@@ -172,3 +173,108 @@ def fit_gp(X: np.ndarray, y: np.ndarray, *, start: np.ndarray | None = None,
         _, L, alpha, c = obj.factor(theta)
     Linv = solve_triangular(L, np.eye(n), lower=True, check_finite=False)
     return GP(X, theta, y_mean, y_std, c, Linv, alpha, -float(best.fun), bool(best.success))
+
+
+class _SharedObjective(_Objective):
+    """The negative log posterior of one kernel shared by ``m`` standardised outcome
+    columns (the columns' likelihoods add up; the priors count once)."""
+
+    def __init__(self, X: np.ndarray, Y: np.ndarray) -> None:
+        super().__init__(X, Y)
+        self.m = Y.shape[1]
+
+    def factor(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        ls, noise = np.exp(theta[:-1]), math.exp(theta[-1])
+        Kf = np.exp(-0.5 * (self.D2 / (ls * ls)).sum(-1))
+        L = cholesky(Kf + noise * np.eye(self.n), lower=True, check_finite=False)
+        one = np.ones(self.n)
+        Ki1 = cho_solve((L, True), one, check_finite=False)
+        KiY = cho_solve((L, True), self.y, check_finite=False)
+        c = (one @ KiY) / (one @ Ki1)  # one GLS constant per column
+        return Kf, L, KiY - Ki1[:, None] * c[None, :], c
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        try:
+            Kf, L, alpha, c = self.factor(theta)
+        except np.linalg.LinAlgError:
+            return 1e10, np.zeros_like(theta)
+        ls2 = np.exp(2.0 * theta[:-1])
+        noise = math.exp(theta[-1])
+        R = self.y - c[None, :]
+        loglik = (-0.5 * float((R * alpha).sum()) - self.m * np.log(np.diag(L)).sum()
+                  - 0.5 * self.n * self.m * math.log(2.0 * math.pi)) / self.m
+        Kinv = cho_solve((L, True), np.eye(self.n), check_finite=False)
+        W = (alpha @ alpha.T) / self.m - Kinv
+        grad = np.empty_like(theta)
+        grad[:-1] = 0.5 * np.einsum("ij,ijk->k", W * Kf, self.D2) / ls2
+        grad[-1] = 0.5 * noise * np.trace(W)
+        mu, s = self.ls_prior
+        u = theta[:-1]
+        logprior = float((-u - (u - mu) ** 2 / (2 * s * s)).sum())
+        grad[:-1] += -1.0 - (u - mu) / (s * s)
+        nmu, ns = _NOISE_PRIOR
+        v = theta[-1]
+        logprior += -v - (v - nmu) ** 2 / (2 * ns * ns)
+        grad[-1] += -1.0 - (v - nmu) / (ns * ns)
+        return -(loglik + logprior) / self.n, -grad / self.n
+
+
+@dataclass
+class SharedGP:
+    """GPs of ``m`` outcomes (n x m, standardised per column) with one kernel: the
+    posterior variance is one number per query point, in each column's units times
+    that column's scale."""
+
+    X: np.ndarray
+    theta: np.ndarray
+    y_mean: np.ndarray  # m
+    y_std: np.ndarray  # m
+    constant: np.ndarray  # m, standardised units
+    Linv: np.ndarray
+    alpha: np.ndarray  # n x m
+
+    @property
+    def lengthscales(self) -> np.ndarray:
+        return np.exp(self.theta[:-1])
+
+    def predict(self, Xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior means (N x m, outcome units) and the standardised variance (N)."""
+        Ks = _rbf(np.atleast_2d(Xs), self.X, self.lengthscales)
+        mean = self.constant[None, :] + Ks @ self.alpha
+        V = Ks @ self.Linv.T
+        var = np.clip(1.0 - np.einsum("ij,ij->i", V, V), 1e-12, None)
+        return self.y_mean + self.y_std * mean, var
+
+
+def fit_gp_shared(X: np.ndarray, Y: np.ndarray, *, start: np.ndarray | None = None,
+                  maxiter: int = 200) -> SharedGP:
+    """The MAP kernel shared by the columns of ``Y`` (n x m); as `fit_gp` otherwise."""
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    n, d = X.shape
+    y_mean = Y.mean(axis=0)
+    y_std = Y.std(axis=0, ddof=1) if n > 1 else np.ones(Y.shape[1])
+    y_std = np.where(np.isfinite(y_std) & (y_std > 1e-12), y_std, 1.0)
+    obj = _SharedObjective(X, (Y - y_mean) / y_std)
+    bounds = [(math.log(_MIN_LENGTHSCALE), math.log(1e3))] * d + [(math.log(_MIN_NOISE), 0.0)]
+    starts = [prior_mode(d)] if start is None else [np.asarray(start, dtype=float),
+                                                    prior_mode(d)]
+    best = None
+    for s0 in starts:
+        s0 = np.clip(s0, [b[0] for b in bounds], [b[1] for b in bounds])
+        res = minimize(obj, s0, jac=True, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": maxiter})
+        if best is None or res.fun < best.fun:
+            best = res
+        if start is not None and res.success:
+            break
+    assert best is not None
+    theta = best.x
+    try:
+        _, L, alpha, c = obj.factor(theta)
+    except np.linalg.LinAlgError:
+        theta = theta.copy()
+        theta[-1] = max(theta[-1], math.log(1e-2))
+        _, L, alpha, c = obj.factor(theta)
+    Linv = solve_triangular(L, np.eye(n), lower=True, check_finite=False)
+    return SharedGP(X, theta, y_mean, y_std, np.asarray(c), Linv, alpha)

@@ -8,7 +8,7 @@
     budget = 60
     seeds = 20                # 0..19, or an explicit list [0, 5, 7]
     metrics = ["space", "time", "lse", "smooth", "agm", "avg", "new"]
-    optimizers = ["bo", "cma", "random"]
+    optimizers = ["auto", "cma", "random"]   # the default; auto chooses per run
 
     [metric.lse]              # metric parameters (override the task's)
     k = 10
@@ -159,7 +159,7 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
         raise r.fail("study.budget", f"{budget} evaluations per run: at most {MAX_BUDGET}")
     seeds = _seeds(r, head.get("seeds", 1))
     metrics = r.names(head, "metrics", "study", METRICS, list(METRICS))
-    optimizers = r.names(head, "optimizers", "study", OPTIMIZERS, ["bo", "cma", "random"])
+    optimizers = r.names(head, "optimizers", "study", OPTIMIZERS, ["auto", "cma", "random"])
     n_runs = len(tasks) * len(seeds) * len(metrics) * len(optimizers)
     if n_runs > MAX_RUNS:
         grid = (f"{len(tasks)} tasks x " if multi else "") + (

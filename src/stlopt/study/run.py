@@ -11,8 +11,10 @@ evaluation i is drawn from a seed derived from (run seed, i).
 from __future__ import annotations
 
 import math
+import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,6 +22,7 @@ import numpy as np
 
 from ..errors import Error
 from ..optim import OPTIMIZERS, make_optimizer
+from ..optim.auto import Choice
 from ..scoring import score
 from ..semantics import METRICS, robustness
 from ..tasks import Task
@@ -28,7 +31,8 @@ from .codec import decode_trace, encode_trace
 from .outcome import first_success, success_rate
 
 __all__ = ["RunConfig", "RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
-           "decode_trace", "success_rate", "first_success", "RunError", "check_seed"]
+           "decode_trace", "success_rate", "first_success", "RunError", "check_seed",
+           "resolve_optimizer"]
 
 
 class RunError(Error, ValueError):
@@ -133,26 +137,44 @@ def _noise_seed(seed: int, index: int) -> int:
     return (seed * 1_000_003 + index) % (2**32)
 
 
+def resolve_optimizer(spec: RunConfig) -> tuple[str, dict[str, Any], Choice | None]:
+    """The algorithm a run uses and its options: the named one, or what ``auto``
+    chooses from the run (a pure function of its configuration, so a resumed run
+    chooses the same) with the choice to store beside the run."""
+    info = OPTIMIZERS[spec.optimizer]
+    if not info.chooses:
+        return spec.optimizer, dict(spec.options), None
+    if spec.options:
+        raise RunError(f"optimizer {spec.optimizer!r} takes no options (it chooses them); "
+                       f"name the optimizer to set {', '.join(sorted(spec.options))}")
+    from ..optim.auto import choose
+
+    c = choose(dim=spec.task.dim, budget=spec.budget, metric=spec.metric,
+               differentiable=spec.task.env_info(spec.env_name).differentiable)
+    return c.optimizer, dict(c.options), c
+
+
 def _check(spec: RunConfig) -> None:
     check_seed(spec.seed)
     METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
-    info = OPTIMIZERS[spec.optimizer]
-    info.resolve_options(spec.options)
     if not isinstance(spec.budget, int) or isinstance(spec.budget, bool):
         raise RunError(f"the budget must be an integer number of evaluations, got "
                        f"{spec.budget!r}")
     if spec.budget < 1:
         raise RunError(f"the budget must be at least 1 evaluation, got {spec.budget}")
+    name, options, _ = resolve_optimizer(spec)
+    info = OPTIMIZERS[name]
+    info.resolve_options(options)
     if info.needs_gradient:
         able = METRICS.differentiable()
         if spec.metric not in able:
-            raise RunError(f"optimizer {spec.optimizer!r} needs a metric with gradients "
+            raise RunError(f"optimizer {name!r} needs a metric with gradients "
                            f"({', '.join(able)}); {spec.metric!r} has none")
         from ..envs import ENVIRONMENTS
 
         if not spec.task.env_info(spec.env_name).differentiable:
             able = [n for n, e in ENVIRONMENTS.items() if e.differentiable]
-            raise RunError(f"optimizer {spec.optimizer!r} needs a differentiable environment "
+            raise RunError(f"optimizer {name!r} needs a differentiable environment "
                            f"({', '.join(able)}); {spec.env_name!r} has no gradients")
 
 
@@ -180,21 +202,29 @@ def run_optimization(
     Python's GIL); each evaluation keeps its own noise seed, so the results do not
     depend on it."""
     _check(spec)
+    with one_thread():
+        return _run(spec, on_evaluation, list(done or []), threads)
+
+
+def _run(spec: RunConfig, on_evaluation: Callable[[Evaluation], None] | None,
+         replay: list[Evaluation], threads: int) -> RunResult:
     task = spec.task
+    name, options, choice = resolve_optimizer(spec)
+    info = OPTIMIZERS[name]
     env = task.make_env(spec.env_name)
-    opt = make_optimizer(spec.optimizer, task.dim, seed=spec.seed, x0=task.to_unit(task.nominal),
-                         **spec.options)
-    parts = _Parts(spec) if OPTIMIZERS[spec.optimizer].needs_parts else None
+    opt = make_optimizer(name, task.dim, seed=spec.seed, x0=task.to_unit(task.nominal),
+                         **options)
+    parts = _Parts(spec) if info.needs_parts else None
     if parts is not None:
         opt.compose(parts.combine)
+    traces = _Traces(spec, opt) if info.needs_trace else None
     evaluations: list[Evaluation] = []
-    replay = list(done or [])
     start = time.perf_counter()
     while len(evaluations) < spec.budget:
         X = opt.ask_batch()[: spec.budget - len(evaluations)]
         first = len(evaluations)
         sims = _simulate_ahead(env, task, X, first, len(replay), spec.seed, threads,
-                               opt.needs_gradient)
+                               info.needs_gradient)
         for x in X:
             i = len(evaluations)
             if i < len(replay):
@@ -206,18 +236,21 @@ def run_optimization(
                     raise RunError(f"resume: evaluation {i + 1} of the stored run does not "
                                    "match what the optimiser asks now (different code or "
                                    "settings?); start a fresh run")
-                grad = (_gradient(spec, env, x, _noise_seed(spec.seed, i))[1]
-                        if opt.needs_gradient else None)
-                if parts is not None:
+                if info.needs_gradient:
+                    opt.tell(x, ev.value,
+                             grad=_gradient(spec, env, x, _noise_seed(spec.seed, i))[1])
+                elif parts is not None:
                     opt.tell(x, ev.value, parts=parts.stored(ev, i))
+                elif traces is not None:
+                    opt.tell(x, ev.value, trace=traces.stored(ev, i))
                 else:
-                    opt.tell(x, ev.value, grad=grad)
+                    opt.tell(x, ev.value)
                 evaluations.append(ev)
                 continue
             t0 = time.perf_counter()
             params = task.from_unit(x)
             grad = None
-            if opt.needs_gradient:
+            if info.needs_gradient:
                 trace, grad = _gradient(spec, env, x, seed=_noise_seed(spec.seed, i))
             elif i in sims:
                 trace = sims[i]
@@ -233,16 +266,42 @@ def run_optimization(
             told = parts(trace, value, i) if parts is not None else None
             if told is not None:  # stored exactly: the stored trace is float32
                 values.update(parts.record(told))
+            encoded = encode_trace(trace)
             ev = Evaluation(i, np.asarray(x, dtype=float), params, value, values, sat,
-                            time.perf_counter() - t0, encode_trace(trace))
+                            time.perf_counter() - t0, encoded)
             if told is not None:
                 opt.tell(x, value, parts=told)
+            elif traces is not None:  # told what is stored, so that a resume is exact
+                opt.tell(x, value, trace=traces.stored(ev, i))
             else:
                 opt.tell(x, value, grad=grad)
             evaluations.append(ev)
             if on_evaluation is not None:
                 on_evaluation(ev)
-    return RunResult(spec, evaluations, time.perf_counter() - start, opt.stop())
+    notes = opt.stop()
+    if choice is not None:
+        notes = {"auto": choice.record(), **notes}
+    return RunResult(spec, evaluations, time.perf_counter() - start, notes)
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """One BLAS and torch thread for the run: a GP fit's floating-point sums depend on
+    how BLAS splits them, so a seeded run gives the same evaluations from Python, the
+    command line and a study worker only on one thread (and multi-threaded BLAS on
+    60 x 60 matrices is slower anyway). The caller's settings are restored after."""
+    from threadpoolctl import threadpool_limits
+
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    if torch is not None:
+        torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        if torch is not None and before is not None:
+            torch.set_num_threads(before)
 
 
 class _Parts:
@@ -293,6 +352,31 @@ class _Parts:
             raise RunError(f"evaluation {index + 1}: the {self.spec.metric} AND / OR of the "
                            f"parts ({back!r}) is not the formula's value ({value!r})")
         return out
+
+
+class _Traces:
+    """Each evaluation's trace for optimisers that model it (trace composite BO), and
+    the known function of the trace they compose: the run's formula and metric."""
+
+    def __init__(self, spec: RunConfig, opt: Any) -> None:
+        self.spec, self.opt, self.composed = spec, opt, False
+
+    def stored(self, ev: Evaluation, index: int) -> Trace:
+        """The trace as the store keeps it (a resumed run is told the same)."""
+        try:
+            trace = decode_trace(ev.trace)
+        except Exception as exc:
+            raise RunError(f"resume: the stored trace of evaluation {index + 1} cannot be "
+                           f"read ({exc}); start a fresh run") from None
+        if not self.composed:
+            from ..optim.trace_objective import TraceObjective
+
+            self.opt.compose_trace(TraceObjective(
+                self.spec.task.formula, self.spec.metric,
+                self.spec.params_for(self.spec.metric), trace,
+                bounds=self.spec.task.channel_bounds))
+            self.composed = True
+        return trace
 
 
 def _gradient(spec: RunConfig, env: Any, x: np.ndarray, seed: int | None
