@@ -7,8 +7,8 @@ exists), and iterated in registration order, which is the order tables show.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Iterator, Mapping
+from typing import Any, Generic, Protocol, TypeVar
 
 from .errors import UnknownNameError, did_you_mean
 
@@ -35,15 +35,24 @@ def load(target: Any) -> Any:
         raise missing_extra(exc, f"{attr} ({module})") from None
 
 
-class Registry(Mapping[str, Any]):
-    """Name to entry; refuses duplicates, suggests on a misspelt name (Gymnasium-style)."""
+class _Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+E = TypeVar("E", bound=_Named)
+
+
+class Registry(Mapping[str, E], Generic[E]):
+    """Name to entry; refuses duplicates, suggests on a misspelt name (Gymnasium-style).
+    Typed by its entries (``Registry[MetricInfo]``), so what a lookup returns is known."""
 
     kind = "entry"
 
     def __init__(self) -> None:
-        self._entries: dict[str, Any] = {}
+        self._entries: dict[str, E] = {}
 
-    def register(self, entry: Any) -> None:
+    def register(self, entry: E) -> None:
         if entry.name in self._entries:
             raise ValueError(f"{self.kind} {entry.name!r} is already registered")
         self._entries[entry.name] = entry
@@ -53,7 +62,7 @@ class Registry(Mapping[str, Any]):
         self[name]  # raises with suggestions
         del self._entries[name]
 
-    def __getitem__(self, name: str) -> Any:
+    def __getitem__(self, name: str) -> E:
         try:
             return self._entries[name]
         except KeyError:
@@ -63,7 +72,7 @@ class Registry(Mapping[str, Any]):
                 f"{', '.join(self._entries)}"
             ) from None
 
-    def __iter__(self) -> Any:
+    def __iter__(self) -> Iterator[str]:
         return iter(self._entries)
 
     def __len__(self) -> int:

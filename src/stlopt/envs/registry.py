@@ -123,7 +123,7 @@ class EnvInfo:
             raise EnvSettingsError(f"environment {self.name!r}: {exc}") from None
 
 
-class EnvRegistry(Registry):
+class EnvRegistry(Registry[EnvInfo]):
     """Built-ins, then installed plug-ins (entry points, loaded when a name is missing),
     then ``"module:factory"`` targets named in task files."""
 

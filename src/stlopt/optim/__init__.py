@@ -53,6 +53,10 @@ OPTIMIZERS.register(OptimizerInfo(
      integer("mc_samples", 64, 1, "trace samples per finalist"),
      integer("finalists", 32, 1, "candidates scored with mc_samples"),
      integer("components", 32, 1, "directions of the traces' covariance sampled, at most"),
+     integer("blocks", 4, 1, "time blocks of the trace, each with its own kernel"),
+     Param("prior_share", 0.0, lambda v: 0 <= v < 1, "a number in [0, 1)", "the share of "
+           "the errors' covariance that is a smooth prior, not the observed traces'", float),
+     positive("prior_time", 1.0, "the prior's correlation time in seconds"),
      integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
      Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
            "the previous hyperparameters", _bool)),

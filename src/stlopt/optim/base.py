@@ -83,7 +83,7 @@ class OptimizerChoiceError(Error, ValueError):
     """``make_optimizer("auto", ...)``: auto needs the run (budget, metric) to choose."""
 
 
-class OptimizerRegistry(Registry):
+class OptimizerRegistry(Registry[OptimizerInfo]):
     kind = "optimizer"
 
 

@@ -100,7 +100,7 @@ class MetricInfo:
         return load(self.target)(**self.resolve_params(params))
 
 
-class MetricRegistry(Registry):
+class MetricRegistry(Registry[MetricInfo]):
     """Name to `MetricInfo`; checks the claim names on registration."""
 
     kind = "metric"
