@@ -54,6 +54,8 @@ OPTIMIZERS.register(OptimizerInfo(
      integer("finalists", 32, 1, "candidates scored with mc_samples"),
      integer("components", 32, 1, "directions of the traces' covariance sampled, at most"),
      integer("blocks", 4, 1, "time blocks of the trace, each with its own kernel"),
+     Param("trend", False, lambda v: True, "true or false", "a linear mean in the "
+           "parameters (universal kriging), not a constant", _bool),
      Param("prior_share", 0.0, lambda v: 0 <= v < 1, "a number in [0, 1)", "the share of "
            "the errors' covariance that is a smooth prior, not the observed traces'", float),
      positive("prior_time", 1.0, "the prior's correlation time in seconds"),

@@ -175,34 +175,53 @@ def fit_gp(X: np.ndarray, y: np.ndarray, *, start: np.ndarray | None = None,
     return GP(X, theta, y_mean, y_std, c, Linv, alpha, -float(best.fun), bool(best.success))
 
 
+_SLOPE_PRIOR_VAR = 100.0  # the linear trend's slopes: N(0, 100), standardised units per box
+
+
+def _basis(X: np.ndarray, trend: bool) -> np.ndarray:
+    """The mean function's basis: a constant, and the coordinates for a linear trend."""
+    one = np.ones((len(X), 1))
+    return np.hstack([one, X]) if trend else one
+
+
 class _SharedObjective(_Objective):
     """The negative log posterior of one kernel shared by ``m`` standardised outcome
-    columns (the columns' likelihoods add up; the priors count once)."""
+    columns (the columns' likelihoods add up; the priors count once). The mean is a
+    GLS constant per column or, with ``trend``, a linear function of the inputs with a
+    ridge prior on its slopes (universal kriging): far from the data the prediction
+    follows the trend instead of falling back to a constant, which matters where the
+    outcome is nearly linear in the inputs (a trace sample in waypoint coordinates).
+    The coefficients are profiled out at their optimum, so the gradient in the kernel's
+    hyperparameters is the usual one (the envelope theorem)."""
 
-    def __init__(self, X: np.ndarray, Y: np.ndarray) -> None:
+    def __init__(self, X: np.ndarray, Y: np.ndarray, trend: bool = False) -> None:
         super().__init__(X, Y)
         self.m = Y.shape[1]
+        self.H = _basis(X, trend)
+        self.ridge = np.full(self.H.shape[1], 1.0 / _SLOPE_PRIOR_VAR)
+        self.ridge[0] = 0.0  # a flat prior on the constant
 
     def factor(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
         ls, noise = np.exp(theta[:-1]), math.exp(theta[-1])
         Kf = np.exp(-0.5 * (self.D2 / (ls * ls)).sum(-1))
         L = cholesky(Kf + noise * np.eye(self.n), lower=True, check_finite=False)
-        one = np.ones(self.n)
-        Ki1 = cho_solve((L, True), one, check_finite=False)
+        KiH = cho_solve((L, True), self.H, check_finite=False)
         KiY = cho_solve((L, True), self.y, check_finite=False)
-        c = (one @ KiY) / (one @ Ki1)  # one GLS constant per column
-        return Kf, L, KiY - Ki1[:, None] * c[None, :], c
+        A = self.H.T @ KiH + np.diag(self.ridge)
+        beta = np.linalg.solve(A, self.H.T @ KiY)  # p x m
+        return Kf, L, KiY - KiH @ beta, beta
 
     def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         try:
-            Kf, L, alpha, c = self.factor(theta)
+            Kf, L, alpha, beta = self.factor(theta)
         except np.linalg.LinAlgError:
             return 1e10, np.zeros_like(theta)
         ls2 = np.exp(2.0 * theta[:-1])
         noise = math.exp(theta[-1])
-        R = self.y - c[None, :]
+        R = self.y - self.H @ beta
         loglik = (-0.5 * float((R * alpha).sum()) - self.m * np.log(np.diag(L)).sum()
-                  - 0.5 * self.n * self.m * math.log(2.0 * math.pi)) / self.m
+                  - 0.5 * self.n * self.m * math.log(2.0 * math.pi)
+                  - 0.5 * float((self.ridge[:, None] * beta * beta).sum())) / self.m
         Kinv = cho_solve((L, True), np.eye(self.n), check_finite=False)
         W = (alpha @ alpha.T) / self.m - Kinv
         grad = np.empty_like(theta)
@@ -229,9 +248,10 @@ class SharedGP:
     theta: np.ndarray
     y_mean: np.ndarray  # m
     y_std: np.ndarray  # m
-    constant: np.ndarray  # m, standardised units
+    beta: np.ndarray  # p x m: the mean's coefficients (standardised units)
     Linv: np.ndarray
     alpha: np.ndarray  # n x m
+    trend: bool = False  # the mean is linear in the inputs (else a constant)
 
     @property
     def lengthscales(self) -> np.ndarray:
@@ -239,23 +259,25 @@ class SharedGP:
 
     def predict(self, Xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior means (N x m, outcome units) and the standardised variance (N)."""
-        Ks = _rbf(np.atleast_2d(Xs), self.X, self.lengthscales)
-        mean = self.constant[None, :] + Ks @ self.alpha
+        Xs = np.atleast_2d(Xs)
+        Ks = _rbf(Xs, self.X, self.lengthscales)
+        mean = _basis(Xs, self.trend) @ self.beta + Ks @ self.alpha
         V = Ks @ self.Linv.T
         var = np.clip(1.0 - np.einsum("ij,ij->i", V, V), 1e-12, None)
         return self.y_mean + self.y_std * mean, var
 
 
 def fit_gp_shared(X: np.ndarray, Y: np.ndarray, *, start: np.ndarray | None = None,
-                  maxiter: int = 200) -> SharedGP:
-    """The MAP kernel shared by the columns of ``Y`` (n x m); as `fit_gp` otherwise."""
+                  maxiter: int = 200, trend: bool = False) -> SharedGP:
+    """The MAP kernel shared by the columns of ``Y`` (n x m); as `fit_gp` otherwise
+    (``trend``: a linear mean, see `_SharedObjective`)."""
     X = np.asarray(X, dtype=float)
     Y = np.asarray(Y, dtype=float)
     n, d = X.shape
     y_mean = Y.mean(axis=0)
     y_std = Y.std(axis=0, ddof=1) if n > 1 else np.ones(Y.shape[1])
     y_std = np.where(np.isfinite(y_std) & (y_std > 1e-12), y_std, 1.0)
-    obj = _SharedObjective(X, (Y - y_mean) / y_std)
+    obj = _SharedObjective(X, (Y - y_mean) / y_std, trend)
     bounds = [(math.log(_MIN_LENGTHSCALE), math.log(1e3))] * d + [(math.log(_MIN_NOISE), 0.0)]
     starts = [prior_mode(d)] if start is None else [np.asarray(start, dtype=float),
                                                     prior_mode(d)]
@@ -277,4 +299,4 @@ def fit_gp_shared(X: np.ndarray, Y: np.ndarray, *, start: np.ndarray | None = No
         theta[-1] = max(theta[-1], math.log(1e-2))
         _, L, alpha, c = obj.factor(theta)
     Linv = solve_triangular(L, np.eye(n), lower=True, check_finite=False)
-    return SharedGP(X, theta, y_mean, y_std, np.asarray(c), Linv, alpha)
+    return SharedGP(X, theta, y_mean, y_std, np.asarray(c), Linv, alpha, trend)

@@ -66,14 +66,14 @@ class TraceBO(BayesOpt):
     def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None, n_init: int = 5,
                  raw_samples: int = 256, local_samples: int = 768, screen_samples: int = 8,
                  mc_samples: int = 64, finalists: int = 32, components: int = 32,
-                 blocks: int = 4, prior_share: float = 0.0, prior_time: float = 1.0,
-                 batch: int = 1, warm_start: bool = True) -> None:
+                 blocks: int = 4, trend: bool = False, prior_share: float = 0.0,
+                 prior_time: float = 1.0, batch: int = 1, warm_start: bool = True) -> None:
         super().__init__(dim, seed=seed, x0=x0, n_init=n_init, num_restarts=0,
                          raw_samples=raw_samples, local_samples=local_samples, batch=batch,
                          warm_start=warm_start)
         self.screen_samples, self.mc_samples = screen_samples, mc_samples
         self.finalists, self.components, self.blocks = finalists, components, blocks
-        self.prior_share, self.prior_time = prior_share, prior_time
+        self.prior_share, self.prior_time, self.trend = prior_share, prior_time, trend
         self.V: list[np.ndarray] = []  # the reduced traces told
         self.objective: TraceObjective | None = None
         self._theta: list[np.ndarray] | None = None
@@ -108,7 +108,7 @@ class TraceBO(BayesOpt):
             if cols.size == 0:
                 continue
             start = starts[b] if starts is not None and b < len(starts) else None
-            gp = fit_gp_shared(X, V[:, cols], start=start)
+            gp = fit_gp_shared(X, V[:, cols], start=start, trend=self.trend)
             parts.append((gp, cols))
             thetas.append(gp.theta)
         self._theta = thetas if len(thetas) == len(self._blocks(V.shape[1])) else None
