@@ -223,7 +223,7 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         if complete is None:
             raise UsageError("no metric could score this trace")
         columns["complete"] = complete.astype(int)
-        csv_text = _csv(columns)
+        csv_text = _csv(columns, step=trace.dt)
         if out_path is not None:
             out_path.write_text(csv_text)
             result["out"] = args.out
@@ -264,11 +264,16 @@ def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, An
     return {k: v for k, v in params.items() if k in specs}
 
 
-def _csv(columns: dict[str, np.ndarray]) -> str:
+def _csv(columns: dict[str, np.ndarray], step: float | None = None) -> str:
+    """Columns as CSV text; with ``step``, the ``t`` column to a millionth of it (epoch
+    times keep their fraction)."""
+    from .logs.csvlog import time_text
+
     names = list(columns)
     rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.10g}" for v in row) for row in rows]
+    lines += [",".join(time_text(v, step) if step and n == "t" else f"{v:.10g}"
+                       for n, v in zip(names, row, strict=True)) for row in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -284,7 +289,7 @@ def _eval_show(result: dict[str, Any]) -> str:
     rows = [(m, v["robustness"] if "n/a" not in v else v["n/a"])
             for m, v in result["metrics"].items()]
     return (_table(["metric", "robustness"], rows) +
-            f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:g} s)")
+            f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:.15g} s)")
 
 
 # ------------------------------------------------------------------- simulate
@@ -724,10 +729,10 @@ def _monitor_args(p: argparse.ArgumentParser) -> None:
 
 def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     """Reads CSV lines (a header first) and writes ``t,value`` lines as each value
-    becomes known, flushing each: usable at the end of a pipe from a running robot."""
-    import csv
-
-    from .monitor import Monitor, MonitorError
+    becomes known, flushing each: usable at the end of a pipe from a running robot.
+    The rows are read by `logs.csvlog.CsvRows`, the reader of ``eval``; the monitor gets
+    times relative to the first row's (exact for epoch stamps), printed back absolute."""
+    from .logs.csvlog import CsvRows
 
     text, source = _read_spec(args.spec)
     formula = parse(text, source=source)
@@ -737,19 +742,23 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     except OSError as exc:
         raise UsageError(f"cannot read {args.input}: {exc.strerror or exc}") from None
     params, bounds = _parse_params(args.param), _parse_bounds(args.bounds)
-    rows = csv.reader(stream)
     try:
-        header = [h.strip().lstrip("\ufeff") for h in next(rows)]
-    except StopIteration:
-        raise UsageError(f"{where}: no CSV header (t,x,y,...)") from None
-    time_col = args.time_column or next((h for h in ("t", "time") if h in header), None)
-    if time_col is None or time_col not in header:
-        raise UsageError(f"{where}: no time column {args.time_column or 't or time'!r} in the "
-                         f"header {','.join(header)}")
-    ti = header.index(time_col)
-    names = [h for h in header if h != time_col]
-    pending: list[tuple[float, dict[str, float]]] = []
+        return _monitor_rows(CsvRows(stream, where, time_column=args.time_column,
+                                     missing=False), args, formula, params, bounds)
+    finally:
+        if stream is not sys.stdin:
+            stream.close()
+
+
+def _monitor_rows(rows: Any, args: argparse.Namespace, formula: Any, params: dict[str, Any],
+                  bounds: dict[str, tuple[float, float]]) -> dict[str, Any]:
+    from .logs.csvlog import time_text
+    from .monitor import Monitor, MonitorError
+
+    where, names = rows.where, rows.channels
+    pending: list[tuple[float, dict[str, float], int]] = []
     emitted = 0
+    step = args.dt
 
     def start(dt: float) -> Monitor:
         """The monitor, checked against the header, before anything is written."""
@@ -760,7 +769,7 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
         missing = [c for c in made.channels if c not in names]
         if missing:
             raise UsageError(f"{where}: the specification reads {', '.join(missing)}, which "
-                             f"the header ({','.join(header)}) does not have")
+                             f"the header ({','.join(rows.header)}) does not have")
         print("t,value", flush=True)
         return made
 
@@ -769,37 +778,27 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
         try:
             verdicts = mon.update(t, **sample)  # type: ignore[union-attr]
         except MonitorError as exc:
-            raise UsageError(f"{where}: line {line}: {exc}") from None
+            shift = f" (times relative to the first row's, {rows.origin!r})" if rows.origin \
+                else ""
+            raise UsageError(f"{where}: line {line}: {exc}{shift}") from None
         for v in verdicts:
-            print(f"{v.t:.10g},{v.value!r}", flush=True)
+            print(f"{time_text(rows.origin + v.t, step)},{v.value!r}", flush=True)
             emitted += 1
 
     mon: Monitor | None = None if args.dt is None else start(args.dt)
-    line = 1
     for row in rows:
-        line += 1
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != len(header):
-            raise UsageError(f"{where}: line {line} has {len(row)} fields, the header "
-                             f"{len(header)}")
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            raise UsageError(f"{where}: line {line}: not a number in {row!r}") from None
-        sample = {n: v for n, v in zip(header, values, strict=True) if n != time_col}
+        sample = dict(zip(names, row.values, strict=True))
         if mon is None:  # the step comes from the first two time stamps
-            pending.append((values[ti], sample))
+            pending.append((row.t, sample, row.line))
             if len(pending) < 2:
                 continue
-            mon = start(pending[1][0] - pending[0][0])
-            for k, (pt, ps) in enumerate(pending):
-                feed(pt, ps, line - 1 + k)
+            step = pending[1][0] - pending[0][0]
+            mon = start(step)
+            for pt, ps, pl in pending:
+                feed(pt, ps, pl)
             pending = []
             continue
-        feed(values[ti], sample, line)
-    if stream is not sys.stdin:
-        stream.close()
+        feed(row.t, sample, row.line)
     if mon is None and pending:
         raise UsageError(f"{where}: one sample gives no time step; give --dt")
     if mon is None:

@@ -10,7 +10,6 @@ for `resample`, so no interpolation ever happens silently.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -208,7 +207,8 @@ class Trace:
     ) -> Trace:
         """Channels with explicit time stamps ``t`` (1-D, strictly increasing).
 
-        Stamps must be uniform (relative tolerance 1e-6 of the step) unless
+        Stamps must be uniform (to 1e-6 of the step, plus the stamps' own float spacing:
+        epoch seconds are 2.4e-7 s apart in their last bit) unless
         ``resample=DT`` is given, which interpolates every channel linearly onto the
         grid ``t[0], t[0] + DT, ...`` up to ``t[-1]``. A channel may be called ``t``;
         channels named ``resample``, ``bounds`` or ``source`` need `from_dict`.
@@ -224,7 +224,11 @@ class Trace:
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
         source: str = "the time stamps",
+        origin: float | None = None,
     ) -> Trace:
+        """``origin``: when given, ``t`` is relative to it (exact differences of decimal
+        stamps, `logs.csvlog`); else ``t`` is absolute and its float spacing is allowed
+        for in the uniformity check."""
         t = _time_stamps(t, source)
         if t.ndim != 1:
             raise TraceError(f"{source} must be 1-D, got shape {t.shape}")
@@ -249,20 +253,28 @@ class Trace:
                 raise TraceError(
                     f"channel {k!r} has {n} samples but there are {t.size} time stamps"
                 )
+        if origin is None:
+            # absolute float stamps: each is off its true time by up to half an ulp of its
+            # magnitude (1.2e-7 s at epoch times), which is not jitter
+            slack = 2 * float(np.spacing(np.abs(t).max()))
+            origin, t = float(t[0]), t - t[0]
+        else:
+            slack = 2 * float(np.spacing(np.abs(t).max()))
         if resample is not None:
-            return resample_samples(t, channels, _number("resample", resample), bounds=bounds)
+            return resample_samples(t, channels, _number("resample", resample), bounds=bounds,
+                                    origin=origin)
         if t.size == 1:
             raise TraceError("one time stamp gives no time step; use from_arrays(dt=...)")
         dt = (t[-1] - t[0]) / (t.size - 1)
         dev = np.abs(steps - dt)
-        if (dev > _UNIFORM_RTOL * dt).any():
+        if (dev > _UNIFORM_RTOL * dt + 2 * slack).any():
             i = int(np.argmax(dev))
             raise TraceError(
                 f"{source} are not uniform: the step is {steps[i]:g} s between rows {i} and "
                 f"{i + 1} but {dt:g} s on average (min {steps.min():g}, max {steps.max():g}); "
                 "pass resample=DT to interpolate onto a uniform grid"
             )
-        return cls(channels, dt=dt, t0=float(t[0]), bounds=bounds)
+        return cls(channels, dt=dt, t0=origin + float(t[0]), bounds=bounds)
 
     @classmethod
     def from_dict(
@@ -298,70 +310,10 @@ class Trace:
         Every column needs a distinct, non-empty name (a leading byte-order mark is
         dropped); channels may have any name, ``t`` included when another column is time.
         """
-        if not isinstance(path, str | Path):
-            raise TraceError(f"from_csv takes a file path, got {type(path).__name__}")
-        path = Path(path)
-        rows: list[list[str]] = []
-        try:
-            with path.open(newline="", encoding="utf-8-sig") as fh:
-                reader = csv.reader(fh)
-                try:
-                    rows = [r for r in reader if r and any(c.strip() for c in r)]
-                except csv.Error as exc:
-                    raise TraceError(f"{path}:{reader.line_num}: not a readable CSV row: "
-                                     f"{exc}") from None
-        except OSError as exc:
-            raise TraceError(f"cannot read trace file {str(path)!r}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise TraceError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
-                             "cannot be decoded); is it a binary file?") from None
-        if not rows:
-            raise TraceError(f"{path}: the file is empty")
-        header = [h.strip() for h in rows[0]]
-        first: dict[str, int] = {}
-        for j, h in enumerate(header, start=1):
-            if not h:
-                raise TraceError(f"{path}:1: column {j} of the header has no name")
-            if not h.isprintable():
-                raise TraceError(f"{path}:1: the name of column {j}, {h!r}, holds a control "
-                                 "character; is it a binary file?")
-            if h in first:
-                raise TraceError(f"{path}:1: columns {first[h]} and {j} are both named {h!r}")
-            first[h] = j
-        if time_column is None:
-            named = [h for h in header if h.lower() in ("t", "time")]
-            if not named:
-                raise TraceError(f"{path}: no time column: name it 't' or 'time', or pass "
-                                 f"time_column= (the columns are {', '.join(header)})")
-            if len(named) > 1:
-                raise TraceError(f"{path}: columns {' and '.join(map(repr, named))} could each "
-                                 "be the time column; pass time_column= to choose")
-            time_column = named[0]
-        if time_column not in header:
-            raise TraceError(f"{path}: no column {time_column!r}; columns are {', '.join(header)}")
-        if len(header) < 2:
-            raise TraceError(f"{path}: needs a time column and at least one channel column")
-        data = np.empty((len(rows) - 1, len(header)))
-        for i, row in enumerate(rows[1:], start=2):
-            if len(row) != len(header):
-                raise TraceError(
-                    f"{path}:{i}: {len(row)} fields, but the header has {len(header)}"
-                )
-            for j, cell in enumerate(row):
-                try:
-                    data[i - 2, j] = float(cell)
-                except ValueError:
-                    raise TraceError(
-                        f"{path}:{i}: column {header[j]!r} holds {cell.strip()!r}, not a number"
-                    ) from None
-        tcol = header.index(time_column)
-        chans = {h: data[:, j] for j, h in enumerate(header) if j != tcol}
-        try:
-            return cls._from_samples(data[:, tcol], chans, resample=resample, bounds=bounds,
-                                     source=f"{path}: the time stamps")
-        except TraceError as exc:
-            msg = str(exc)
-            raise TraceError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+        from .logs.csvlog import read_csv
+
+        origin, chans = read_csv(path, time_column=time_column)
+        return _from_columns(cls, str(path), origin, chans, resample=resample, bounds=bounds)
 
     @classmethod
     def from_pandas(
@@ -485,8 +437,10 @@ def resample_samples(
     dt: float,
     *,
     bounds: Mapping[str, tuple[float, float]] | None = None,
+    origin: float = 0.0,
 ) -> Trace:
-    """Linear interpolation of ``channels`` (stamped ``t``) onto a uniform grid of step ``dt``."""
+    """Linear interpolation of ``channels`` (stamped ``origin + t``) onto a uniform grid of
+    step ``dt``; a channel may have its own stamps, given as ``(t, values)``."""
     if not (math.isfinite(dt) and dt > 0):
         raise TraceError(f"resample step must be positive, got {dt}")
     span = (t[-1] - t[0]) / dt
@@ -498,14 +452,46 @@ def resample_samples(
         grid = t[0] + dt * np.arange(n)
         out = {}
         for k, v in channels.items():
+            own = t
+            if isinstance(v, tuple):
+                own, v = v
             v = _to_numpy(_as_array(k, v))
-            flat = v.reshape(-1, t.size)
-            out[k] = np.stack([np.interp(grid, t, row) for row in flat]).reshape(
+            flat = v.reshape(-1, own.size)
+            out[k] = np.stack([np.interp(grid, own, row) for row in flat]).reshape(
                 *v.shape[:-1], n)
     except MemoryError:
         raise TraceError(f"resample={dt:g} s makes {n} samples per channel, more than this "
                          "machine's memory holds; resample more coarsely") from None
-    return Trace(out, dt=dt, t0=float(t[0]), bounds=bounds)
+    return Trace(out, dt=dt, t0=origin + float(t[0]), bounds=bounds)
+
+
+def _from_columns(cls: type[Trace], where: str, origin: float,
+                  chans: Mapping[str, tuple[np.ndarray, np.ndarray]], *,
+                  resample: float | None, bounds: Any) -> Trace:
+    """A trace of a read log's channels (`logs.csvlog.read_csv`): one uniform grid, or
+    resampled onto one; channels with their own time stamps need ``resample``."""
+    stamps = [t for t, _ in chans.values()]
+    shared = all(s is stamps[0] for s in stamps)
+    try:
+        if shared:
+            return cls._from_samples(stamps[0], {k: v for k, (_, v) in chans.items()},
+                                     resample=resample, bounds=bounds, origin=origin,
+                                     source=f"{where}: the time stamps")
+        if resample is None:
+            sparse = next(k for k, (t, _) in chans.items() if t.size < max(map(len, stamps)))
+            raise TraceError(f"{where}: channel {sparse!r} has empty cells (its own time "
+                             "stamps); pass resample=DT to interpolate onto a uniform grid, "
+                             "or evaluate in dense time (stlopt.logs.Log)")
+        lo = max(float(t[0]) for t in stamps)
+        hi = min(float(t[-1]) for t in stamps)
+        if hi <= lo:
+            raise TraceError(f"{where}: the channels' time spans do not overlap")
+        grid = np.array([lo, hi])
+        return resample_samples(grid, dict(chans), _number("resample", resample),
+                                bounds=bounds, origin=origin)
+    except TraceError as exc:
+        msg = str(exc)
+        raise TraceError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 def resample(t: Any, /, *, dt: float, bounds: Mapping[str, tuple[float, float]] | None = None,
