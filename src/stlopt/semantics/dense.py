@@ -1,0 +1,332 @@
+"""Space robustness in continuous time, for signals known only at their own time stamps.
+
+A recorded channel is a list of ``(t_i, x_i)`` with its own, irregular stamps. Between
+stamps it is given one of two readings, chosen by the caller and never silently:
+
+- ``"hold"`` (zero-order hold): ``x(t) = x_i`` on ``[t_i, t_{i+1})``, the last sample held
+  to the log's end. Robustness signals stay right-continuous step functions: the
+  window of ``F[a,b]`` at ``t`` meets the step ``i`` exactly when ``t`` lies in
+  ``[t_i - b, t_{i+1} - a)``, so every operator maps step functions to step functions
+  and the result is exact.
+- ``"linear"``: ``x`` is the piecewise-linear interpolation of the samples, defined on
+  ``[t_0, t_n]``. Robustness is computed exactly as a piecewise-linear function (Donze,
+  Ferrere and Maler, "Efficient robust monitoring for STL", CAV 2013): a min / max of
+  two such functions gains the points where they cross, and ``sup`` of ``f`` over
+  ``[t + a, t + b]`` is ``max(f(t + a), f(t + b), max of the vertices of f inside)``,
+  which is linear between the times ``s_i - a`` and ``s_i - b`` where a vertex enters or
+  leaves the window, plus crossings. Predicates must then be affine in the channels
+  (``abs`` is allowed: it gains the zero crossings); a product of channels is not
+  piecewise linear and is refused.
+
+Both readings cover the space metric's fragment without until / release (those are
+refused with the reason); docs/logs.md states the semantics and docs/semantics.md
+section 5 is unchanged. Times here are relative to the log's origin; the value at one
+time needs ``t + horizon`` inside the log, as the discrete evaluator does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import EvaluationError, HorizonError, UnknownChannelError, did_you_mean
+from ..stl import ast
+from ..stl.printer import to_text
+from ..stl.transforms import channels as formula_channels
+from ..stl.transforms import horizon
+
+__all__ = ["Piecewise", "INTERPOLATIONS", "dense_robustness", "dense_signal"]
+
+INTERPOLATIONS = ("hold", "linear")
+
+
+@dataclass(frozen=True)
+class Piecewise:
+    """A signal on ``[t[0], end]``: linear between the vertices ``(t, v)``, or (``hold``)
+    ``v[i]`` on ``[t[i], t[i+1])`` and ``v[-1]`` on ``[t[-1], end]``."""
+
+    t: np.ndarray
+    v: np.ndarray
+    end: float
+    kind: str
+
+    @property
+    def start(self) -> float:
+        return float(self.t[0])
+
+    def at(self, x: float | np.ndarray) -> np.ndarray:
+        """Values at times ``x`` inside the domain."""
+        if self.kind == "linear":
+            return np.interp(x, self.t, self.v)
+        return self.v[np.clip(np.searchsorted(self.t, x, side="right") - 1, 0, None)]
+
+    def clip(self, lo: float, hi: float) -> Piecewise:
+        """The same signal on ``[lo, hi]`` (inside its domain)."""
+        if self.kind == "linear":
+            t = np.unique(np.concatenate([[lo], self.t[(self.t > lo) & (self.t < hi)], [hi]]))
+        else:
+            t = np.concatenate([[lo], self.t[(self.t > lo) & (self.t <= hi)]])
+        return Piecewise(t, self.at(t), hi, self.kind)
+
+
+# ------------------------------------------------------------------ pointwise algebra
+def _common(sigs: list[Piecewise]) -> tuple[np.ndarray, float]:
+    """The breakpoints of every signal on their common domain ``[lo, hi]``: vertices and
+    both ends (linear), or step starts (hold, where a step may start at ``hi``)."""
+    lo = max(s.start for s in sigs)
+    hi = min(s.end for s in sigs)
+    if sigs[0].kind == "hold":
+        inner = np.concatenate([s.t[(s.t > lo) & (s.t <= hi)] for s in sigs])
+        return np.unique(np.concatenate([[lo], inner])), hi
+    inner = np.concatenate([s.t[(s.t > lo) & (s.t < hi)] for s in sigs])
+    return np.unique(np.concatenate([[lo], inner, [hi]])), hi
+
+
+def _crossings(t: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Times strictly inside segments where the linear ``d`` changes sign."""
+    i = np.flatnonzero(d[:-1] * d[1:] < 0)
+    return t[i] + (t[i + 1] - t[i]) * (d[i] / (d[i] - d[i + 1]))
+
+
+def extreme(sigs: list[Piecewise], *, upper: bool) -> Piecewise:
+    """The pointwise max (``upper``) or min of signals of one kind, exactly."""
+    pick = np.maximum if upper else np.minimum
+    out = sigs[0]
+    for other in sigs[1:]:
+        grid, end = _common([out, other])
+        a, b = out.at(grid), other.at(grid)
+        if out.kind == "linear":
+            cross = _crossings(grid, a - b)
+            if cross.size:
+                grid = np.sort(np.concatenate([grid, cross]))
+                a, b = out.at(grid), other.at(grid)
+        out = Piecewise(grid, pick(a, b), end, out.kind)
+    return out
+
+
+def _combine(x: Piecewise, y: Piecewise, fn: object) -> Piecewise:
+    grid, end = _common([x, y])
+    return Piecewise(grid, fn(x.at(grid), y.at(grid)), end, x.kind)  # type: ignore[operator]
+
+
+# ------------------------------------------------------------------ windows
+def _range_max(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``max(v[lo_j : hi_j + 1])`` for each j (``-inf`` where empty), in O(n log n) time
+    and O(n) memory: a sparse table built one level at a time, each query answered at
+    the level of its length."""
+    out = np.full(lo.shape, -np.inf)
+    length = hi - lo + 1
+    ok = length > 0
+    if not ok.any():
+        return out
+    level = np.zeros(lo.shape, dtype=np.int64)
+    level[ok] = np.floor(np.log2(length[ok])).astype(np.int64)
+    table = v.astype(float, copy=True)
+    for k in range(int(level.max()) + 1):
+        q = ok & (level == k)
+        if q.any():
+            out[q] = np.maximum(table[lo[q]], table[hi[q] - (1 << k) + 1])
+        width = 1 << k
+        table = np.maximum(table[:-width], table[width:]) if table.size > width else table
+    return out
+
+
+def window_max(f: Piecewise, a: float, b: float) -> Piecewise:
+    """``g(t) = sup of f over [t + a, t + b]`` on ``[f.start, f.end - b]``.
+
+    The caller has checked the horizon; ``end - b`` a rounding below ``start`` (a window
+    that spans the log exactly, ``0.1 + 0.2`` against ``0.3``) is the one point ``start``."""
+    lo, hi = f.start, max(f.start, f.end - b)
+    if f.kind == "hold":
+        nxt = np.append(f.t[1:], np.inf)  # the last step reaches the end (inclusive)
+        enter, leave = f.t - b, nxt - a  # step i is in the window for t in [enter, leave)
+        cand = np.concatenate([[lo], enter, leave])
+        e = np.unique(cand[(cand >= lo) & (cand <= hi)])
+        first = np.searchsorted(leave, e, side="right")
+        last = np.searchsorted(enter, e, side="right") - 1
+        return Piecewise(e, _range_max(f.v, first, last), hi, "hold")
+    s = f.t
+    cand = np.concatenate([[lo, hi], s - a, s - b])
+    e = np.unique(cand[(cand >= lo) & (cand <= hi)])
+    ends = extreme([Piecewise(e, f.at(e + a), hi, "linear"),
+                    Piecewise(e, f.at(e + b), hi, "linear")], upper=True)
+    if e.size == 1:  # a one-point domain (the horizon spans the log): no pieces, so the
+        # vertices inside the window are taken directly
+        inside = f.v[(s >= lo + a) & (s <= lo + b)]
+        top = max(float(ends.v.max()), float(inside.max()) if inside.size else -math.inf)
+        return Piecewise(ends.t[:1], np.array([top]), hi, "linear")
+    mid = (e[:-1] + e[1:]) / 2  # the vertices strictly inside the window on each piece
+    inside = _range_max(f.v, np.searchsorted(s - a, mid, side="left"),
+                        np.searchsorted(s - b, mid, side="right") - 1)
+    g, h = ends.t, ends.v
+    piece = np.clip(np.searchsorted(e, g, side="right") - 1, 0, mid.size - 1)
+    m = inside[piece]
+    # a segment of g lies in one piece: the one of its left end
+    d0, d1 = h[:-1] - m[:-1], h[1:] - m[:-1]
+    i = np.flatnonzero(d0 * d1 < 0)
+    cross_t = g[i] + (g[i + 1] - g[i]) * (d0[i] / (d0[i] - d1[i]))
+    t = np.concatenate([g, cross_t])
+    v = np.concatenate([np.maximum(h, m), m[i]])
+    order = np.argsort(t, kind="stable")
+    return Piecewise(t[order], v[order], hi, "linear")
+
+
+def _negate(f: Piecewise) -> Piecewise:
+    return Piecewise(f.t, -f.v, f.end, f.kind)
+
+
+# ------------------------------------------------------------------ the recursion
+def _constant(value: float, like: Piecewise) -> Piecewise:
+    t = np.array([like.start]) if like.kind == "hold" else np.array([like.start, like.end])
+    return Piecewise(t, np.full(t.size, float(value)), like.end, like.kind)
+
+
+class _Dense:
+    def __init__(self, signals: Mapping[str, Piecewise], kind: str, root: ast.Formula) -> None:
+        self.signals, self.kind, self.root = signals, kind, root
+        self.domain = next(iter(signals.values()))
+
+    def expr(self, e: ast.Expr, where: ast.Predicate) -> Piecewise | float:
+        if isinstance(e, ast.Var):
+            return self.signals[e.name]
+        if isinstance(e, ast.Const):
+            return float(e.value)
+        if isinstance(e, ast.Neg):
+            x = self.expr(e.operand, where)
+            return -x if isinstance(x, float) else _negate(x)
+        if isinstance(e, ast.Abs):
+            x = self.expr(e.operand, where)
+            if isinstance(x, float):
+                return abs(x)
+            if x.kind == "linear":
+                return extreme([x, _negate(x)], upper=True)
+            return Piecewise(x.t, np.abs(x.v), x.end, x.kind)
+        left, right = self.expr(e.left, where), self.expr(e.right, where)
+        ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
+        fn = ops[e.op]
+        if isinstance(left, float) and isinstance(right, float):
+            return float(fn(left, right))
+        product = e.op == "*" and not (isinstance(left, float) or isinstance(right, float))
+        quotient = e.op == "/" and not isinstance(right, float)
+        if self.kind == "linear" and (product or quotient):
+            raise EvaluationError(
+                f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
+                "value between samples is not piecewise linear: linear interpolation "
+                "cannot evaluate it exactly; use interpolation 'hold' or resample")
+        if isinstance(left, float):
+            left = _constant(left, right)  # type: ignore[arg-type]
+        if isinstance(right, float):
+            right = _constant(right, left)
+        with np.errstate(all="ignore"):
+            return _combine(left, right, fn)
+
+    def predicate(self, p: ast.Predicate) -> Piecewise:
+        diff = ast.BinOp("-", p.lhs, p.rhs) if p.op in (">", ">=") else \
+            ast.BinOp("-", p.rhs, p.lhs)
+        value = self.expr(diff, p)
+        if isinstance(value, float):
+            value = _constant(value, self.domain)
+        bad = ~np.isfinite(value.v)
+        if bad.any():
+            t = float(value.t[int(np.argmax(bad))])
+            raise EvaluationError(f"{to_text(p)!r} is not finite at t = {t:g} s (a division "
+                                  "by zero or an overflow)")
+        return value
+
+    def run(self, f: ast.Formula) -> Piecewise:
+        if isinstance(f, ast.Predicate):
+            return self.predicate(f)
+        if isinstance(f, ast.Not):
+            return _negate(self.run(f.child))
+        if isinstance(f, ast.And | ast.Or):
+            return extreme([self.run(c) for c in f.children], upper=isinstance(f, ast.Or))
+        if isinstance(f, ast.Eventually):
+            return window_max(self.run(f.child), f.interval.a, f.interval.b)
+        if isinstance(f, ast.Always):
+            inner = _negate(self.run(f.child))
+            return _negate(window_max(inner, f.interval.a, f.interval.b))
+        raise EvaluationError(
+            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
+            "resample onto a uniform grid (resample=DT) for the discrete semantics")
+
+
+def _signals(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.ndarray]],
+             kind: str, end: float | None) -> dict[str, Piecewise]:
+    if kind not in INTERPOLATIONS:
+        raise EvaluationError(f"interpolation must be 'hold' or 'linear', got {kind!r}")
+    names = sorted(formula_channels(formula)) or list(channels)[:1]
+    out = {}
+    for name in names:
+        if name not in channels:
+            raise UnknownChannelError(
+                f"unknown channel {name!r}{did_you_mean(name, list(channels))} in the "
+                f"specification; the log has channels: {', '.join(channels)}")
+        t, v = (np.asarray(a, dtype=float) for a in channels[name])
+        if t.ndim != 1 or t.shape != v.shape or t.size == 0:
+            raise EvaluationError(f"channel {name!r}: time stamps and values must be 1-D "
+                                  f"arrays of one length, got {t.shape} and {v.shape}")
+        if not (np.isfinite(t).all() and np.isfinite(v).all()):
+            raise EvaluationError(f"channel {name!r} holds a non-finite time or value")
+        steps = np.diff(t)
+        if (steps <= 0).any():
+            i = int(np.argmax(steps <= 0))
+            raise EvaluationError(f"channel {name!r}: its time stamps are not strictly "
+                                  f"increasing at sample {i + 1} (t = {t[i + 1]!r} after "
+                                  f"{t[i]!r})")
+        out[name] = (t, v)
+    last = max(float(t[-1]) for t, _ in out.values()) if end is None else float(end)
+    sigs = {}
+    for name, (t, v) in out.items():
+        stop = float(t[-1]) if kind == "linear" else last
+        sigs[name] = Piecewise(t, v, stop, kind)
+    lo = max(s.start for s in sigs.values())
+    hi = min(s.end for s in sigs.values())
+    if hi < lo:
+        raise EvaluationError("the channels' time spans do not overlap: "
+                              + ", ".join(f"{k} [{s.start:g}, {s.end:g}]"
+                                          for k, s in sigs.items()))
+    return {k: s.clip(lo, hi) for k, s in sigs.items()}
+
+
+def dense_signal(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                 *, interpolation: str = "hold", end: float | None = None) -> Piecewise:
+    """The robustness signal of ``formula`` on ``[start, end - horizon]``, exactly.
+
+    ``channels`` maps a name to ``(t, values)``, each channel with its own stamps;
+    ``end`` (hold only) is where the log ends, by default its last stamp."""
+    sigs = _signals(formula, channels, interpolation, end)
+    _check_horizon(formula, sigs, None)
+    return _Dense(sigs, interpolation, formula).run(formula)
+
+
+def _check_horizon(formula: ast.Formula, sigs: Mapping[str, Piecewise],
+                   at: float | None) -> float:
+    """The evaluation time (``at``, default the common start), checked to lie in the log
+    with its horizon after it."""
+    first = next(iter(sigs.values()))
+    start, stop = first.start, first.end
+    t = start if at is None else float(at)
+    if not math.isfinite(t) or t < start:
+        raise EvaluationError(f"t = {t:g} s is before the log's first time with every channel "
+                              f"({start:g} s)")
+    hrz = horizon(formula)
+    if t + hrz > stop + 1e-9 * max(1.0, abs(stop)):
+        raise HorizonError(f"the log ends at {stop:g} s, but evaluating at t = {t:g} s needs "
+                           f"it up to {t + hrz:g} s (the specification's horizon is "
+                           f"{hrz:g} s)")
+    return t
+
+
+def dense_robustness(formula: ast.Formula,
+                     channels: Mapping[str, tuple[np.ndarray, np.ndarray]], *,
+                     interpolation: str = "hold", at: float | None = None,
+                     end: float | None = None) -> float:
+    """The robustness at time ``at`` (default: the first time every channel read has a
+    sample), which needs ``at + horizon`` inside the log."""
+    sigs = _signals(formula, channels, interpolation, end)
+    t = _check_horizon(formula, sigs, at)
+    sig = _Dense(sigs, interpolation, formula).run(formula)
+    return float(sig.at(min(max(t, sig.start), sig.end)))
