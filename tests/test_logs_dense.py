@@ -207,3 +207,49 @@ def test_refusals_name_the_problem():
         dense_robustness(stlopt.parse("x > 0"), ch, interpolation="cubic")
     with pytest.raises(EvaluationError, match="before the log's first time"):
         dense_robustness(stlopt.parse("x > 0"), ch, at=-1.0)
+
+
+# ------------------------------------------------------------------ RTAMT
+def _to_rtamt(text: str) -> str:
+    """Our random formulas' text in RTAMT's syntax (intervals stay in seconds)."""
+    for ours, theirs in (("G[", "always["), ("F[", "eventually["), ("&", "and"),
+                         ("|", "or"), ("!", "not "), (",", ":"), ("-x", "(0 - x)")):
+        text = text.replace(ours, theirs)
+    return text
+
+
+def test_hold_matches_rtamt_dense_time():
+    """RTAMT's dense-time offline monitor reads samples as piecewise constant (on the tent
+    0, 2, 0 its ``always[0.5,1.5] x > 0`` is 0, the held value, not the linear 1), so it is
+    the reference for ``hold``: equal at every breakpoint of its output and between them,
+    up to where our domain ends (RTAMT clips windows at the log's end, we stop at
+    ``end - horizon``)."""
+    rtamt = pytest.importorskip("rtamt")
+    rng = random.Random(7)
+    nrng = np.random.default_rng(7)
+    n, compared = 40, 0
+    for _ in range(60):
+        text = _random_formula(rng, 3)
+        f = stlopt.parse(text)
+        ch = {}
+        for name in ("x", "y"):
+            idx = np.sort(nrng.choice(np.arange(1, n), size=int(nrng.integers(3, 25)),
+                                      replace=False))
+            idx = np.concatenate([[0], idx, [n]])
+            ch[name] = (idx * Q, np.round(nrng.normal(0, 1, idx.size), 1))
+        spec = rtamt.StlDenseTimeOfflineSpecification()
+        spec.declare_var("x", "float")
+        spec.declare_var("y", "float")
+        spec.spec = _to_rtamt(text)
+        spec.parse()
+        out = spec.evaluate(*[[c, [[float(a), float(b)] for a, b in zip(*ch[c], strict=True)]]
+                              for c in ("x", "y")])
+        ts = np.array([p[0] for p in out], dtype=float)
+        vs = np.array([p[1] for p in out], dtype=float)
+        probe = np.unique(np.concatenate([ts, (ts[:-1] + ts[1:]) / 2]))
+        probe = probe[probe <= n * Q - horizon(f)]
+        theirs = vs[np.searchsorted(ts, probe, side="right") - 1]
+        ours = dense_signal(f, ch).at(probe)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-9, err_msg=text)
+        compared += probe.size
+    assert compared > 500
