@@ -1,0 +1,285 @@
+"""Offline evaluation of a log too long for memory: in chunks, with the horizon's overlap.
+
+The value at sample ``k`` reads samples ``k .. k + H`` and nothing else (``H`` the
+horizon in samples, `horizon_samples`): every operator's window at ``k`` lies there, and
+so do the windows of its operands at the samples it reads. So a chunk of rows
+``[s, s + n)`` evaluated on its own gives the in-memory value at each of its first
+``n - H`` rows, and the last chunk (which ends where the log ends, clipping its windows as
+the in-memory evaluation does) at all of its rows. The evaluator keeps the last ``H`` rows
+of each chunk, reads the next block after them and evaluates again: memory is one chunk
+plus the horizon, whatever the log's length, and the values are the in-memory ones
+(bit for bit for space robustness, whose operators are min and max; the tests check).
+
+The time metric is refused: a predicate's value is the length of its current run of
+truth, which reaches arbitrarily far ahead, so no overlap suffices.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import (
+    Error,
+    EvaluationError,
+    HorizonError,
+    TraceError,
+    UnknownChannelError,
+    did_you_mean,
+)
+from ..semantics.evaluator import horizon_samples, robustness, satisfied
+from ..stl import ast
+from ..stl.transforms import channels as formula_channels
+from ..stl.transforms import horizon
+from ..trace import _UNIFORM_RTOL, Trace
+from .sources import ArraySource, LogSource, open_source
+
+__all__ = ["LogResult", "evaluate_log", "DEFAULT_CHUNK"]
+
+DEFAULT_CHUNK = 1 << 20  # rows per chunk: 8 MB per channel, a few times that in flight
+_UNBOUNDED = {"time": "its predicates' values are run lengths, which reach arbitrarily "
+                      "far ahead, so no overlap of chunks gives the in-memory value"}
+
+
+@dataclass(frozen=True)
+class LogResult:
+    """One log's evaluation: the value at its first sample (what ``stlopt eval`` prints)
+    and the extremes of the robustness signal over the samples whose horizon lies inside
+    the log (``complete``): ``min`` is the value of "always, over the whole log"."""
+
+    log: str
+    metric: str
+    samples: int
+    dt: float
+    t0: float
+    horizon: float
+    robustness: float
+    satisfied: bool
+    complete: int
+    min: float
+    t_min: float
+    max: float
+    t_max: float
+    out: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _peek(it: Iterator[dict[str, np.ndarray]]
+          ) -> Iterator[tuple[dict[str, np.ndarray], bool]]:
+    """Each block with whether it is the last one."""
+    previous = next(it, None)
+    while previous is not None:
+        nxt = next(it, None)
+        yield previous, nxt is None
+        previous = nxt
+
+
+class _Stamps:
+    """Checks a log's time stamps block by block against the grid ``t0 + k dt`` with the
+    tolerance of `Trace.from_samples` (so a log that loads in memory loads here)."""
+
+    def __init__(self, where: str, name: str, first: float, last: float, n: int) -> None:
+        self.where, self.name = where, name
+        if not (math.isfinite(first) and math.isfinite(last)):
+            raise TraceError(f"{where}: column {name!r}: the first or last time stamp is not "
+                             f"finite ({first!r}, {last!r})")
+        if n < 2:
+            raise TraceError(f"{where}: one time stamp gives no time step")
+        if last <= first:
+            raise TraceError(f"{where}: column {name!r}: the last time stamp ({last!r}) is not "
+                             f"after the first ({first!r}); time stamps must increase")
+        self.t0, self.dt = first, (last - first) / (n - 1)
+        self.tol = _UNIFORM_RTOL * self.dt + 4 * float(np.spacing(max(abs(first), abs(last))))
+        self.previous: float | None = None
+        self.row = 0
+
+    def check(self, t: np.ndarray) -> None:
+        bad = ~np.isfinite(t)
+        if bad.any():
+            raise TraceError(f"{self.where}: row {self.row + int(np.argmax(bad))}: column "
+                             f"{self.name!r} holds {float(t[int(np.argmax(bad))])}; time stamps "
+                             "must be finite")
+        full = t if self.previous is None else np.concatenate([[self.previous], t])
+        base = self.row - (0 if self.previous is None else 1)  # the row of full[0]
+        steps = np.diff(full)
+        if (steps <= 0).any():
+            i = int(np.argmax(steps <= 0))
+            how = "repeats" if steps[i] == 0 else "is before"
+            now, before = float(full[i + 1]), float(full[i])
+            raise TraceError(f"{self.where}: row {base + i + 1}: the time stamp {now!r} {how} "
+                             f"the previous row's ({before!r}); time stamps must be strictly "
+                             "increasing")
+        dev = np.abs(steps - self.dt)
+        if (dev > self.tol).any():
+            i = int(np.argmax(dev > self.tol))  # the first row off the grid
+            raise TraceError(
+                f"{self.where}: row {base + i + 1}: the time step is {steps[i]:g} s, but "
+                f"{self.dt:g} s on average: chunked evaluation needs uniform stamps; "
+                "evaluate it in memory with interpolation='hold' or 'linear' (dense time) "
+                "or resample it")
+        self.previous = float(t[-1]) if t.size else self.previous
+        self.row += t.size
+
+
+def _check_values(where: str, block: Mapping[str, np.ndarray], names: list[str],
+                  row: int) -> None:
+    for n in names:
+        bad = ~np.isfinite(block[n])
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise TraceError(f"{where}: row {row + i}: column {n!r} holds {float(block[n][i])}; "
+                             "values must be finite")
+
+
+class _NpyWriter:
+    """The signal written as a 1-D float64 ``.npy`` as it is computed (no memory map,
+    whose dirty pages would stay resident)."""
+
+    def __init__(self, path: Path, length: int) -> None:
+        self.path = path
+        self.fh = path.open("wb")
+        header = {"descr": np.lib.format.dtype_to_descr(np.dtype("<f8")),
+                  "fortran_order": False, "shape": (length,)}
+        np.lib.format.write_array_header_2_0(self.fh, header)
+
+    def write(self, values: np.ndarray) -> None:
+        self.fh.write(np.ascontiguousarray(values, dtype="<f8").tobytes())
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mapping[str, Any],
+                 metric: str = "space", *, dt: float | None = None, t0: float = 0.0,
+                 time_column: str | None = None, chunk: int = DEFAULT_CHUNK,
+                 bounds: Mapping[str, tuple[float, float]] | None = None,
+                 out: str | Path | None = None, progress: bool | None = None,
+                 **params: Any) -> LogResult:
+    """Evaluate ``formula`` over a whole log in chunks of ``chunk`` rows.
+
+    ``log``: a ``.npy`` file (structured: one field per column), a directory of 1-D
+    ``.npy`` columns, a Parquet file, a `LogSource`, or a mapping of column names to
+    arrays (``np.memmap`` included). The time column (``t`` / ``time`` or
+    ``time_column``) must be uniform, as `Trace.from_samples` requires; a log without one
+    is on the grid ``t0 + k dt``. ``out``: write the whole robustness signal (clipped
+    windows at the end, as ``at="all"``) to this ``.npy``. ``progress``: a progress bar
+    on stderr (None: only on a terminal).
+    """
+    from ..stl.parser import parse
+
+    f = parse(formula) if isinstance(formula, str) else formula
+    if metric in _UNBOUNDED:
+        raise EvaluationError(f"metric {metric!r} cannot be evaluated in chunks: "
+                              f"{_UNBOUNDED[metric]}; load the log with Trace.from_samples")
+    if isinstance(log, Mapping):
+        source: LogSource = ArraySource(log, time_column=time_column)
+    elif isinstance(log, str | Path):
+        source = open_source(log, time_column=time_column)
+    else:
+        source = log
+    where = source.where
+    names = sorted(formula_channels(f)) or [source.names[0]]
+    for n in names:
+        if n not in source.names:
+            raise UnknownChannelError(f"{where}: no channel {n!r}"
+                                      f"{did_you_mean(n, list(source.names))} (the "
+                                      f"specification reads it); the log has "
+                                      f"{', '.join(source.names)}")
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+        raise EvaluationError(f"chunk= takes a positive number of rows, got {chunk!r}")
+    if bounds is not None:
+        for k in bounds:
+            if k not in source.names:
+                raise TraceError(f"{where}: bounds given for channel {k!r}"
+                                 f"{did_you_mean(str(k), list(source.names))}, which the log "
+                                 f"does not have; its channels are {', '.join(source.names)}")
+        bounds = {k: v for k, v in bounds.items() if k in names}
+    total = source.length
+    stamps = None
+    if source.time_name is not None:
+        if dt is not None:
+            raise TraceError(f"{where}: the log has a time column ({source.time_name!r}), "
+                             "which gives the step; dt= is for logs without one")
+        stamps = _Stamps(where, source.time_name, *source.span(), total)
+        dt, t0 = stamps.dt, stamps.t0
+    elif dt is None:
+        raise TraceError(f"{where}: no time column (t or time); pass dt= (and t0=) for a log "
+                         "on a uniform grid, or time_column=")
+    dt = float(dt)
+    H = horizon_samples(f, dt)
+    hrz = horizon(f)
+    if total - 1 < H:
+        raise HorizonError(f"{where}: the log ends at {t0 + (total - 1) * dt:g} s, but "
+                           f"evaluating at t = {t0:g} s needs samples up to {t0 + hrz:g} s "
+                           f"(the specification's horizon is {hrz:g} s)")
+    n_complete = total - H
+    writer = _NpyWriter(Path(out), total) if out is not None else None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, disable=(None if progress is None else not progress),
+               unit="sample", unit_scale=True, file=sys.stderr, dynamic_ncols=True,
+               desc=Path(where).name)
+    first_value: float | None = None
+    first_sat: bool | None = None
+    lo = (math.inf, -1)
+    hi = (-math.inf, -1)
+    carry: dict[str, np.ndarray] | None = None
+    start = 0  # the row of carry's first sample (or of the next block's)
+    read = 0
+    try:
+        for block, last in _peek(source.blocks(names, chunk)):
+            size = len(block[names[0]])
+            if stamps is not None:
+                stamps.check(block[source.time_name])  # type: ignore[index]
+            _check_values(where, block, names, read)
+            read += size
+            buf = block if carry is None else {n: np.concatenate([carry[n], block[n]])
+                                               for n in names}
+            n = len(buf[names[0]])
+            emit = n if last else n - H
+            if emit <= 0:
+                carry = buf
+                continue
+            trace = Trace({k: buf[k] for k in names}, dt=dt, t0=t0 + start * dt,
+                          bounds=bounds)
+            try:
+                values = np.asarray(robustness(f, trace, metric, at="all", **params).values)
+                if first_sat is None:
+                    first_sat = bool(satisfied(f, trace))
+            except Error as exc:
+                raise type(exc)(f"{where}: rows {start}..{start + n - 1}: {exc}") from None
+            values = values[:emit]
+            if first_value is None:
+                first_value = float(values[0])
+            keep = values[: max(0, min(emit, n_complete - start))]
+            if keep.size:
+                i, j = int(np.argmin(keep)), int(np.argmax(keep))
+                if keep[i] < lo[0]:
+                    lo = (float(keep[i]), start + i)
+                if keep[j] > hi[0]:
+                    hi = (float(keep[j]), start + j)
+            if writer is not None:
+                writer.write(values)
+            start += emit
+            bar.update(emit)
+            carry = None if last else {k: v[emit:].copy() for k, v in buf.items()}
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    if read != total:
+        raise TraceError(f"{where}: truncated: {total} rows announced, {read} read")
+    assert first_value is not None and first_sat is not None
+    return LogResult(
+        log=where, metric=metric, samples=total, dt=dt, t0=t0, horizon=hrz,
+        robustness=first_value, satisfied=first_sat, complete=n_complete,
+        min=lo[0], t_min=t0 + lo[1] * dt, max=hi[0], t_max=t0 + hi[1] * dt,
+        out=None if out is None else str(out))
