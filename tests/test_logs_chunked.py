@@ -219,3 +219,36 @@ def test_bad_logs_name_file_and_row(tmp_path):
         evaluate_log("F[0,10] x > 0", p)
     with pytest.raises(EvaluationError, match=r"ok\.npy: rows 0\.\.49: .*not finite"):
         evaluate_log("x / x > 0", p, progress=False)
+
+
+def test_parquet_equals_in_memory(tmp_path):
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+    nrng = np.random.default_rng(9)
+    T = 3000
+    t = 0.02 * np.arange(T)
+    x, y = np.cumsum(nrng.normal(0, 0.2, T)), nrng.normal(0, 1, T)
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({"time": t, "x": x, "y": y.astype(np.float32)}), path,
+                   row_group_size=700)
+    f = stlopt.parse("G[0,1] (x < 2 | F[0.1,0.3] y > 1) & (x > -5 U[0,0.5] y < 0)")
+    out = tmp_path / "sig.npy"
+    r = evaluate_log(f, path, chunk=256, out=out, progress=False)
+    trace, ref, n_complete = _in_memory(f, t, {"x": x, "y": y.astype(np.float32).astype(float)})
+    np.testing.assert_array_equal(np.load(out), ref)
+    assert r.robustness == float(stlopt.robustness(f, trace))
+    assert r.min == ref[:n_complete].min() and r.complete == n_complete
+
+    holes = tmp_path / "holes.parquet"
+    xs = pa.array([float(v) for v in x[:57]] + [None] + [0.0] * 42)
+    pq.write_table(pa.table({"t": t[:100], "x": xs}), holes, row_group_size=30)
+    with pytest.raises(TraceError, match=r"holes\.parquet: column 'x' is empty at row 57"):
+        evaluate_log("x > 0", holes, chunk=16, progress=False)
+    text = tmp_path / "text.parquet"
+    pq.write_table(pa.table({"t": t[:3], "x": ["a", "b", "c"]}), text)
+    with pytest.raises(TraceError, match=r"text\.parquet: column 'x' is not numeric"):
+        evaluate_log("x > 0", text)
+    cut = tmp_path / "cut.parquet"
+    cut.write_bytes(path.read_bytes()[:5000])
+    with pytest.raises(TraceError, match=r"cut\.parquet: not a readable Parquet file"):
+        evaluate_log("x > 0", cut)
