@@ -51,7 +51,9 @@ _UNBOUNDED = {"time": "its predicates' values are run lengths, which reach arbit
 class LogResult:
     """One log's evaluation: the value at its first sample (what ``stlopt eval`` prints)
     and the extremes of the robustness signal over the samples whose horizon lies inside
-    the log (``complete``): ``min`` is the value of "always, over the whole log"."""
+    the log (``complete``): ``min`` is the value of "always, over the whole log". In dense
+    time (``interpolation``) ``dt`` is NaN and the extremes are over the signal's domain,
+    ``[start, end - horizon]``."""
 
     log: str
     metric: str
@@ -67,6 +69,7 @@ class LogResult:
     max: float
     t_max: float
     out: str | None = None
+    interpolation: str | None = None  # dense time (`stlopt.logs.Log`); None: the grid's
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
