@@ -153,8 +153,10 @@ def _jsonable(value: Any) -> Any:
 # ------------------------------------------------------------------- eval
 def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", help="a specification file, or the specification text")
-    p.add_argument("trace", help="a CSV file: a time column (t or time, or --time-column) "
-                   "and one per channel")
+    p.add_argument("trace", nargs="+", help="a log: CSV (a time column, t or time, or "
+                   "--time-column, and one per channel), .npy, Parquet, a bag (.mcap, .db3, "
+                   ".bag, a rosbag2 folder); or several, or a quoted glob ('logs/*.csv'): "
+                   "one row per log")
     p.add_argument("--metric", default="space", help="a metric name or 'all' (default: space)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a metric parameter, e.g. k=20 (repeatable)")
@@ -166,11 +168,47 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resample", type=float, default=None, metavar="DT",
                    help="interpolate non-uniform time stamps onto a grid of step DT")
     p.add_argument("--time-column", default=None, help="name of the CSV's time column")
+    p.add_argument("--interpolation", choices=("hold", "linear"), default=None,
+                   help="dense time, each channel on its own stamps: zero-order hold, or the "
+                   "exact value of the piecewise-linear signal (space only; bags: hold "
+                   "unless given)")
+    p.add_argument("--channel", action="append", default=[], metavar="NAME=/TOPIC.FIELD",
+                   help="a bag field as a channel, e.g. x=/odom.pose.pose.position.x "
+                   "(repeatable; else TOPIC__FIELD names: odom__pose_pose_position_x)")
+    p.add_argument("--chunk", type=int, default=None, metavar="ROWS",
+                   help=".npy / Parquet logs: rows per chunk (memory is one chunk plus the "
+                   "horizon)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="a glob of logs: processes (default: one per core)")
+    p.add_argument("--results", default=None, metavar="FILE.jsonl",
+                   help="a glob of logs: append each row here; a re-run skips the logs "
+                   "already there")
 
 
 def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
+    import glob
+
+    from .logs.bags import is_bag
+
     text, source = _read_spec(args.spec)
     formula = parse(text, source=source)
+    logs = args.trace
+    many = len(logs) > 1 or glob.has_magic(logs[0])
+    if not many and (args.jobs is not None or args.results):
+        raise UsageError("--jobs and --results are for many logs: give several, or a quoted "
+                         "glob ('logs/*.csv')")
+    if args.resample is not None and args.interpolation:
+        raise UsageError("--resample puts the log on a grid; --interpolation evaluates it on "
+                         "its own stamps: give one")
+    if many:
+        return _eval_many(args, formula, text, source)
+    args.trace = logs[0]
+    path = Path(args.trace)
+    if (args.interpolation or is_bag(path) or path.is_dir()
+            or path.suffix.lower() in (".npy", ".parquet", ".pq")):
+        return _eval_log(args, formula, text, source)
+    if args.channel:
+        raise UsageError("--channel maps bag topics to channels; the log is not a bag")
     trace = Trace.from_csv(args.trace, time_column=args.time_column, resample=args.resample,
                            bounds=_parse_bounds(args.bounds))
     params = _parse_params(args.param)
@@ -246,6 +284,111 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def _channel_map(items: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, sep, field = item.partition("=")
+        if not (sep and name.strip() and field.strip()):
+            raise UsageError(f"--channel takes NAME=/TOPIC.FIELD, got {item!r}")
+        out[name.strip()] = field.strip()
+    return out
+
+
+def _log_options(args: argparse.Namespace) -> dict[str, Any]:
+    """`stlopt.logs.evaluate_file`'s options from the command line."""
+    opts: dict[str, Any] = {"interpolation": args.interpolation,
+                            "time_column": args.time_column}
+    if args.channel:
+        opts["fields"] = _channel_map(args.channel)
+    if args.chunk is not None:
+        if args.chunk < 1:
+            raise UsageError(f"--chunk takes a positive number of rows, got {args.chunk}")
+        opts["chunk"] = args.chunk
+    if args.bounds:
+        opts["bounds"] = _parse_bounds(args.bounds)
+    return opts
+
+
+def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
+              ) -> dict[str, Any]:
+    """One log read by `stlopt.logs` (npy / Parquet in chunks, bags and ``--interpolation``
+    in dense time): the JSON of a CSV's ``eval``, plus the extremes over the log."""
+    from .logs import evaluate_file, evaluate_log
+
+    if args.resample is not None:
+        raise UsageError("--resample is for CSV logs; a bag or --interpolation evaluates each "
+                         "channel on its own stamps")
+    params = _parse_params(args.param)
+    names = _metric_names(args.metric)
+    single = len(names) == 1
+    opts = _log_options(args)
+    if args.at == "all":
+        if not args.out or args.interpolation or not args.out.endswith(".npy"):
+            raise UsageError("--at all on a .npy or Parquet log writes the signal with --out "
+                             "FILE.npy (one metric); a dense-time signal (--interpolation, "
+                             "bags) is piecewise: use stlopt.logs.Log(...).signal")
+        if not single:
+            raise UsageError("--at all --out writes one metric's signal; give --metric")
+        r = evaluate_log(formula, args.trace, names[0], time_column=args.time_column,
+                         out=_output(args.out), bounds=opts.get("bounds"),
+                         **({"chunk": opts["chunk"]} if "chunk" in opts else {}),
+                         **_params_for(names[0], params, True))
+        return {"spec": source if source != "spec" else text, "trace": args.trace,
+                "samples": r.samples, "horizon": r.horizon, "at": "all", "out": args.out,
+                "metrics": {names[0]: {"min": r.min, "max": r.max}},
+                "complete_samples": r.complete}
+    if args.out:
+        raise UsageError("--out writes the robustness signal: use it with --at all")
+    if args.at is not None:
+        raise UsageError("--at on a .npy, Parquet or bag log: the value is at the first "
+                         "sample, with the extremes over the log; for other times use "
+                         "stlopt.logs.Log(...).robustness(at=...)")
+    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+                              "trace": args.trace, "metrics": {}}
+    first = None
+    for name in names:
+        try:
+            r = evaluate_file(formula, args.trace, name, progress=None, **opts,
+                              **_params_for(name, params, single))
+        except Error as exc:
+            if single:
+                raise
+            result["metrics"][name] = {"robustness": None, "n/a": _na(name, exc)}
+            continue
+        first = first or r
+        result["metrics"][name] = {"robustness": r.robustness,
+                                   "params": METRICS[name].resolve_params(
+                                       _params_for(name, params, single)),
+                                   "min": r.min, "t_min": r.t_min, "max": r.max,
+                                   "t_max": r.t_max}
+    if first is None:
+        raise UsageError("no metric could score this log")
+    result.update(samples=first.samples, horizon=first.horizon, at=first.t0,
+                  satisfied=first.satisfied, complete_samples=first.complete,
+                  interpolation=first.interpolation)
+    return result
+
+
+def _eval_many(args: argparse.Namespace, formula: Any, text: str, source: str
+               ) -> dict[str, Any]:
+    from .logs import evaluate_logs
+
+    for flag, value in (("--at", args.at), ("--out", args.out),
+                        ("--resample", args.resample)):
+        if value is not None:
+            raise UsageError(f"{flag} is for one log; many logs give one row each")
+    names = _metric_names(args.metric)
+    if len(names) != 1:
+        raise UsageError("many logs are scored under one metric: give --metric NAME")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs takes a positive number of processes, got {args.jobs}")
+    params = _parse_params(args.param)
+    rows = evaluate_logs(formula, args.trace, names[0], jobs=args.jobs,
+                         results=args.results, **_log_options(args), **params)
+    return {"spec": source if source != "spec" else text, "metric": names[0],
+            "logs": rows, "failed": sum(r["error"] is not None for r in rows)}
+
+
 def _na(metric: str, exc: Error) -> str:
     """Why a metric of ``--metric all`` cannot score, said in the CLI's own terms."""
     text = str(exc)
@@ -278,6 +421,22 @@ def _csv(columns: dict[str, np.ndarray], step: float | None = None) -> str:
 
 
 def _eval_show(result: dict[str, Any]) -> str:
+    if "logs" in result:
+        rows = [[r["log"], r["samples"], r["robustness"], r["satisfied"], r["min"],
+                 r["t_min"], r["error"] or ""] for r in result["logs"]]
+        cells = [[c if c is not None else "" for c in row] for row in rows]
+        failed = result["failed"]
+        return (_table(["log", "samples", "robustness", "satisfied", "min", "t_min", "error"],
+                       cells)
+                + f"\n{len(rows)} logs, {failed} failed ({result['metric']})")
+    if "interpolation" in result:  # a log read by stlopt.logs: the extremes too
+        rows = [(m, v["robustness"], v["min"], v["t_min"]) if "n/a" not in v
+                else (m, v["n/a"], "", "") for m, v in result["metrics"].items()]
+        how = (f"dense time, {result['interpolation']}" if result["interpolation"]
+               else f"{result['samples']} samples")
+        return (_table(["metric", "robustness", "min over the log", "at t"], rows) +
+                f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:.15g} s; "
+                f"{how})")
     if "csv" in result:
         return result["csv"].rstrip("\n")
     if "out" in result:
@@ -877,7 +1036,8 @@ def build_parser() -> argparse.ArgumentParser:
 # messages written for the Python API name its keywords; on the command line, the flags
 _CLI_WORDS = (("pass time_column= to choose", "give --time-column to choose"),
               ("time_column=", "--time-column"), ("pass resample=DT", "pass --resample DT"),
-              ("at='all'", "--at all"))
+              ("at='all'", "--at all"),
+              ("(stlopt.logs.Log)", "(--interpolation hold|linear)"))
 
 
 def _fail(message: str, as_json: bool) -> int:
@@ -910,8 +1070,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if text or args.json:
             print(text)
         sys.stdout.flush()
-        if args.command == "study" and result.get("failed"):
-            return 1  # the table is printed; the failed runs are listed and stored
+        if args.command in ("study", "eval") and result.get("failed"):
+            return 1  # the table is printed; the failed runs (logs) are listed (and stored)
     except Error as exc:
         return _fail(str(exc), as_json)
     except ModuleNotFoundError as exc:
