@@ -255,8 +255,10 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
                           bounds=bounds)
             try:
                 values = np.asarray(robustness(f, trace, metric, at="all", **params).values)
-                if first_sat is None:
-                    first_sat = bool(satisfied(f, trace))
+                if first_sat is None:  # at t0: the first H + 1 rows are all it reads
+                    head = Trace({k: buf[k][: H + 1] for k in names}, dt=dt, t0=t0,
+                                 bounds=bounds)
+                    first_sat = bool(satisfied(f, head))
             except Error as exc:
                 raise type(exc)(f"{where}: rows {start}..{start + n - 1}: {exc}") from None
             values = values[:emit]

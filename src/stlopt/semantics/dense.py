@@ -73,9 +73,20 @@ class Piecewise:
 
 
 # ------------------------------------------------------------------ pointwise algebra
+def _same_grid(sigs: list[Piecewise]) -> bool:
+    """Whether the signals share their breakpoints and domain (channels with one set of
+    stamps, and everything computed pointwise from them): then values combine directly,
+    without merging grids or interpolating, which is most of the cost otherwise."""
+    first = sigs[0]
+    return all(s.t is first.t or (s.end == first.end and s.t.shape == first.t.shape
+                                  and np.array_equal(s.t, first.t)) for s in sigs[1:])
+
+
 def _common(sigs: list[Piecewise]) -> tuple[np.ndarray, float]:
     """The breakpoints of every signal on their common domain ``[lo, hi]``: vertices and
     both ends (linear), or step starts (hold, where a step may start at ``hi``)."""
+    if _same_grid(sigs):
+        return sigs[0].t, sigs[0].end
     lo = max(s.start for s in sigs)
     hi = min(s.end for s in sigs)
     if sigs[0].kind == "hold":
@@ -96,8 +107,11 @@ def extreme(sigs: list[Piecewise], *, upper: bool) -> Piecewise:
     pick = np.maximum if upper else np.minimum
     out = sigs[0]
     for other in sigs[1:]:
-        grid, end = _common([out, other])
-        a, b = out.at(grid), other.at(grid)
+        if _same_grid([out, other]):
+            grid, end, a, b = out.t, out.end, out.v, other.v
+        else:
+            grid, end = _common([out, other])
+            a, b = out.at(grid), other.at(grid)
         if out.kind == "linear":
             cross = _crossings(grid, a - b)
             if cross.size:
@@ -107,7 +121,14 @@ def extreme(sigs: list[Piecewise], *, upper: bool) -> Piecewise:
     return out
 
 
-def _combine(x: Piecewise, y: Piecewise, fn: object) -> Piecewise:
+def _combine(x: Piecewise | float, y: Piecewise | float, fn: object) -> Piecewise:
+    """``fn`` pointwise (arithmetic, exact for hold and for affine linear)."""
+    if isinstance(y, float):
+        return Piecewise(x.t, fn(x.v, y), x.end, x.kind)  # type: ignore[operator,union-attr]
+    if isinstance(x, float):
+        return Piecewise(y.t, fn(x, y.v), y.end, y.kind)  # type: ignore[operator]
+    if _same_grid([x, y]):
+        return Piecewise(x.t, fn(x.v, y.v), x.end, x.kind)  # type: ignore[operator]
     grid, end = _common([x, y])
     return Piecewise(grid, fn(x.at(grid), y.at(grid)), end, x.kind)  # type: ignore[operator]
 
@@ -216,10 +237,6 @@ class _Dense:
                 f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
                 "value between samples is not piecewise linear: linear interpolation "
                 "cannot evaluate it exactly; use interpolation 'hold' or resample")
-        if isinstance(left, float):
-            left = _constant(left, right)  # type: ignore[arg-type]
-        if isinstance(right, float):
-            right = _constant(right, left)
         with np.errstate(all="ignore"):
             return _combine(left, right, fn)
 
