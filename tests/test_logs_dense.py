@@ -17,6 +17,7 @@ dense recursion):
 from __future__ import annotations
 
 import random
+import re
 
 import numpy as np
 import pytest
@@ -253,3 +254,37 @@ def test_hold_matches_rtamt_dense_time():
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-9, err_msg=text)
         compared += probe.size
     assert compared > 500
+
+
+def _tenths(m: re.Match) -> str:
+    """An interval of multiples of Q as the same multiples of 0.1 s."""
+    a, b = (round(float(m[i]) / Q) for i in (1, 2))
+    return f"[{a * 0.1:g},{b * 0.1:g}]"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_hold_at_decimal_stamps_equals_grid_evaluation(seed):
+    """Stamps and bounds in tenths, which binary floats round: an event ``s - b`` lands an
+    ulp away from a stamp, and the value at the stamp itself must still be the one the
+    discrete evaluator (tolerance 1e-9 dt) gives on the grid of the stamps."""
+    rng = random.Random(50 + seed)
+    nrng = np.random.default_rng(50 + seed)
+    n, q = 40, 0.1
+    for _ in range(25):
+        text = re.sub(r"\[(\d+\.\d+),(\d+\.\d+)\]", _tenths, _random_formula(rng, 3))
+        f = stlopt.parse(text)
+        ch = {}
+        for name in ("x", "y"):
+            idx = np.sort(nrng.choice(np.arange(1, n), size=int(nrng.integers(3, 25)),
+                                      replace=False))
+            idx = np.concatenate([[0], idx])
+            ch[name] = (idx * q, np.round(nrng.normal(0, 1, idx.size), 1))
+        end = n * q
+        sig = dense_signal(f, ch, end=end)
+        grid = q * np.arange(n + 1)
+        values = {k: v[np.searchsorted(t, grid + 1e-9, side="right") - 1]
+                  for k, (t, v) in ch.items()}
+        ref = _grid_signal(f, grid, values, q)
+        keep = grid <= end - horizon(f) + 1e-9
+        np.testing.assert_allclose(sig.at(grid[keep]), ref[keep], rtol=0, atol=1e-12,
+                                   err_msg=text)

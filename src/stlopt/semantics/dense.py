@@ -41,6 +41,9 @@ from ..stl.transforms import horizon
 __all__ = ["Piecewise", "INTERPOLATIONS", "dense_robustness", "dense_signal"]
 
 INTERPOLATIONS = ("hold", "linear")
+# relative tolerance for window events of held signals: 1e-13 of the log's time scale
+# (1e-9 s an hour into a log), hundreds of ulps and far below any recorder's resolution
+_TOL = 1e-13
 
 
 @dataclass(frozen=True)
@@ -61,14 +64,20 @@ class Piecewise:
         """Values at times ``x`` inside the domain."""
         if self.kind == "linear":
             return np.interp(x, self.t, self.v)
-        return self.v[np.clip(np.searchsorted(self.t, x, side="right") - 1, 0, None)]
+        # a step that starts within the tolerance after x has started (its start is a
+        # stamp minus a bound, rounded: see window_max)
+        tol = _TOL * max(1.0, abs(self.start), abs(self.end))
+        return self.v[np.clip(np.searchsorted(self.t, np.asarray(x) + tol, side="right") - 1,
+                              0, None)]
 
     def clip(self, lo: float, hi: float) -> Piecewise:
         """The same signal on ``[lo, hi]`` (inside its domain)."""
         if self.kind == "linear":
             t = np.unique(np.concatenate([[lo], self.t[(self.t > lo) & (self.t < hi)], [hi]]))
         else:
-            t = np.concatenate([[lo], self.t[(self.t > lo) & (self.t <= hi)]])
+            tol = _TOL * max(1.0, abs(lo), abs(hi))
+            t = np.unique(np.concatenate(
+                [[lo], np.minimum(self.t[(self.t > lo) & (self.t <= hi + tol)], hi)]))
         return Piecewise(t, self.at(t), hi, self.kind)
 
 
@@ -90,8 +99,11 @@ def _common(sigs: list[Piecewise]) -> tuple[np.ndarray, float]:
     lo = max(s.start for s in sigs)
     hi = min(s.end for s in sigs)
     if sigs[0].kind == "hold":
-        inner = np.concatenate([s.t[(s.t > lo) & (s.t <= hi)] for s in sigs])
-        return np.unique(np.concatenate([[lo], inner])), hi
+        # a step may start at hi (a one-point step), or a rounding after it (see at)
+        tol = _TOL * max(1.0, abs(lo), abs(hi))
+        inner = np.concatenate([s.t[(s.t > lo) & (s.t <= hi + tol)] for s in sigs])
+        grid = np.unique(np.concatenate([[lo], np.minimum(inner, hi)]))
+        return grid[np.concatenate([[True], np.diff(grid) > tol])], hi
     inner = np.concatenate([s.t[(s.t > lo) & (s.t < hi)] for s in sigs])
     return np.unique(np.concatenate([[lo], inner, [hi]])), hi
 
@@ -164,10 +176,16 @@ def window_max(f: Piecewise, a: float, b: float) -> Piecewise:
     if f.kind == "hold":
         nxt = np.append(f.t[1:], np.inf)  # the last step reaches the end (inclusive)
         enter, leave = f.t - b, nxt - a  # step i is in the window for t in [enter, leave)
+        # an event is a stamp minus a bound, rounded: 0.4 - 0.3 is 0.10000000000000003,
+        # not the stamp 0.1 where the step before it ends, which would leave a step of one
+        # ulp with neither sample in the window and give a wrong value at t = 0.1 itself.
+        # Events closer than TOL are one event, with every step they bring.
+        tol = _TOL * max(1.0, abs(lo), abs(f.end), b)
         cand = np.concatenate([[lo], enter, leave])
-        e = np.unique(cand[(cand >= lo) & (cand <= hi)])
-        first = np.searchsorted(leave, e, side="right")
-        last = np.searchsorted(enter, e, side="right") - 1
+        e = np.unique(np.clip(cand[(cand >= lo - tol) & (cand <= hi + tol)], lo, hi))
+        e = e[np.concatenate([[True], np.diff(e) > tol])]
+        first = np.searchsorted(leave, e + tol, side="right")
+        last = np.searchsorted(enter, e + tol, side="right") - 1
         return Piecewise(e, _range_max(f.v, first, last), hi, "hold")
     s = f.t
     cand = np.concatenate([[lo, hi], s - a, s - b])
