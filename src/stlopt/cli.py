@@ -420,17 +420,22 @@ def _csv(columns: dict[str, np.ndarray], step: float | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _when(t: float | None) -> str | None:
+    """A time in a table: every digit it has (epoch stamps need 15), not 6."""
+    return None if t is None else f"{t:.15g}"
+
+
 def _eval_show(result: dict[str, Any]) -> str:
     if "logs" in result:
         rows = [[r["log"], r["samples"], r["robustness"], r["satisfied"], r["min"],
-                 r["t_min"], r["error"] or ""] for r in result["logs"]]
+                 _when(r["t_min"]), r["error"] or ""] for r in result["logs"]]
         cells = [[c if c is not None else "" for c in row] for row in rows]
         failed = result["failed"]
         return (_table(["log", "samples", "robustness", "satisfied", "min", "t_min", "error"],
                        cells)
                 + f"\n{len(rows)} logs, {failed} failed ({result['metric']})")
     if "interpolation" in result:  # a log read by stlopt.logs: the extremes too
-        rows = [(m, v["robustness"], v["min"], v["t_min"]) if "n/a" not in v
+        rows = [(m, v["robustness"], v["min"], _when(v["t_min"])) if "n/a" not in v
                 else (m, v["n/a"], "", "") for m, v in result["metrics"].items()]
         how = (f"dense time, {result['interpolation']}" if result["interpolation"]
                else f"{result['samples']} samples")
@@ -1070,8 +1075,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if text or args.json:
             print(text)
         sys.stdout.flush()
-        if args.command in ("study", "eval") and result.get("failed"):
-            return 1  # the table is printed; the failed runs (logs) are listed (and stored)
+        if args.command == "eval" and result.get("failed"):
+            print(f"stlopt: error: {result['failed']} of {len(result['logs'])} logs could not "
+                  "be evaluated (their rows say why)", file=sys.stderr)
+            return 1
+        if args.command == "study" and result.get("failed"):
+            return 1  # the table is printed; the failed runs are listed and stored
     except Error as exc:
         return _fail(str(exc), as_json)
     except ModuleNotFoundError as exc:
