@@ -120,3 +120,12 @@ def test_kinds_and_interpolation(tmp_path):
         evaluate_file("x > 0", tmp_path / "multi.csv.gz")
     with pytest.raises(TraceError, match="no log matches"):
         evaluate_logs("x > 0", [str(tmp_path / "nothing*.csv")])
+
+
+def test_ray_executor_gives_the_local_rows(fleet):
+    pytest.importorskip("ray")
+    logs = [fleet / "run0.csv", fleet / "run9.csv"]
+    local = evaluate_logs(SPEC, logs, jobs=1, progress=False)
+    assert evaluate_logs(SPEC, logs, executor="ray", progress=False) == local
+    with pytest.raises(EvaluationError, match="unknown executor 'dask'"):
+        evaluate_logs(SPEC, logs, executor="dask")

@@ -180,6 +180,8 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
                    "horizon)")
     p.add_argument("--jobs", type=int, default=None,
                    help="a glob of logs: processes (default: one per core)")
+    p.add_argument("--executor", choices=("local", "ray"), default=None,
+                   help="a glob of logs: a local process pool (default) or Ray tasks")
     p.add_argument("--results", default=None, metavar="FILE.jsonl",
                    help="a glob of logs: append each row here; a re-run skips the logs "
                    "already there")
@@ -194,9 +196,9 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     formula = parse(text, source=source)
     logs = args.trace
     many = len(logs) > 1 or glob.has_magic(logs[0])
-    if not many and (args.jobs is not None or args.results):
-        raise UsageError("--jobs and --results are for many logs: give several, or a quoted "
-                         "glob ('logs/*.csv')")
+    if not many and (args.jobs is not None or args.results or args.executor):
+        raise UsageError("--jobs, --executor and --results are for many logs: give several, "
+                         "or a quoted glob ('logs/*.csv')")
     if args.resample is not None and args.interpolation:
         raise UsageError("--resample puts the log on a grid; --interpolation evaluates it on "
                          "its own stamps: give one")
@@ -383,7 +385,10 @@ def _eval_many(args: argparse.Namespace, formula: Any, text: str, source: str
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs takes a positive number of processes, got {args.jobs}")
     params = _parse_params(args.param)
+    if args.executor == "ray" and args.jobs is not None:
+        raise UsageError("--jobs sizes the local pool; Ray schedules its own workers")
     rows = evaluate_logs(formula, args.trace, names[0], jobs=args.jobs,
+                         executor=args.executor or "local",
                          results=args.results, **_log_options(args), **params)
     return {"spec": source if source != "spec" else text, "metric": names[0],
             "logs": rows, "failed": sum(r["error"] is not None for r in rows)}

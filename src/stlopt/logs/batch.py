@@ -190,13 +190,37 @@ def _stored(results: Path, key: str) -> dict[str, dict[str, Any]]:
     return done
 
 
+EXECUTORS = ("local", "ray")
+
+
+def _ray_rows(text: str, todo: list[str], metric: str, options: dict[str, Any],
+              finish: Callable[[dict[str, Any]], None]) -> None:
+    """The logs as Ray tasks (one CPU each), on the cluster ``ray.init`` finds (or a local
+    one), as the study's ``--executor ray`` does; rows are finished as they arrive."""
+    try:
+        import ray
+    except ImportError:
+        raise EvaluationError("executor 'ray' needs Ray: install the 'dist' extra "
+                              "(pip install 'stlopt[dist]')") from None
+    if not ray.is_initialized():
+        ray.init(include_dashboard=False, log_to_driver=False)
+    task = ray.remote(num_cpus=1)(_one)
+    refs = [task.remote(text, p, metric, options) for p in todo]
+    while refs:
+        ready, refs = ray.wait(refs, timeout=0.5)
+        for row in ray.get(ready):
+            finish(row)
+
+
 def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
                   metric: str = "space", *, jobs: int | None = None,
-                  results: str | Path | None = None, progress: bool | None = None,
+                  executor: str = "local", results: str | Path | None = None,
+                  progress: bool | None = None,
                   on_row: Callable[[dict[str, Any]], None] | None = None,
                   **options: Any) -> list[dict[str, Any]]:
     """One row per log (glob patterns expanded), in the order of the logs, on ``jobs``
-    processes (default: one per core, at most one per log; ``jobs=1`` runs here).
+    processes (default: one per core, at most one per log; ``jobs=1`` runs here), or with
+    ``executor="ray"`` as Ray tasks (the study's engine; ``jobs`` does not apply).
     ``options`` go to `evaluate_file` (``interpolation``, ``time_column``, ``fields``,
     ``chunk``, ``bounds``, metric parameters). ``results``: a JSON-lines file the rows are
     appended to as they finish; logs already there (same specification, metric and
@@ -208,6 +232,9 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
         raise TraceError("no logs to evaluate")
     if jobs is not None and (not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1):
         raise EvaluationError(f"jobs= takes a positive number of processes, got {jobs!r}")
+    if executor not in EXECUTORS:
+        raise EvaluationError(f"unknown executor {executor!r}; executors: "
+                              f"{', '.join(EXECUTORS)}")
     key = _key(text, metric, options)
     out_path = None if results is None else Path(results)
     done = {} if out_path is None else _stored(out_path, key)
@@ -231,7 +258,9 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
 
     workers = min(jobs or os.cpu_count() or 1, len(todo)) if todo else 0
     try:
-        if workers <= 1:
+        if executor == "ray" and todo:
+            _ray_rows(text, todo, metric, options, finish)
+        elif workers <= 1:
             for p in todo:
                 finish(_one(text, p, metric, options))
         else:
