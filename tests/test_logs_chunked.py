@@ -252,3 +252,35 @@ def test_parquet_equals_in_memory(tmp_path):
     cut.write_bytes(path.read_bytes()[:5000])
     with pytest.raises(TraceError, match=r"cut\.parquet: not a readable Parquet file"):
         evaluate_log("x > 0", cut)
+
+
+def test_csv_streamed_equals_in_memory(tmp_path):
+    """A CSV in chunks (streamed row by row) equals Trace.from_csv, epoch stamps included:
+    both read the stamps as exact decimal differences from the first."""
+    rng = np.random.default_rng(4)
+    T = 700
+    x, y = np.round(rng.normal(0, 1, T), 4), np.round(rng.normal(0, 1, T), 4)
+    lines = ["time,x,y"] + [f"{1700000000 + k / 100:.2f},{x[k]},{y[k]}" for k in range(T)]
+    path = tmp_path / "epoch.csv"
+    path.write_text("\n".join(lines) + "\n\n")  # a trailing blank line, skipped
+    f = stlopt.parse("G[0,0.5] (x < 1.5 | F[0,0.2] y > 0) & (x > -3 U[0,0.3] y < 1)")
+    trace = stlopt.Trace.from_csv(path)
+    ref = np.asarray(stlopt.robustness(f, trace, at="all").values)
+    out = tmp_path / "sig.npy"
+    r = evaluate_log(f, path, chunk=64, out=out, progress=False)
+    np.testing.assert_array_equal(np.load(out), ref)
+    assert (r.t0, r.dt, r.samples) == (trace.t0, trace.dt, T)
+    assert r.t_min == trace.t0 + int(np.argmin(ref[: r.complete])) * trace.dt
+
+    bad = list(lines)
+    bad[300] = f"{1700000000 + 299 / 100:.2f},oops,0"
+    (tmp_path / "bad.csv").write_text("\n".join(bad) + "\n")
+    with pytest.raises(TraceError, match=r"bad\.csv:301: column 'x' holds 'oops'"):
+        evaluate_log(f, tmp_path / "bad.csv", chunk=64, progress=False)
+    (tmp_path / "cut.csv").write_text("\n".join(lines)[:-12])  # the last row cut off
+    with pytest.raises(TraceError, match=r"cut\.csv:701: 2 fields, but the header has 3"):
+        evaluate_log(f, tmp_path / "cut.csv", progress=False)
+    (tmp_path / "cut2.csv").write_text("\n".join(lines[:-1]) + "\n17000000:")
+    with pytest.raises(TraceError, match=r"cut2\.csv:701: the last row's time stamp is not "
+                                         r"a number \('17000000:'\)"):
+        evaluate_log(f, tmp_path / "cut2.csv", progress=False)

@@ -122,3 +122,18 @@ def test_eval_bag(tmp_path, capsys):
     code, _, err = _run(capsys, "eval", "px > 1", str(tmp_path / "a.csv"), "--channel",
                         "px=/p.x")
     assert code == 1 and "--channel maps bag topics" in err
+
+
+def test_eval_csv_with_chunk_equals_default(tmp_path, capsys):
+    rng = np.random.default_rng(2)
+    T = 300
+    rows = [f"{0.01 * k:.2f},{v:.4f}" for k, v in enumerate(rng.normal(0, 1, T))]
+    (tmp_path / "a.csv").write_text("t,x\n" + "\n".join(rows) + "\n")
+    spec = "G[0,0.4] F[0,0.1] x > -1"
+    _, plain, _ = _run(capsys, "eval", spec, str(tmp_path / "a.csv"), "--json")
+    code, chunked, err = _run(capsys, "eval", spec, str(tmp_path / "a.csv"), "--chunk", "50",
+                              "--json")
+    assert code == 0, err
+    a, b = json.loads(plain), json.loads(chunked)
+    assert a["metrics"]["space"]["robustness"] == b["metrics"]["space"]["robustness"]
+    assert (a["satisfied"], a["samples"], a["at"]) == (b["satisfied"], b["samples"], b["at"])

@@ -176,8 +176,8 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
                    help="a bag field as a channel, e.g. x=/odom.pose.pose.position.x "
                    "(repeatable; else TOPIC__FIELD names: odom__pose_pose_position_x)")
     p.add_argument("--chunk", type=int, default=None, metavar="ROWS",
-                   help=".npy / Parquet logs: rows per chunk (memory is one chunk plus the "
-                   "horizon)")
+                   help="evaluate in chunks of ROWS rows (.npy and Parquet always are; a CSV "
+                   "with --chunk is streamed): memory is one chunk plus the horizon")
     p.add_argument("--jobs", type=int, default=None,
                    help="a glob of logs: processes (default: one per core)")
     p.add_argument("--executor", choices=("local", "ray"), default=None,
@@ -206,7 +206,7 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         return _eval_many(args, formula, text, source)
     args.trace = logs[0]
     path = Path(args.trace)
-    if (args.interpolation or is_bag(path) or path.is_dir()
+    if (args.interpolation or is_bag(path) or path.is_dir() or args.chunk is not None
             or path.suffix.lower() in (".npy", ".parquet", ".pq")):
         return _eval_log(args, formula, text, source)
     if args.channel:

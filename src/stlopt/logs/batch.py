@@ -35,11 +35,14 @@ from ..stl import ast
 from ..stl.printer import to_text
 from ..stl.transforms import channels as formula_channels
 from ..stl.transforms import horizon
-from .chunked import LogResult, evaluate_log
+from .chunked import DEFAULT_CHUNK, LogResult, evaluate_log
 from .sources import CHUNKED_SUFFIXES
 
 __all__ = ["evaluate_file", "evaluate_logs", "expand_logs", "ROW_KEYS"]
 
+# a CSV up to this size is read whole (its rows as Python floats take some ten times the
+# file's size); a larger one, or any with chunk=, is streamed in chunks: the same values
+_CSV_IN_MEMORY = 64 * 2**20
 ROW_KEYS = ("log", "samples", "robustness", "satisfied", "min", "t_min", "max", "t_max",
             "error")
 
@@ -114,7 +117,10 @@ def evaluate_file(formula: str | ast.Formula, path: str | Path, metric: str = "s
         return evaluate_log(f, p, metric, time_column=time_column, bounds=bounds,
                             progress=progress, **kw, **params)
     if p.suffix.lower() == ".csv":
-        return _csv(f, p, metric, time_column, bounds, params)
+        if chunk is None and p.stat().st_size <= _CSV_IN_MEMORY:
+            return _csv(f, p, metric, time_column, bounds, params)
+        return evaluate_log(f, p, metric, time_column=time_column, bounds=bounds,
+                            progress=progress, chunk=chunk or DEFAULT_CHUNK, **params)
     raise TraceError(f"{p}: not a log stlopt reads (CSV, .npy, Parquet, .mcap, .db3, .bag, "
                      "or a directory of .npy columns / a rosbag2 directory)")
 

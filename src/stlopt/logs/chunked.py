@@ -169,12 +169,13 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
     """Evaluate ``formula`` over a whole log in chunks of ``chunk`` rows.
 
     ``log``: a ``.npy`` file (structured: one field per column), a directory of 1-D
-    ``.npy`` columns, a Parquet file, a `LogSource`, or a mapping of column names to
-    arrays (``np.memmap`` included). The time column (``t`` / ``time`` or
-    ``time_column``) must be uniform, as `Trace.from_samples` requires; a log without one
-    is on the grid ``t0 + k dt``. ``out``: write the whole robustness signal (clipped
-    windows at the end, as ``at="all"``) to this ``.npy``. ``progress``: a progress bar
-    on stderr (None: only on a terminal).
+    ``.npy`` columns, a Parquet file, a CSV file (streamed; every cell a number), a
+    `LogSource`, or a mapping of column names to arrays (``np.memmap`` included). The
+    time column (``t`` / ``time`` or ``time_column``) must be uniform, as
+    `Trace.from_samples` requires; a log without one is on the grid ``t0 + k dt``.
+    ``out``: write the whole robustness signal (clipped windows at the end, as
+    ``at="all"``) to this ``.npy``. ``progress``: a progress bar on stderr (None: only
+    on a terminal).
     """
     from ..stl.parser import parse
 
@@ -212,7 +213,9 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
             raise TraceError(f"{where}: the log has a time column ({source.time_name!r}), "
                              "which gives the step; dt= is for logs without one")
         stamps = _Stamps(where, source.time_name, *source.span(), total)
-        dt, t0 = stamps.dt, stamps.t0
+        # a CSV's stamps are relative to its first (exact decimal differences), as
+        # Trace.from_csv keeps them; its origin is the first stamp
+        dt, t0 = stamps.dt, stamps.t0 + getattr(source, "origin", 0.0)
     elif dt is None:
         raise TraceError(f"{where}: no time column (t or time); pass dt= (and t0=) for a log "
                          "on a uniform grid, or time_column=")

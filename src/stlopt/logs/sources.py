@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import TraceError, did_you_mean
 
-__all__ = ["LogSource", "NpySource", "ArraySource", "ParquetSource", "open_source",
+__all__ = ["LogSource", "NpySource", "ArraySource", "ParquetSource", "CsvSource", "open_source",
            "CHUNKED_SUFFIXES"]
 
 _TIME_NAMES = ("t", "time")
@@ -294,6 +294,80 @@ class ParquetSource:
             raise TraceError(f"{self.where}: unreadable after row {row} ({exc})") from None
 
 
+# ------------------------------------------------------------------ CSV
+class CsvSource:
+    """A CSV log streamed row by row (`csvlog.CsvRows`, the reader of ``stlopt eval``), for
+    files whose rows do not fit in memory as Python objects (a 1e7-row CSV read whole is
+    gigabytes of floats in lists). The length and the last stamp come from a first pass
+    over the lines that parses only the last one; every cell must hold a number."""
+
+    def __init__(self, path: str | Path, *, time_column: str | None = None) -> None:
+        import csv
+        from decimal import Decimal, InvalidOperation
+
+        from .csvlog import CsvRows
+
+        self.path = Path(path)
+        self.where = str(self.path)
+        self._time_column = time_column
+        try:
+            with self.path.open(newline="", encoding="utf-8-sig") as fh:
+                rows = CsvRows(fh, self.where, time_column=time_column, missing=False)
+                self.time_name: str | None = rows.header[rows.time_index]
+                self.names = tuple(rows.channels)
+                if next(iter(rows), None) is None:
+                    raise TraceError(f"{self.where}: the trace is empty (0 samples)")
+                origin: Decimal = rows._origin  # type: ignore[assignment]
+                count, last, last_line = 1, None, 0
+                # the rows CsvRows would not skip: some cell not blank
+                for number, line in enumerate(fh, start=rows._reader.line_num + 1):
+                    if any(c.strip() for c in line.split(",")):
+                        count, last, last_line = count + 1, line, number
+        except OSError as exc:
+            raise TraceError(f"cannot read log file {self.where!r}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise TraceError(f"{self.where}: not UTF-8 text; is it a binary file?") from None
+        self.length = count
+        self.origin = float(origin)
+        self._last = 0.0
+        if last is not None:
+            try:  # the exact decimal difference, as CsvRows computes every row's time
+                cells = next(csv.reader([last]))
+                self._last = float(Decimal(cells[rows.time_index].strip()) - origin)
+            except (InvalidOperation, IndexError, csv.Error):
+                raise TraceError(f"{self.where}:{last_line}: the last row's time stamp is "
+                                 f"not a number ({last.strip()[:40]!r}); is the file cut "
+                                 "off?") from None
+
+    def span(self) -> tuple[float, float]:
+        """Times relative to the first row's stamp, as `Trace.from_csv` keeps them."""
+        return 0.0, self._last
+
+    def blocks(self, names: Sequence[str], size: int) -> Iterator[dict[str, np.ndarray]]:
+        from .csvlog import CsvRows
+
+        with self.path.open(newline="", encoding="utf-8-sig") as fh:
+            rows = CsvRows(fh, self.where, time_column=self._time_column, missing=False)
+            index = [rows.channels.index(n) for n in names]
+            t: list[float] = []
+            cols: list[list[float]] = [[] for _ in names]
+            for row in rows:
+                t.append(row.t)
+                for col, j in zip(cols, index, strict=True):
+                    col.append(row.values[j])  # type: ignore[arg-type]
+                if len(t) == size:
+                    yield self._block(names, t, cols)
+                    t, cols = [], [[] for _ in names]
+            if t:
+                yield self._block(names, t, cols)
+
+    def _block(self, names: Sequence[str], t: list[float], cols: list[list[float]]
+               ) -> dict[str, np.ndarray]:
+        out = {n: np.array(c, dtype=float) for n, c in zip(names, cols, strict=True)}
+        out[self.time_name] = np.array(t, dtype=float)  # type: ignore[index]
+        return out
+
+
 def open_source(path: str | Path, *, time_column: str | None = None) -> LogSource:
     """The source for a path: a ``.npy`` file or a directory of them, or Parquet."""
     p = Path(path)
@@ -303,5 +377,7 @@ def open_source(path: str | Path, *, time_column: str | None = None) -> LogSourc
         return NpySource(p, time_column=time_column)
     if p.suffix in (".parquet", ".pq"):
         return ParquetSource(p, time_column=time_column)
-    raise TraceError(f"{p}: chunked evaluation reads .npy files, directories of them and "
-                     f"Parquet (.parquet); got {p.suffix or 'no suffix'}")
+    if p.suffix.lower() == ".csv":
+        return CsvSource(p, time_column=time_column)
+    raise TraceError(f"{p}: chunked evaluation reads .npy files, directories of them, "
+                     f"Parquet (.parquet) and CSV; got {p.suffix or 'no suffix'}")
