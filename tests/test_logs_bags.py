@@ -148,3 +148,41 @@ def test_bad_bags_say_file_topic_and_message(tmp_path):
         read_bag(cut, ["robot_pose__x"])
     with pytest.raises(TraceError, match="no such file"):
         read_bag(tmp_path / "none.mcap", ["x"])
+
+
+def _write_stamped(path: Path, header_ns: list[int], log_ns: list[int]) -> Path:
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ps, pt, hdr, tm = (ts.types[n] for n in ("geometry_msgs/msg/PointStamped",
+                                             "geometry_msgs/msg/Point", "std_msgs/msg/Header",
+                                             "builtin_interfaces/msg/Time"))
+    with Writer2(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/tip", ps.__msgtype__, typestore=ts)
+        for i, (h, t) in enumerate(zip(header_ns, log_ns, strict=True)):
+            stamp = tm(sec=h // 10**9, nanosec=h % 10**9)
+            msg = ps(header=hdr(stamp=stamp, frame_id="base"),
+                     point=pt(x=float(i), y=0.0, z=0.0))
+            w.write(c, t, ts.serialize_cdr(msg, ps.__msgtype__))
+    return path
+
+
+def test_header_stamps(tmp_path):
+    measured = [T0 + i * 100_000_000 for i in range(5)]
+    received = [t + 7_000_000 + (i % 2) * 20_000_000 for i, t in enumerate(measured)]
+    bag = _write_stamped(tmp_path / "stamped", measured, received)
+    origin, ch = read_bag(bag, ["tip__point_x"])
+    np.testing.assert_allclose(ch["tip__point_x"][0], [0.0, 0.12, 0.2, 0.32, 0.4],
+                               atol=1e-12)  # receive times, with the latency's jitter
+    assert origin == (T0 + 7_000_000) / 1e9
+    origin, ch = read_bag(bag, ["tip__point_x"], stamp="header")
+    assert origin == T0 / 1e9
+    np.testing.assert_allclose(ch["tip__point_x"][0], 0.1 * np.arange(5), atol=1e-12)
+    assert evaluate_file("F[0,0.1] tip__point_x > 0.5", bag, stamp="header").robustness == 0.5
+    assert bag_channels(bag)["tip__header_stamp_sec"][1] == "header.stamp.sec"
+    back = _write_stamped(tmp_path / "back", [measured[0], measured[2], measured[1]],
+                          received[:3])
+    with pytest.raises(TraceError, match=r"back: topic '/tip': message 2 has a time stamp "
+                                         r"before that of message 1 .*header time"):
+        read_bag(back, ["tip__point_x"], stamp="header")
+    plain = _write_ros2(tmp_path / "plain", StoragePlugin.MCAP)
+    with pytest.raises(TraceError, match=r"'/speed' \(std_msgs/msg/Float64\) has no header"):
+        read_bag(plain, ["speed__data"], stamp="header")

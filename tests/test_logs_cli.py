@@ -121,7 +121,7 @@ def test_eval_bag(tmp_path, capsys):
     (tmp_path / "a.csv").write_text("t,px\n0,1\n1,2\n")
     code, _, err = _run(capsys, "eval", "px > 1", str(tmp_path / "a.csv"), "--channel",
                         "px=/p.x")
-    assert code == 1 and "--channel maps bag topics" in err
+    assert code == 1 and "--channel and --stamp are for bags" in err
 
 
 def test_eval_csv_with_chunk_equals_default(tmp_path, capsys):

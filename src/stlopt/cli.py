@@ -175,6 +175,9 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--channel", action="append", default=[], metavar="NAME=/TOPIC.FIELD",
                    help="a bag field as a channel, e.g. x=/odom.pose.pose.position.x "
                    "(repeatable; else TOPIC__FIELD names: odom__pose_pose_position_x)")
+    p.add_argument("--stamp", choices=("log", "header"), default="log",
+                   help="bags: the receive times (log, default) or the messages' "
+                   "header.stamp (when the sensor measured)")
     p.add_argument("--chunk", type=int, default=None, metavar="ROWS",
                    help="evaluate in chunks of ROWS rows (.npy and Parquet always are; a CSV "
                    "with --chunk is streamed): memory is one chunk plus the horizon")
@@ -209,8 +212,8 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     if (args.interpolation or is_bag(path) or path.is_dir() or args.chunk is not None
             or path.suffix.lower() in (".npy", ".parquet", ".pq")):
         return _eval_log(args, formula, text, source)
-    if args.channel:
-        raise UsageError("--channel maps bag topics to channels; the log is not a bag")
+    if args.channel or args.stamp != "log":
+        raise UsageError("--channel and --stamp are for bags; the log is not a bag")
     trace = Trace.from_csv(args.trace, time_column=args.time_column, resample=args.resample,
                            bounds=_parse_bounds(args.bounds))
     params = _parse_params(args.param)
@@ -302,6 +305,8 @@ def _log_options(args: argparse.Namespace) -> dict[str, Any]:
                             "time_column": args.time_column}
     if args.channel:
         opts["fields"] = _channel_map(args.channel)
+    if args.stamp != "log":
+        opts["stamp"] = args.stamp
     if args.chunk is not None:
         if args.chunk < 1:
             raise UsageError(f"--chunk takes a positive number of rows, got {args.chunk}")

@@ -122,19 +122,34 @@ def bag_channels(path: str | Path) -> dict[str, tuple[str, str, str]]:
     return out
 
 
+STAMPS = ("log", "header")
+
+
+def _header_ns(msg: Any, path: Path, topic: str, msgtype: str) -> int:
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    if stamp is None:
+        raise TraceError(f"{path}: topic {topic!r} ({msgtype}) has no header stamp; read it "
+                         "at the bag's receive times (stamp='log', --stamp log)")
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def read_bag(path: str | Path, names: Iterable[str], *,
-             fields: Mapping[str, str] | None = None
+             fields: Mapping[str, str] | None = None, stamp: str = "log"
              ) -> tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]:
     """The channels ``names`` of a bag as ``(origin, {name: (t, values)})``.
 
     ``fields`` maps a name to ``"/topic.field.path"``; other names are derived names
-    (`channel_name`). A topic or field that is not in the bag, a field that is not a
-    number, and two messages of a topic with one time stamp are errors naming the bag, the
-    topic and the message.
+    (`channel_name`). ``stamp``: the bag's receive times (``"log"``), or each message's
+    ``header.stamp`` (``"header"``: when the sensor measured, without the transport's
+    latency). A topic or field that is not in the bag, a field that is not a number, and
+    two messages of a topic with one time stamp or out of order are errors naming the bag,
+    the topic and the message.
     """
     path = Path(path)
     if not path.exists():
         raise TraceError(f"cannot read log file {str(path)!r}: no such file or directory")
+    if stamp not in STAMPS:
+        raise TraceError(f"stamp must be 'log' or 'header', got {stamp!r}")
     fields = dict(fields or {})
     wanted: dict[str, tuple[str, str]] = {}
     for name in names:
@@ -176,6 +191,8 @@ def read_bag(path: str | Path, names: Iterable[str], *,
                 msg = reader.deserialize(raw, con.msgtype)
                 i = count[con.topic]
                 count[con.topic] += 1
+                if stamp == "header":
+                    t_ns = _header_ns(msg, path, con.topic, con.msgtype)
                 for name in by_topic[con.topic]:
                     field = wanted[name][1]
                     try:
@@ -205,9 +222,10 @@ def read_bag(path: str | Path, names: Iterable[str], *,
         steps = np.diff(t_ns)
         if (steps <= 0).any():
             i = int(np.argmax(steps <= 0)) + 1
-            raise TraceError(f"{path}: topic {topic!r}: message {i} has the time stamp of "
-                             f"message {i - 1} ({t_ns[i] / 1e9:.9f} s); a channel's time "
-                             "stamps must be strictly increasing")
+            how = "the time stamp of" if steps[i - 1] == 0 else "a time stamp before that of"
+            raise TraceError(f"{path}: topic {topic!r}: message {i} has {how} message "
+                             f"{i - 1} ({t_ns[i] / 1e9:.9f} s, {stamp} time); a channel's "
+                             "time stamps must be strictly increasing")
         v = np.asarray(values[name])
         bad = ~np.isfinite(v)
         if bad.any():

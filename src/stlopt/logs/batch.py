@@ -54,7 +54,8 @@ def _formula(formula: str | ast.Formula) -> ast.Formula:
 
 
 def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str,
-           time_column: str | None, fields: Mapping[str, str] | None) -> LogResult:
+           time_column: str | None, fields: Mapping[str, str] | None,
+           stamp: str) -> LogResult:
     from .log import Log
 
     if metric != "space":
@@ -62,7 +63,7 @@ def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str,
                               f"evaluates space robustness only, not {metric!r}; resample "
                               "the log onto a uniform grid for the other metrics")
     log = Log.read(path, time_column=time_column, names=sorted(formula_channels(f)),
-                   fields=fields)
+                   fields=fields, stamp=stamp)
     sig = log.signal(f, interpolation=interpolation)
     value = float(sig.at(sig.start))
     # a hold signal is constant between its steps, a linear one linear between vertices:
@@ -98,7 +99,8 @@ def _csv(f: ast.Formula, path: Path, metric: str, time_column: str | None,
 
 def evaluate_file(formula: str | ast.Formula, path: str | Path, metric: str = "space", *,
                   interpolation: str | None = None, time_column: str | None = None,
-                  fields: Mapping[str, str] | None = None, chunk: int | None = None,
+                  fields: Mapping[str, str] | None = None, stamp: str = "log",
+                  chunk: int | None = None,
                   bounds: Mapping[str, tuple[float, float]] | None = None,
                   progress: bool | None = False, **params: Any) -> LogResult:
     """One log, whatever its kind (see the module's docstring)."""
@@ -109,9 +111,10 @@ def evaluate_file(formula: str | ast.Formula, path: str | Path, metric: str = "s
     if not p.exists():
         raise TraceError(f"cannot read log file {str(p)!r}: no such file or directory")
     if is_bag(p) or interpolation is not None:
-        return _dense(f, p, metric, interpolation or "hold", time_column, fields)
-    if fields:
-        raise TraceError(f"{p}: channel mappings (--channel) are for bags")
+        return _dense(f, p, metric, interpolation or "hold", time_column, fields, stamp)
+    if fields or stamp != "log":
+        raise TraceError(f"{p}: channel mappings (--channel) and header stamps (--stamp) "
+                         "are for bags")
     if p.is_dir() or p.suffix.lower() in CHUNKED_SUFFIXES:
         kw = {} if chunk is None else {"chunk": chunk}
         return evaluate_log(f, p, metric, time_column=time_column, bounds=bounds,

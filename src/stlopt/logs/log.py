@@ -40,20 +40,21 @@ class Log:
     @classmethod
     def read(cls, path: str | Path, *, time_column: str | None = None,
              names: Iterable[str] | None = None,
-             fields: Mapping[str, str] | None = None) -> Log:
+             fields: Mapping[str, str] | None = None, stamp: str = "log") -> Log:
         """A log file: CSV, ``.npy`` (structured, or a directory of columns), Parquet, or a
         bag (``.mcap``, ``.db3``, ``.bag``, a rosbag2 directory), which reads only the
-        channels ``names`` (each a derived name or mapped by ``fields``)."""
+        channels ``names`` (each a derived name or mapped by ``fields``) at the bag's
+        receive times, or ``stamp="header"`` at the messages' header stamps."""
         from .bags import is_bag, read_bag
 
         p = Path(path)
         if is_bag(p):
             if names is None:
                 raise TraceError(f"{p}: name the channels to read from a bag (names=)")
-            origin, chans = read_bag(p, names, fields=fields)
+            origin, chans = read_bag(p, names, fields=fields, stamp=stamp)
             return cls(str(p), origin, chans)
-        if fields:
-            raise TraceError(f"{p}: fields= maps bag topics; this log is not a bag")
+        if fields or stamp != "log":
+            raise TraceError(f"{p}: fields= and stamp= are for bags; this log is not one")
         if p.suffix.lower() == ".csv":
             from .csvlog import read_csv
 
