@@ -137,3 +137,23 @@ def test_eval_csv_with_chunk_equals_default(tmp_path, capsys):
     a, b = json.loads(plain), json.loads(chunked)
     assert a["metrics"]["space"]["robustness"] == b["metrics"]["space"]["robustness"]
     assert (a["satisfied"], a["samples"], a["at"]) == (b["satisfied"], b["samples"], b["at"])
+
+
+def test_eval_dense_at_a_time_and_all(tmp_path, capsys):
+    path = tmp_path / "multi.csv"
+    path.write_text("t,x,y\n0,0,1\n0.1,1,\n0.2,3,2\n0.3,2,\n0.5,-1,0\n")
+    code, out, err = _run(capsys, "eval", "x > y", str(path), "--interpolation", "linear",
+                          "--at", "0.25", "--json")
+    assert code == 0, err
+    # x(0.25) = 2.5, y(0.25) = 2 - (0.05 / 0.3) * 2
+    assert json.loads(out)["metrics"]["space"]["robustness"] == pytest.approx(
+        2.5 - (2 - 0.05 / 0.3 * 2))
+    code, out, _ = _run(capsys, "eval", "G[0,0.25] x > y", str(path), "--interpolation",
+                        "hold", "--at", "all")
+    assert out.splitlines() == ["t,space", "0,-1", "0.1,0", "0.25,-1"]
+    code, out, _ = _run(capsys, "eval", "x > y", str(path), "--interpolation", "hold",
+                        "--at", "all", "--out", str(tmp_path / "sig.csv"))
+    assert code == 0 and (tmp_path / "sig.csv").read_text().startswith("t,space\n0,-1\n")
+    code, _, err = _run(capsys, "eval", "x > y", str(path), "--interpolation", "hold",
+                        "--at", "0.1", "--metric", "lse")
+    assert code == 1 and "space robustness only" in err

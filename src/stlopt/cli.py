@@ -329,6 +329,10 @@ def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
     names = _metric_names(args.metric)
     single = len(names) == 1
     opts = _log_options(args)
+    from .logs.bags import is_bag
+
+    if args.at is not None and (args.interpolation or is_bag(Path(args.trace))):
+        return _eval_dense_at(args, formula, text, source, names, opts)
     if args.at == "all":
         if not args.out or args.interpolation or not args.out.endswith(".npy"):
             raise UsageError("--at all on a .npy or Parquet log writes the signal with --out "
@@ -347,9 +351,9 @@ def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
     if args.out:
         raise UsageError("--out writes the robustness signal: use it with --at all")
     if args.at is not None:
-        raise UsageError("--at on a .npy, Parquet or bag log: the value is at the first "
-                         "sample, with the extremes over the log; for other times use "
-                         "stlopt.logs.Log(...).robustness(at=...)")
+        raise UsageError("--at on a .npy or Parquet log: the value is at the first sample, "
+                         "with the extremes over the log; --at all --out FILE.npy writes "
+                         "the signal")
     result: dict[str, Any] = {"spec": source if source != "spec" else text,
                               "trace": args.trace, "metrics": {}}
     first = None
@@ -373,6 +377,52 @@ def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
     result.update(samples=first.samples, horizon=first.horizon, at=first.t0,
                   satisfied=first.satisfied, complete_samples=first.complete,
                   interpolation=first.interpolation)
+    return result
+
+
+def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: str,
+                   names: list[str], opts: dict[str, Any]) -> dict[str, Any]:
+    """``--at T`` / ``--at all`` in dense time: the value at T, or the signal's breakpoints
+    as CSV (held: the value from each time to the next; linear: the vertices)."""
+    from .logs import Log
+    from .logs.csvlog import time_text
+    from .stl.transforms import channels
+
+    if names != ["space"]:
+        raise UsageError("dense time (--interpolation, bags) evaluates space robustness "
+                         "only: give --metric space")
+    kind = opts.get("interpolation") or "hold"
+    log = Log.read(args.trace, time_column=args.time_column,
+                   names=sorted(channels(formula)), fields=opts.get("fields"),
+                   stamp=opts.get("stamp", "log"))
+    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+                              "trace": args.trace, "horizon": horizon(formula),
+                              "interpolation": kind}
+    if args.at != "all":
+        if args.out:
+            raise UsageError("--out writes the robustness signal: use it with --at all")
+        try:
+            at = float(args.at)
+            if not math.isfinite(at):
+                raise ValueError
+        except ValueError:
+            raise UsageError(f"--at takes a finite time in seconds or 'all', got "
+                             f"{args.at!r}") from None
+        value = log.robustness(formula, interpolation=kind, at=at)
+        result.update(at=at, satisfied=value > 0,
+                      metrics={"space": {"robustness": value, "params": {}}})
+        return result
+    sig = log.signal(formula, interpolation=kind)
+    lines = ["t,space"] + [f"{time_text(log.origin + t, 1e-9)},{v:.10g}"
+                           for t, v in zip(sig.t, sig.v, strict=True)]
+    csv_text = "\n".join(lines) + "\n"
+    result.update(at="all", samples=int(sig.t.size), complete_samples=int(sig.t.size),
+                  metrics={"space": {"min": float(sig.v.min()), "max": float(sig.v.max())}})
+    if args.out:
+        _output(args.out).write_text(csv_text)
+        result["out"] = args.out
+    else:
+        result["csv"] = csv_text
     return result
 
 
@@ -444,7 +494,8 @@ def _eval_show(result: dict[str, Any]) -> str:
         return (_table(["log", "samples", "robustness", "satisfied", "min", "t_min", "error"],
                        cells)
                 + f"\n{len(rows)} logs, {failed} failed ({result['metric']})")
-    if "interpolation" in result:  # a log read by stlopt.logs: the extremes too
+    if any("t_min" in v for v in result["metrics"].values()):
+        # a log read by stlopt.logs: the extremes too
         rows = [(m, v["robustness"], v["min"], _when(v["t_min"])) if "n/a" not in v
                 else (m, v["n/a"], "", "") for m, v in result["metrics"].items()]
         how = (f"dense time, {result['interpolation']}" if result["interpolation"]

@@ -186,7 +186,9 @@ def window_max(f: Piecewise, a: float, b: float) -> Piecewise:
         e = e[np.concatenate([[True], np.diff(e) > tol])]
         first = np.searchsorted(leave, e + tol, side="right")
         last = np.searchsorted(enter, e + tol, side="right") - 1
-        return Piecewise(e, _range_max(f.v, first, last), hi, "hold")
+        v = _range_max(f.v, first, last)
+        change = np.concatenate([[True], v[1:] != v[:-1]])  # steps of one value are one
+        return Piecewise(e[change], v[change], hi, "hold")
     s = f.t
     cand = np.concatenate([[lo, hi], s - a, s - b])
     e = np.unique(cand[(cand >= lo) & (cand <= hi)])
