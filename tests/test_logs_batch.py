@@ -129,3 +129,36 @@ def test_ray_executor_gives_the_local_rows(fleet):
     assert evaluate_logs(SPEC, logs, executor="ray", progress=False) == local
     with pytest.raises(EvaluationError, match="unknown executor 'dask'"):
         evaluate_logs(SPEC, logs, executor="dask")
+
+
+def test_a_dead_worker_is_a_row_not_the_end(fleet, monkeypatch):
+    """A worker killed mid-log (the kernel's OOM killer, say) breaks the pool: every log
+    still pending gets a row saying so, and the run returns."""
+    import concurrent.futures as cf
+
+    from stlopt.logs import batch
+
+    class Dying:
+        def __init__(self, *a, **k):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, fn, *args):
+            fut = cf.Future()
+            if args[1].endswith("run2.csv"):
+                fut.set_exception(cf.process.BrokenProcessPool("a child process terminated"))
+            else:
+                fut.set_result(fn(*args))
+            return fut
+
+    monkeypatch.setattr(batch, "ProcessPoolExecutor", Dying)
+    rows = evaluate_logs(SPEC, [fleet / "run0.csv", fleet / "run2.csv"], jobs=2,
+                         progress=False)
+    assert rows[0]["error"] is None
+    assert rows[1]["error"] == ("the worker evaluating it died (BrokenProcessPool: a child "
+                                "process terminated)")

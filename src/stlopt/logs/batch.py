@@ -229,7 +229,9 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
                   **options: Any) -> list[dict[str, Any]]:
     """One row per log (glob patterns expanded), in the order of the logs, on ``jobs``
     processes (default: one per core, at most one per log; ``jobs=1`` runs here), or with
-    ``executor="ray"`` as Ray tasks (the study's engine; ``jobs`` does not apply).
+    ``executor="ray"`` as Ray tasks (the study's engine; ``jobs`` does not apply). The
+    processes are spawned, as the study's are (no inherited thread state), so a script
+    that calls this with ``jobs > 1`` needs the ``if __name__ == "__main__":`` guard.
     ``options`` go to `evaluate_file` (``interpolation``, ``time_column``, ``fields``,
     ``chunk``, ``bounds``, metric parameters). ``results``: a JSON-lines file the rows are
     appended to as they finish; logs already there (same specification, metric and
@@ -281,7 +283,13 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 futures = {pool.submit(_one, text, p, metric, options): p for p in todo}
                 for fut in as_completed(futures):
-                    finish(fut.result())
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # a worker killed (out of memory, a signal):
+                        # this log's row says so, and a resumed run tries it again
+                        row = _row(None, futures[fut], f"the worker evaluating it died "
+                                   f"({type(exc).__name__}: {exc})")
+                    finish(row)
     finally:
         bar.close()
         if sink is not None:
