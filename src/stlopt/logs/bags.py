@@ -172,6 +172,9 @@ def read_bag(path: str | Path, names: Iterable[str], *,
                 "channels are TOPIC__FIELD names (robot_odom__pose_pose_position_x) or "
                 f"mapped with fields= / --channel; this bag has {', '.join(sorted(derived))}")
         wanted[name] = derived[name][:2]
+    if not wanted:
+        raise TraceError(f"{path}: no channel to read (the specification names none); a "
+                         "bag has no time base without one")
     by_topic: dict[str, list[str]] = {}
     for name, (topic, _) in wanted.items():
         by_topic.setdefault(topic, []).append(name)
