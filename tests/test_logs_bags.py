@@ -5,6 +5,7 @@ one computed by hand from those samples."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -62,11 +63,11 @@ def _write_ros1(path: Path) -> Path:
     return path
 
 
-def _write_mcap(path: Path, stamps=None) -> Path:
+def _write_mcap(path: Path, stamps=None, chunk_size=1 << 20) -> Path:
     from mcap_ros2.writer import Writer
 
     with path.open("wb") as fh:
-        w = Writer(fh)
+        w = Writer(fh, chunk_size=chunk_size)
         schema = w.register_msgdef("geometry_msgs/msg/Point", "float64 x\nfloat64 y\nfloat64 z")
         for i, t in enumerate(stamps or POSE_T):
             w.write_message(topic="/robot/pose", schema=schema,
@@ -144,8 +145,23 @@ def test_bad_bags_say_file_topic_and_message(tmp_path):
     whole = _write_mcap(tmp_path / "whole.mcap").read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(whole[: len(whole) // 2])
-    with pytest.raises(TraceError, match=r"cut\.mcap: not a readable bag.*truncated"):
+    with pytest.raises(TraceError, match=r"cut\.mcap: not a readable bag.*truncated.*cut\.mcap "
+                                         r"ends at byte \d+, after 6 complete messages"):
         read_bag(cut, ["robot_pose__x"])
+    # (the half of that file holds its one chunk: the cut is in the summary after it)
+    # a long recording cut off: the messages of the chunks it finished, and where it stops
+    many = _write_mcap(tmp_path / "long.mcap", [T0 + i * 10**7 for i in range(3000)],
+                       chunk_size=4096)  # many chunks, as a long recording has
+    data = many.read_bytes()
+    (tmp_path / "longcut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    with pytest.raises(TraceError) as info:
+        read_bag(tmp_path / "longcut.mcap", ["robot_pose__x"])
+    found = re.search(r"longcut\.mcap ends at byte (\d+), after (\d+) complete messages "
+                      r"\(the last on '/robot/pose' at (\d+)\.(\d{9}) s\)", str(info.value))
+    assert found, info.value
+    size, count, sec, ns = map(int, found.groups())
+    assert size == len(data) * 2 // 3 and 0 < count < 3000
+    assert sec * 10**9 + ns == T0 + (count - 1) * 10**7  # messages are written in order
     with pytest.raises(TraceError, match="no such file"):
         read_bag(tmp_path / "none.mcap", ["x"])
 

@@ -95,9 +95,36 @@ def _open(path: Path) -> Any:
     return AnyReader([path], default_typestore=store)
 
 
+def _mcap_prefix(path: Path) -> str:
+    """Where an MCAP file stops being readable: how many messages its records hold before
+    the cut, and the last one's topic and time (a recorder killed mid-write leaves every
+    chunk it finished)."""
+    files = [path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap"))
+    if not files:
+        return ""
+    try:
+        from mcap.reader import NonSeekingReader
+    except ImportError:
+        return ""
+    count, last = 0, None
+    with files[0].open("rb") as fh:
+        try:
+            reader = NonSeekingReader(fh, validate_crcs=False)
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                count, last = count + 1, (channel.topic, message.log_time)
+        except Exception:  # the cut: what was read before it is the answer
+            pass
+    where = f"{files[0].name} ends at byte {files[0].stat().st_size}"
+    if last is None:
+        return f"; {where}, before any complete message"
+    sec, ns = divmod(int(last[1]), 1_000_000_000)
+    return (f"; {where}, after {count} complete messages (the last on {last[0]!r} at "
+            f"{sec}.{ns:09d} s)")
+
+
 def _unreadable(path: Path, exc: Exception) -> TraceError:
     return TraceError(f"{path}: not a readable bag ({type(exc).__name__}: {exc}); is it "
-                      "truncated (a recording that was cut off)?")
+                      f"truncated (a recording that was cut off)?{_mcap_prefix(path)}")
 
 
 def bag_channels(path: str | Path) -> dict[str, tuple[str, str, str]]:
