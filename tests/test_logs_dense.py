@@ -288,3 +288,98 @@ def test_hold_at_decimal_stamps_equals_grid_evaluation(seed):
         keep = grid <= end - horizon(f) + 1e-9
         np.testing.assert_allclose(sig.at(grid[keep]), ref[keep], rtol=0, atol=1e-12,
                                    err_msg=text)
+
+
+# ------------------------------------------------------------------ mixed readings
+def _mixed_channels(nrng, n=40):
+    """x linear on irregular stamps; y held, on stamps that are multiples of Q."""
+    tx = np.concatenate([[0.0], np.sort(nrng.uniform(0.05, n * Q - 0.05,
+                                                     int(nrng.integers(5, 30)))), [n * Q]])
+    idx = np.sort(nrng.choice(np.arange(1, n), size=int(nrng.integers(3, 20)), replace=False))
+    ty = np.concatenate([[0], idx]) * Q
+    return {"x": (tx, nrng.normal(0, 1, tx.size)),
+            "y": (ty, np.round(nrng.normal(0, 1, ty.size), 1))}
+
+
+@pytest.mark.parametrize("kind", ["hold", "linear"])
+def test_mixed_engine_on_one_reading_equals_that_reading(kind):
+    """The jump-aware engine, given channels all read one way, gives that reading's
+    signal (it is run directly here: dense_signal picks the one-reading engine)."""
+    from stlopt.semantics.dense import _jclip, _MixedDense, _to_jumpy
+
+    rng = random.Random(11)
+    nrng = np.random.default_rng(11)
+    for _ in range(30):
+        text = _random_formula(rng, 3)
+        f = stlopt.parse(text)
+        ch = _mixed_channels(nrng)
+        ref = dense_signal(f, ch, interpolation=kind)
+        end = max(t[-1] for t, _ in ch.values())
+        jumpy = {k: _to_jumpy(t, v, kind, end) for k, (t, v) in ch.items()}
+        names = sorted(stlopt.stl.transforms.channels(f))
+        lo = max(jumpy[k].start for k in names)
+        hi = min(jumpy[k].end for k in names)
+        sigs = {k: _jclip(jumpy[k], lo, hi) for k in names}
+        got = _MixedDense(sigs).run(f)
+        probe = np.unique(np.concatenate([ref.t, np.linspace(ref.start, ref.end, 301)]))
+        np.testing.assert_allclose(got.at(probe), ref.at(probe), rtol=0, atol=1e-9,
+                                   err_msg=text)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_mixed_within_grid_error_and_converges(seed):
+    """x linear, y held: the signals jump (where y does) and are linear between; a grid of
+    step h that holds every jump misses the sup by at most L h per temporal operator (a
+    left limit is approached from the grid point before the jump)."""
+    rng = random.Random(200 + seed)
+    nrng = np.random.default_rng(200 + seed)
+    checked = 0
+    for _ in range(15):
+        text = _random_formula(rng, 3)
+        f = stlopt.parse(text)
+        ch = _mixed_channels(nrng)
+        kinds = {"x": "linear", "y": "hold"}
+        sig = dense_signal(f, ch, interpolation=kinds)
+        tx, vx = ch["x"]
+        slope = np.abs(np.diff(vx) / np.diff(tx)).max()
+        hi = tx[-1]  # y is held to the log's end, x ends at its last stamp: n Q
+        for k in (2, 4, 6, 9):
+            h = Q / 2 ** k
+            grid = h * np.arange(round(hi / h) + 1)
+            ty, vy = ch["y"]
+            values = {"x": np.interp(grid, tx, vx),
+                      "y": vy[np.searchsorted(ty, grid, side="right") - 1]}
+            ref = _grid_signal(f, grid, values, h)
+            keep = grid <= hi - horizon(f)
+            err = np.abs(sig.at(grid[keep]) - ref[keep])
+            bound = _temporal_count(text) * _LIPSCHITZ * slope * h + 1e-9
+            assert err.max() <= bound, (text, h, err.max(), bound)
+            checked += int(keep.sum())
+    assert checked > 1000
+
+
+def test_mixed_by_hand_and_refusals():
+    # speed linear 0 -> 2 over [0, 1]; gear held: 1 on [0, .5), 3 from .5
+    ch = {"speed": (np.array([0.0, 1.0]), np.array([0.0, 2.0])),
+          "gear": (np.array([0.0, 0.5]), np.array([1.0, 3.0]))}
+    kinds = {"speed": "linear", "gear": "hold"}
+    r = lambda text, **kw: dense_robustness(stlopt.parse(text), ch,  # noqa: E731
+                                            interpolation=kinds, **kw)
+    assert r("speed - gear > 0", at=0.25) == pytest.approx(-0.5)  # 0.5 - 1
+    assert r("speed - gear > 0", at=0.5) == pytest.approx(-2.0)  # the jump: 1 - 3
+    # sup over [0, 0.5] of speed - gear: the left limit at 0.5 is 1 - 1 = 0, never reached
+    # (at 0.5 itself it is -2): a supremum, approached from inside the window
+    assert r("F[0,0.5] speed - gear > 0") == pytest.approx(0.0)
+    assert r("F[0,0.4] speed - gear > 0") == pytest.approx(-0.2)  # 0.8 - 1, no jump inside
+    # speed - gear + 3 is 2 -> 3 on [0, .5) and 1 at the jump: the minimum is attained
+    assert r("G[0,0.5] speed > gear - 3") == pytest.approx(1.0)
+    sig = dense_signal(stlopt.parse("speed - gear > 0"), ch, interpolation=kinds)
+    assert sig.kind == "mixed" and list(sig.t) == [0.0, 0.5, 1.0]
+    assert list(sig.vl) == [-1.0, 0.0, -1.0] and list(sig.v) == [-1.0, -2.0, -1.0]
+    with pytest.raises(EvaluationError, match=r"no reading for channel.*'gear'"):
+        dense_robustness(stlopt.parse("speed > gear"), ch, interpolation={"speed": "hold"})
+    with pytest.raises(EvaluationError, match="not affine"):
+        dense_robustness(stlopt.parse("speed * gear > 0"), ch, interpolation=kinds)
+    with pytest.raises(EvaluationError, match="'cubic' for channel 'gear'"):
+        dense_robustness(stlopt.parse("speed > gear"), ch,
+                         interpolation={"speed": "linear", "gear": "cubic"})

@@ -18,6 +18,10 @@ stamps it is given one of two readings, chosen by the caller and never silently:
   (``abs`` is allowed: it gains the zero crossings); a product of channels is not
   piecewise linear and is refused.
 
+A mapping ``{channel: reading}`` reads each channel its own way (a gear held, a speed
+linear); the signals then jump where a held channel does and are linear between
+(`Jumpy`, below), which covers both readings at once.
+
 Both readings cover the space metric's fragment without until / release (those are
 refused with the reason); docs/logs.md states the semantics and docs/semantics.md
 section 5 is unchanged. Times here are relative to the log's origin; the value at one
@@ -29,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +43,7 @@ from ..stl.printer import to_text
 from ..stl.transforms import channels as formula_channels
 from ..stl.transforms import horizon
 
-__all__ = ["Piecewise", "INTERPOLATIONS", "dense_robustness", "dense_signal"]
+__all__ = ["Piecewise", "Jumpy", "INTERPOLATIONS", "dense_robustness", "dense_signal"]
 
 INTERPOLATIONS = ("hold", "linear")
 # relative tolerance for window events of held signals: 1e-13 of the log's time scale
@@ -290,11 +295,36 @@ class _Dense:
             "resample onto a uniform grid (resample=DT) for the discrete semantics")
 
 
+def _kinds(interpolation: str | Mapping[str, str], names: list[str]) -> dict[str, str]:
+    """The reading of each channel: one for all, or one per channel (a mapping)."""
+    if isinstance(interpolation, str):
+        given = dict.fromkeys(names, interpolation)
+    elif isinstance(interpolation, Mapping):
+        missing = [n for n in names if n not in interpolation]
+        if missing:
+            raise EvaluationError(f"interpolation gives no reading for channel(s) "
+                                  f"{', '.join(map(repr, missing))}; give 'hold' or 'linear' "
+                                  "for each channel the specification reads")
+        given = {n: interpolation[n] for n in names}
+    else:
+        raise EvaluationError(f"interpolation must be 'hold', 'linear' or a mapping of "
+                              f"channels to them, got {type(interpolation).__name__}")
+    for n, k in given.items():
+        if k not in INTERPOLATIONS:
+            raise EvaluationError(f"interpolation must be 'hold' or 'linear', got {k!r}"
+                                  + (f" for channel {n!r}" if not isinstance(interpolation, str)
+                                     else ""))
+    return given
+
+
 def _signals(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.ndarray]],
-             kind: str, end: float | None) -> dict[str, Piecewise]:
-    if kind not in INTERPOLATIONS:
-        raise EvaluationError(f"interpolation must be 'hold' or 'linear', got {kind!r}")
+             interpolation: str | Mapping[str, str], end: float | None
+             ) -> tuple[dict[str, Piecewise] | dict[str, Jumpy], str]:
+    """The channels the formula reads, checked and cut to their common domain, and the
+    engine that evaluates them: ``hold``, ``linear``, or ``mixed`` (`Jumpy`)."""
     names = sorted(formula_channels(formula)) or list(channels)[:1]
+    kinds = _kinds(interpolation, names)
+    kind = next(iter(kinds.values())) if len(set(kinds.values())) == 1 else "mixed"
     out = {}
     for name in names:
         if name not in channels:
@@ -315,6 +345,15 @@ def _signals(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.n
                                   f"{t[i]!r})")
         out[name] = (t, v)
     last = max(float(t[-1]) for t, _ in out.values()) if end is None else float(end)
+    if kind == "mixed":
+        jumpy = {name: _to_jumpy(t, v, kinds[name], last) for name, (t, v) in out.items()}
+        lo = max(s.start for s in jumpy.values())
+        hi = min(s.end for s in jumpy.values())
+        if hi < lo:
+            raise EvaluationError("the channels' time spans do not overlap: "
+                                  + ", ".join(f"{k} [{s.start:g}, {s.end:g}]"
+                                              for k, s in jumpy.items()))
+        return {k: _jclip(s, lo, hi) for k, s in jumpy.items()}, kind
     sigs = {}
     for name, (t, v) in out.items():
         stop = float(t[-1]) if kind == "linear" else last
@@ -325,18 +364,27 @@ def _signals(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.n
         raise EvaluationError("the channels' time spans do not overlap: "
                               + ", ".join(f"{k} [{s.start:g}, {s.end:g}]"
                                           for k, s in sigs.items()))
-    return {k: s.clip(lo, hi) for k, s in sigs.items()}
+    return {k: s.clip(lo, hi) for k, s in sigs.items()}, kind
+
+
+def _run(formula: ast.Formula, sigs: Mapping[str, Any], kind: str) -> Piecewise | Jumpy:
+    if kind == "mixed":
+        return _MixedDense(sigs).run(formula)
+    return _Dense(sigs, kind, formula).run(formula)
 
 
 def dense_signal(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                 *, interpolation: str = "hold", end: float | None = None) -> Piecewise:
+                 *, interpolation: str | Mapping[str, str] = "hold",
+                 end: float | None = None) -> Piecewise | Jumpy:
     """The robustness signal of ``formula`` on ``[start, end - horizon]``, exactly.
 
     ``channels`` maps a name to ``(t, values)``, each channel with its own stamps;
-    ``end`` (hold only) is where the log ends, by default its last stamp."""
-    sigs = _signals(formula, channels, interpolation, end)
+    ``interpolation`` is one reading for all, or a mapping of each channel read to its
+    own (then, with both readings, a `Jumpy`); ``end`` (held channels) is where the log
+    ends, by default its last stamp."""
+    sigs, kind = _signals(formula, channels, interpolation, end)
     _check_horizon(formula, sigs, None)
-    return _Dense(sigs, interpolation, formula).run(formula)
+    return _run(formula, sigs, kind)
 
 
 def _check_horizon(formula: ast.Formula, sigs: Mapping[str, Piecewise],
@@ -359,11 +407,255 @@ def _check_horizon(formula: ast.Formula, sigs: Mapping[str, Piecewise],
 
 def dense_robustness(formula: ast.Formula,
                      channels: Mapping[str, tuple[np.ndarray, np.ndarray]], *,
-                     interpolation: str = "hold", at: float | None = None,
-                     end: float | None = None) -> float:
+                     interpolation: str | Mapping[str, str] = "hold",
+                     at: float | None = None, end: float | None = None) -> float:
     """The robustness at time ``at`` (default: the first time every channel read has a
     sample), which needs ``at + horizon`` inside the log."""
-    sigs = _signals(formula, channels, interpolation, end)
+    sigs, kind = _signals(formula, channels, interpolation, end)
     t = _check_horizon(formula, sigs, at)
-    sig = _Dense(sigs, interpolation, formula).run(formula)
+    sig = _run(formula, sigs, kind)
     return float(sig.at(min(max(t, sig.start), sig.end)))
+
+
+# ------------------------------------------------------------------ mixed interpolation
+# Channels read each their own way (a gear held, a speed linear): the signals are then
+# piecewise linear with jumps, right-continuous. A `Jumpy` keeps at each breakpoint its
+# value ``v`` (the right limit) and its left limit ``vl``; between breakpoints it is linear
+# from ``v[i]`` to ``vl[i + 1]``. Held and linear signals are the special cases (flat
+# pieces; no jumps), so the operators below are the two readings' operators in one, with
+# the left limits that a supremum over a closed window can approach from inside: the sup
+# of f over [t + a, t + b] is the largest of f(t + a), f and its left limit at t + b, and
+# both values at every breakpoint strictly inside. That stays right-continuous in t (a
+# breakpoint that leaves at the window's start takes its left limit with it, one that
+# enters at its end brings both), so every robustness signal is again a `Jumpy`.
+@dataclass(frozen=True)
+class Jumpy:
+    """A right-continuous piecewise-linear signal with jumps on ``[t[0], t[-1]]``."""
+
+    t: np.ndarray
+    v: np.ndarray  # the value at t[i] (the limit from the right)
+    vl: np.ndarray  # the limit from the left at t[i] (vl[0] = v[0])
+    kind: str = "mixed"
+
+    @property
+    def start(self) -> float:
+        return float(self.t[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.t[-1])
+
+    def _tol(self) -> float:
+        return _TOL * max(1.0, abs(self.start), abs(self.end))
+
+    def _inside(self, x: np.ndarray, i: np.ndarray) -> np.ndarray:
+        """The linear piece ``i`` (from t[i] to t[i + 1]) at ``x``."""
+        i = np.clip(i, 0, self.t.size - 2) if self.t.size > 1 else np.zeros_like(i)
+        if self.t.size == 1:
+            return self.v[i]
+        t0, t1 = self.t[i], self.t[i + 1]
+        w = np.clip((x - t0) / (t1 - t0), 0.0, 1.0)
+        return self.v[i] + (self.vl[i + 1] - self.v[i]) * w
+
+    def at(self, x: float | np.ndarray) -> np.ndarray:
+        """Values (right limits) at ``x``; within the tolerance of a breakpoint, the
+        breakpoint's (a breakpoint is a stamp minus a bound, rounded)."""
+        x = np.asarray(x, dtype=float)
+        tol = self._tol()
+        i = np.clip(np.searchsorted(self.t, x + tol, side="right") - 1, 0, None)
+        on = np.abs(x - self.t[i]) <= tol
+        return np.where(on, self.v[i], self._inside(x, i))
+
+    def left(self, x: float | np.ndarray) -> np.ndarray:
+        """Limits from the left at ``x``."""
+        x = np.asarray(x, dtype=float)
+        tol = self._tol()
+        j = np.clip(np.searchsorted(self.t, x - tol, side="left"), 0, self.t.size - 1)
+        on = np.abs(self.t[j] - x) <= tol
+        i = np.clip(np.searchsorted(self.t, x, side="left") - 1, 0, None)
+        return np.where(on, self.vl[j], self._inside(x, i))
+
+
+def _to_jumpy(t: np.ndarray, v: np.ndarray, kind: str, end: float) -> Jumpy:
+    if kind == "linear":
+        return Jumpy(t, v, v.copy())
+    if end > t[-1]:  # held to the log's end: one more breakpoint, no jump
+        t, v = np.append(t, end), np.append(v, v[-1])
+    return Jumpy(t, v, np.concatenate([v[:1], v[:-1]]))
+
+
+def _jclip(f: Jumpy, lo: float, hi: float) -> Jumpy:
+    tol = _TOL * max(1.0, abs(lo), abs(hi))
+    inner = f.t[(f.t > lo + tol) & (f.t < hi - tol)]
+    t = np.concatenate([[lo], inner, [hi]]) if hi > lo else np.array([lo])
+    v, vl = f.at(t), f.left(t)
+    vl[0] = v[0]
+    return Jumpy(t, v, vl)
+
+
+def _jgrid(x: Jumpy, y: Jumpy) -> np.ndarray:
+    lo, hi = max(x.start, y.start), min(x.end, y.end)
+    tol = _TOL * max(1.0, abs(lo), abs(hi))
+    grid = np.unique(np.concatenate([[lo, hi], x.t[(x.t > lo) & (x.t < hi)],
+                                     y.t[(y.t > lo) & (y.t < hi)]]))
+    return grid[np.concatenate([[True], np.diff(grid) > tol])] if grid.size > 1 else grid
+
+
+def _jcombine(x: Jumpy | float, y: Jumpy | float, fn: Any) -> Jumpy:
+    """``fn`` pointwise, exact for affine ``fn`` (linear pieces stay linear)."""
+    if isinstance(y, float):
+        return Jumpy(x.t, fn(x.v, y), fn(x.vl, y))  # type: ignore[union-attr]
+    if isinstance(x, float):
+        return Jumpy(y.t, fn(x, y.v), fn(x, y.vl))
+    g = _jgrid(x, y)
+    v, vl = fn(x.at(g), y.at(g)), fn(x.left(g), y.left(g))
+    vl[0] = v[0]
+    return Jumpy(g, v, vl)
+
+
+def _jcross(g: np.ndarray, right: np.ndarray, left: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where a difference, linear from ``right[k]`` at g[k] to ``left[k + 1]`` at g[k + 1],
+    changes sign strictly inside a piece: the times and the piece index."""
+    d0, d1 = right[:-1], left[1:]
+    k = np.flatnonzero(d0 * d1 < 0)
+    return g[k] + (g[k + 1] - g[k]) * (d0[k] / (d0[k] - d1[k])), k
+
+
+def _jextreme(sigs: list[Jumpy], *, upper: bool) -> Jumpy:
+    pick = np.maximum if upper else np.minimum
+    out = sigs[0]
+    for other in sigs[1:]:
+        g = _jgrid(out, other)
+        ar, al, br, bl = out.at(g), out.left(g), other.at(g), other.left(g)
+        cross, _ = _jcross(g, ar - br, al - bl)
+        v, vl = pick(ar, br), pick(al, bl)
+        if cross.size:
+            c = out.at(cross)  # the two agree there; no jump inside a piece
+            order = np.argsort(np.concatenate([g, cross]), kind="stable")
+            g = np.concatenate([g, cross])[order]
+            v = np.concatenate([v, c])[order]
+            vl = np.concatenate([vl, c])[order]
+        vl[0] = v[0]
+        out = Jumpy(g, v, vl)
+    return out
+
+
+def _jabs(x: Jumpy) -> Jumpy:
+    cross, _ = _jcross(x.t, x.v, x.vl)
+    t = np.concatenate([x.t, cross])
+    order = np.argsort(t, kind="stable")
+    v = np.abs(np.concatenate([x.v, np.zeros(cross.size)]))[order]
+    vl = np.abs(np.concatenate([x.vl, np.zeros(cross.size)]))[order]
+    return Jumpy(t[order], v, vl)
+
+
+def _jwindow_max(f: Jumpy, a: float, b: float) -> Jumpy:
+    """``g(t) = sup of f over [t + a, t + b]`` on ``[f.start, f.end - b]`` (see above)."""
+    lo, hi = f.start, max(f.start, f.end - b)
+    tol = _TOL * max(1.0, abs(lo), abs(f.end), b)
+    s = f.t
+    cand = np.concatenate([[lo, hi], s - a, s - b])
+    e = np.unique(np.clip(cand[(cand >= lo - tol) & (cand <= hi + tol)], lo, hi))
+    if e.size > 1:
+        keep = np.concatenate([[True], np.diff(e) > tol])
+        keep[-1] = True
+        e = e[keep]
+        if e.size > 1 and e[-1] - e[-2] <= tol:
+            e = np.delete(e, -2)
+    both = np.maximum(f.v, f.vl)
+    # the breakpoints in (e + a, e + b]: strictly after the window's start, up to its end
+    first = np.searchsorted(s, e + a + tol, side="right")
+    last = np.searchsorted(s, e + b + tol, side="right") - 1
+    m = _range_max(both, first, last)
+    ra, rb = f.at(e + a), f.at(e + b)
+    v = np.maximum(np.maximum(ra, rb), m)
+    if e.size == 1:
+        return Jumpy(e, v, v.copy())
+    la, lb = f.left(e + a), f.left(e + b)
+    # piece k, (e[k], e[k+1]): max(A, B, m[k]) with A linear from ra[k] to la[k+1] (f at
+    # the window's start) and B from rb[k] to lb[k+1] (at its end), m[k] the breakpoints
+    # inside; at e[k+1] from the left, the same three
+    vl = np.concatenate([v[:1], np.maximum(np.maximum(la[1:], lb[1:]), m[:-1])])
+    k = np.arange(e.size - 1)
+    d0, d1 = ra[:-1] - rb[:-1], la[1:] - lb[1:]
+    ab = d0 * d1 < 0  # A and B cross inside the piece: max(A, B) has a kink there
+    t_ab = e[k] + (e[k + 1] - e[k]) * np.where(ab, d0 / np.where(ab, d0 - d1, 1.0), 0.0)
+    c_ab = ra[:-1] + (la[1:] - ra[:-1]) * np.where(ab, (t_ab - e[k]) / (e[k + 1] - e[k]), 0)
+    u0, u1 = np.maximum(ra[:-1], rb[:-1]), np.maximum(la[1:], lb[1:])
+    # the sub-pieces of max(A, B): [e_k, t_ab], [t_ab, e_k+1] where they cross, else one
+    sk = np.concatenate([k, k[ab]])
+    st = np.concatenate([e[:-1], t_ab[ab]])
+    et = np.concatenate([np.where(ab, t_ab, e[1:]), e[1:][ab]])
+    su = np.concatenate([u0, c_ab[ab]])
+    eu = np.concatenate([np.where(ab, c_ab, u1), u1[ab]])
+    mk = m[sk]
+    c = (su - mk) * (eu - mk) < 0  # max(A, B) crosses the inner maximum
+    t_m = st[c] + (et[c] - st[c]) * ((su[c] - mk[c]) / (su[c] - eu[c]))
+    t_all = np.concatenate([e, t_ab[ab], t_m])
+    v_all = np.concatenate([v, np.maximum(c_ab[ab], m[:-1][ab]), mk[c]])
+    vl_all = np.concatenate([vl, np.maximum(c_ab[ab], m[:-1][ab]), mk[c]])
+    order = np.argsort(t_all, kind="stable")
+    return Jumpy(t_all[order], v_all[order], vl_all[order])
+
+
+def _jnegate(f: Jumpy) -> Jumpy:
+    return Jumpy(f.t, -f.v, -f.vl)
+
+
+class _MixedDense:
+    """The recursion of `_Dense` on `Jumpy` signals."""
+
+    def __init__(self, signals: Mapping[str, Jumpy]) -> None:
+        self.signals = signals
+        self.domain = next(iter(signals.values()))
+
+    def expr(self, e: ast.Expr, where: ast.Predicate) -> Jumpy | float:
+        if isinstance(e, ast.Var):
+            return self.signals[e.name]
+        if isinstance(e, ast.Const):
+            return float(e.value)
+        if isinstance(e, ast.Neg):
+            x = self.expr(e.operand, where)
+            return -x if isinstance(x, float) else _jnegate(x)
+        if isinstance(e, ast.Abs):
+            x = self.expr(e.operand, where)
+            return abs(x) if isinstance(x, float) else _jabs(x)
+        left, right = self.expr(e.left, where), self.expr(e.right, where)
+        ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
+        fn = ops[e.op]
+        if isinstance(left, float) and isinstance(right, float):
+            return float(fn(left, right))
+        product = e.op == "*" and not (isinstance(left, float) or isinstance(right, float))
+        quotient = e.op == "/" and not isinstance(right, float)
+        if product or quotient:
+            raise EvaluationError(
+                f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
+                "value between samples of the linear channels is not piecewise linear; "
+                "read every channel with 'hold', or resample")
+        with np.errstate(all="ignore"):
+            return _jcombine(left, right, fn)
+
+    def predicate(self, p: ast.Predicate) -> Jumpy:
+        diff = ast.BinOp("-", p.lhs, p.rhs) if p.op in (">", ">=") else \
+            ast.BinOp("-", p.rhs, p.lhs)
+        value = self.expr(diff, p)
+        if isinstance(value, float):
+            d = self.domain
+            value = Jumpy(np.array([d.start, d.end]), np.full(2, value), np.full(2, value))
+        return value
+
+    def run(self, f: ast.Formula) -> Jumpy:
+        if isinstance(f, ast.Predicate):
+            return self.predicate(f)
+        if isinstance(f, ast.Not):
+            return _jnegate(self.run(f.child))
+        if isinstance(f, ast.And | ast.Or):
+            return _jextreme([self.run(c) for c in f.children], upper=isinstance(f, ast.Or))
+        if isinstance(f, ast.Eventually):
+            return _jwindow_max(self.run(f.child), f.interval.a, f.interval.b)
+        if isinstance(f, ast.Always):
+            inner = _jnegate(self.run(f.child))
+            return _jnegate(_jwindow_max(inner, f.interval.a, f.interval.b))
+        raise EvaluationError(
+            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
+            "resample onto a uniform grid (resample=DT) for the discrete semantics")
