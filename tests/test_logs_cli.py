@@ -157,3 +157,23 @@ def test_eval_dense_at_a_time_and_all(tmp_path, capsys):
     code, _, err = _run(capsys, "eval", "x > y", str(path), "--interpolation", "hold",
                         "--at", "0.1", "--metric", "lse")
     assert code == 1 and "space robustness only" in err
+
+
+def test_eval_reading_per_channel(tmp_path, capsys):
+    # speed linear 0 -> 2 over [0, 1]; gear held: 1, then 3 from 0.5
+    (tmp_path / "car.csv").write_text("t,speed,gear\n0,0,1\n0.5,,3\n1,2,\n")
+    spec = "F[0,0.5] speed - gear > 0"
+    code, out, err = _run(capsys, "eval", spec, str(tmp_path / "car.csv"), "--interpolation",
+                          "linear,gear=hold", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["metrics"]["space"]["robustness"] == pytest.approx(0.0)  # the left limit at .5
+    assert r["interpolation"] == "linear,gear=hold"
+    code, out, _ = _run(capsys, "eval", spec, str(tmp_path / "car.csv"), "--interpolation",
+                        "linear", "--json")  # gear linear too: 1 -> 3 over [0, .5]
+    # speed - gear = 2t - (1 + 4t), largest at t = 0
+    assert json.loads(out)["metrics"]["space"]["robustness"] == pytest.approx(-1.0)
+    for bad in ("cubic", "linear,gear=", "gear=hold,gear=linear"):
+        code, _, err = _run(capsys, "eval", spec, str(tmp_path / "car.csv"),
+                            "--interpolation", bad)
+        assert code == 1 and "--interpolation takes hold, linear" in err, bad

@@ -168,10 +168,10 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resample", type=float, default=None, metavar="DT",
                    help="interpolate non-uniform time stamps onto a grid of step DT")
     p.add_argument("--time-column", default=None, help="name of the CSV's time column")
-    p.add_argument("--interpolation", choices=("hold", "linear"), default=None,
+    p.add_argument("--interpolation", default=None, metavar="hold|linear[,CH=hold|linear]",
                    help="dense time, each channel on its own stamps: zero-order hold, or the "
-                   "exact value of the piecewise-linear signal (space only; bags: hold "
-                   "unless given)")
+                   "exact value of the piecewise-linear signal; per channel: linear,gear=hold "
+                   "(space only; bags: hold unless given)")
     p.add_argument("--channel", action="append", default=[], metavar="NAME=/TOPIC.FIELD",
                    help="a bag field as a channel, e.g. x=/odom.pose.pose.position.x "
                    "(repeatable; else TOPIC__FIELD names: odom__pose_pose_position_x)")
@@ -299,9 +299,25 @@ def _channel_map(items: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def _interpolation(text: str | None) -> str | dict[str, str] | None:
+    """``hold``, ``linear``, or per channel ``linear,gear=hold`` (the bare reading for
+    the channels not named)."""
+    if text is None:
+        return None
+    out: dict[str, str] = {}
+    for part in (p.strip() for p in text.split(",")):
+        name, sep, kind = part.rpartition("=")
+        key = name.strip() if sep else "*"
+        if kind not in ("hold", "linear") or (sep and not key) or key in out:
+            raise UsageError(f"--interpolation takes hold, linear, or per channel "
+                             f"linear,CHANNEL=hold; got {text!r}")
+        out[key] = kind
+    return out["*"] if list(out) == ["*"] else out
+
+
 def _log_options(args: argparse.Namespace) -> dict[str, Any]:
     """`stlopt.logs.evaluate_file`'s options from the command line."""
-    opts: dict[str, Any] = {"interpolation": args.interpolation,
+    opts: dict[str, Any] = {"interpolation": _interpolation(args.interpolation),
                             "time_column": args.time_column}
     if args.channel:
         opts["fields"] = _channel_map(args.channel)
@@ -385,6 +401,7 @@ def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: st
     """``--at T`` / ``--at all`` in dense time: the value at T, or the signal's breakpoints
     as CSV (held: the value from each time to the next; linear: the vertices)."""
     from .logs import Log
+    from .logs.batch import interpolation_text
     from .logs.csvlog import time_text
     from .stl.transforms import channels
 
@@ -397,7 +414,7 @@ def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: st
                    stamp=opts.get("stamp", "log"))
     result: dict[str, Any] = {"spec": source if source != "spec" else text,
                               "trace": args.trace, "horizon": horizon(formula),
-                              "interpolation": kind}
+                              "interpolation": interpolation_text(kind)}
     if args.at != "all":
         if args.out:
             raise UsageError("--out writes the robustness signal: use it with --at all")

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import Error, EvaluationError, TraceError
+from ..semantics.dense import Jumpy
 from ..stl import ast
 from ..stl.printer import to_text
 from ..stl.transforms import channels as formula_channels
@@ -53,13 +54,23 @@ def _formula(formula: str | ast.Formula) -> ast.Formula:
     return parse(formula) if isinstance(formula, str) else formula
 
 
-def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str,
+def interpolation_text(interpolation: str | Mapping[str, str]) -> str:
+    """A reading, or readings per channel, as the command line writes them:
+    ``linear,gear=hold`` (the bare one for every channel not named)."""
+    if isinstance(interpolation, str):
+        return interpolation
+    parts = [interpolation["*"]] if "*" in interpolation else []
+    return ",".join(parts + [f"{k}={v}" for k, v in interpolation.items() if k != "*"])
+
+
+def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str | Mapping[str, str],
            time_column: str | None, fields: Mapping[str, str] | None,
            stamp: str) -> LogResult:
     from .log import Log
 
     if metric != "space":
-        raise EvaluationError(f"{path}: dense time (interpolation {interpolation!r}) "
+        raise EvaluationError(f"{path}: dense time (interpolation "
+                              f"{interpolation_text(interpolation)!r}) "
                               f"evaluates space robustness only, not {metric!r}; resample "
                               "the log onto a uniform grid for the other metrics")
     log = Log.read(path, time_column=time_column, names=sorted(formula_channels(f)),
@@ -67,14 +78,17 @@ def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str,
     sig = log.signal(f, interpolation=interpolation)
     value = float(sig.at(sig.start))
     # a hold signal is constant between its steps, a linear one linear between vertices:
-    # the extremes are at the vertices either way
-    i, j = int(np.argmin(sig.v)), int(np.argmax(sig.v))
+    # the extremes are at the vertices either way (with readings mixed, the infimum or
+    # supremum may be a limit from the left at a jump, approached but not attained)
+    values = np.maximum(sig.v, sig.vl) if isinstance(sig, Jumpy) else sig.v
+    lows = np.minimum(sig.v, sig.vl) if isinstance(sig, Jumpy) else sig.v
+    i, j = int(np.argmin(lows)), int(np.argmax(values))
     samples = len(np.unique(np.concatenate([t for t, _ in log.channels.values()])))
     return LogResult(
         log=str(path), metric=metric, samples=samples, dt=math.nan, t0=log.origin + sig.start,
         horizon=horizon(f), robustness=value, satisfied=value > 0, complete=samples,
-        min=float(sig.v[i]), t_min=log.origin + float(sig.t[i]), max=float(sig.v[j]),
-        t_max=log.origin + float(sig.t[j]), interpolation=interpolation)
+        min=float(lows[i]), t_min=log.origin + float(sig.t[i]), max=float(values[j]),
+        t_max=log.origin + float(sig.t[j]), interpolation=interpolation_text(interpolation))
 
 
 def _csv(f: ast.Formula, path: Path, metric: str, time_column: str | None,
@@ -98,7 +112,8 @@ def _csv(f: ast.Formula, path: Path, metric: str, time_column: str | None,
 
 
 def evaluate_file(formula: str | ast.Formula, path: str | Path, metric: str = "space", *,
-                  interpolation: str | None = None, time_column: str | None = None,
+                  interpolation: str | Mapping[str, str] | None = None,
+                  time_column: str | None = None,
                   fields: Mapping[str, str] | None = None, stamp: str = "log",
                   chunk: int | None = None,
                   bounds: Mapping[str, tuple[float, float]] | None = None,

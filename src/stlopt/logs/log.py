@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TraceError
-from ..semantics.dense import Piecewise, dense_robustness, dense_signal
+from ..semantics.dense import Jumpy, Piecewise, dense_robustness, dense_signal
 from ..stl import ast
 from ..stl.transforms import channels as formula_channels
 
@@ -91,7 +91,8 @@ class Log:
             return type(exc)(f"{self.where}: {exc}")
         return exc
 
-    def robustness(self, formula: str | ast.Formula, *, interpolation: str = "hold",
+    def robustness(self, formula: str | ast.Formula, *,
+                   interpolation: str | Mapping[str, str] = "hold",
                    at: float | None = None) -> float:
         """Space robustness at ``at`` (seconds on the log's own clock, ``origin`` plus the
         relative time; default the first time every channel read has a sample)."""
@@ -102,9 +103,11 @@ class Log:
         except Exception as exc:
             raise self._named(exc) from None
 
-    def signal(self, formula: str | ast.Formula, *, interpolation: str = "hold"
-               ) -> Piecewise:
-        """The robustness signal, exactly (times relative to ``origin``)."""
+    def signal(self, formula: str | ast.Formula, *,
+               interpolation: str | Mapping[str, str] = "hold") -> Piecewise | Jumpy:
+        """The robustness signal, exactly (times relative to ``origin``). ``interpolation``:
+        one reading for every channel, or a mapping of channels to readings (``"*"``: the
+        others), e.g. ``{"gear": "hold", "*": "linear"}``."""
         f = _formula(formula)
         try:
             return dense_signal(f, self._used(f), interpolation=interpolation)

@@ -300,12 +300,14 @@ def _kinds(interpolation: str | Mapping[str, str], names: list[str]) -> dict[str
     if isinstance(interpolation, str):
         given = dict.fromkeys(names, interpolation)
     elif isinstance(interpolation, Mapping):
-        missing = [n for n in names if n not in interpolation]
+        # "*": the reading of every channel not named
+        missing = [n for n in names if n not in interpolation and "*" not in interpolation]
         if missing:
             raise EvaluationError(f"interpolation gives no reading for channel(s) "
                                   f"{', '.join(map(repr, missing))}; give 'hold' or 'linear' "
-                                  "for each channel the specification reads")
-        given = {n: interpolation[n] for n in names}
+                                  "for each channel the specification reads (or '*' for "
+                                  "the others)")
+        given = {n: interpolation.get(n, interpolation.get("*")) for n in names}
     else:
         raise EvaluationError(f"interpolation must be 'hold', 'linear' or a mapping of "
                               f"channels to them, got {type(interpolation).__name__}")
