@@ -153,8 +153,10 @@ def _jsonable(value: Any) -> Any:
 # ------------------------------------------------------------------- eval
 def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", help="a specification file, or the specification text")
-    p.add_argument("trace", help="a CSV file: a time column (t or time, or --time-column) "
-                   "and one per channel")
+    p.add_argument("trace", nargs="+", help="a log: CSV (a time column, t or time, or "
+                   "--time-column, and one per channel), .npy, Parquet, a bag (.mcap, .db3, "
+                   ".bag, a rosbag2 folder); or several, or a quoted glob ('logs/*.csv'): "
+                   "one row per log")
     p.add_argument("--metric", default="space", help="a metric name or 'all' (default: space)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a metric parameter, e.g. k=20 (repeatable)")
@@ -166,11 +168,52 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resample", type=float, default=None, metavar="DT",
                    help="interpolate non-uniform time stamps onto a grid of step DT")
     p.add_argument("--time-column", default=None, help="name of the CSV's time column")
+    p.add_argument("--interpolation", default=None, metavar="hold|linear[,CH=hold|linear]",
+                   help="dense time, each channel on its own stamps: zero-order hold, or the "
+                   "exact value of the piecewise-linear signal; per channel: linear,gear=hold "
+                   "(space only; bags: hold unless given)")
+    p.add_argument("--channel", action="append", default=[], metavar="NAME=/TOPIC.FIELD",
+                   help="a bag field as a channel, e.g. x=/odom.pose.pose.position.x "
+                   "(repeatable; else TOPIC__FIELD names: odom__pose_pose_position_x)")
+    p.add_argument("--stamp", choices=("log", "header"), default="log",
+                   help="bags: the receive times (log, default) or the messages' "
+                   "header.stamp (when the sensor measured)")
+    p.add_argument("--chunk", type=int, default=None, metavar="ROWS",
+                   help="evaluate in chunks of ROWS rows (.npy and Parquet always are; a CSV "
+                   "with --chunk is streamed): memory is one chunk plus the horizon")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="a glob of logs: processes (default: one per core)")
+    p.add_argument("--executor", choices=("local", "ray"), default=None,
+                   help="a glob of logs: a local process pool (default) or Ray tasks")
+    p.add_argument("--results", default=None, metavar="FILE.jsonl",
+                   help="a glob of logs: append each row here; a re-run skips the logs "
+                   "already there")
 
 
 def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
+    import glob
+
+    from .logs.bags import is_bag
+
     text, source = _read_spec(args.spec)
     formula = parse(text, source=source)
+    logs = args.trace
+    many = len(logs) > 1 or glob.has_magic(logs[0])
+    if not many and (args.jobs is not None or args.results or args.executor):
+        raise UsageError("--jobs, --executor and --results are for many logs: give several, "
+                         "or a quoted glob ('logs/*.csv')")
+    if args.resample is not None and args.interpolation:
+        raise UsageError("--resample puts the log on a grid; --interpolation evaluates it on "
+                         "its own stamps: give one")
+    if many:
+        return _eval_many(args, formula, text, source)
+    args.trace = logs[0]
+    path = Path(args.trace)
+    if (args.interpolation or is_bag(path) or path.is_dir() or args.chunk is not None
+            or path.suffix.lower() in (".npy", ".parquet", ".pq")):
+        return _eval_log(args, formula, text, source)
+    if args.channel or args.stamp != "log":
+        raise UsageError("--channel and --stamp are for bags; the log is not a bag")
     trace = Trace.from_csv(args.trace, time_column=args.time_column, resample=args.resample,
                            bounds=_parse_bounds(args.bounds))
     params = _parse_params(args.param)
@@ -223,7 +266,7 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         if complete is None:
             raise UsageError("no metric could score this trace")
         columns["complete"] = complete.astype(int)
-        csv_text = _csv(columns)
+        csv_text = _csv(columns, step=trace.dt)
         if out_path is not None:
             out_path.write_text(csv_text)
             result["out"] = args.out
@@ -246,6 +289,183 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def _channel_map(items: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        name, sep, field = item.partition("=")
+        if not (sep and name.strip() and field.strip()):
+            raise UsageError(f"--channel takes NAME=/TOPIC.FIELD, got {item!r}")
+        out[name.strip()] = field.strip()
+    return out
+
+
+def _interpolation(text: str | None) -> str | dict[str, str] | None:
+    """``hold``, ``linear``, or per channel ``linear,gear=hold`` (the bare reading for
+    the channels not named)."""
+    if text is None:
+        return None
+    out: dict[str, str] = {}
+    for part in (p.strip() for p in text.split(",")):
+        name, sep, kind = part.rpartition("=")
+        key = name.strip() if sep else "*"
+        if kind not in ("hold", "linear") or (sep and not key) or key in out:
+            raise UsageError(f"--interpolation takes hold, linear, or per channel "
+                             f"linear,CHANNEL=hold; got {text!r}")
+        out[key] = kind
+    return out["*"] if list(out) == ["*"] else out
+
+
+def _log_options(args: argparse.Namespace) -> dict[str, Any]:
+    """`stlopt.logs.evaluate_file`'s options from the command line."""
+    opts: dict[str, Any] = {"interpolation": _interpolation(args.interpolation),
+                            "time_column": args.time_column}
+    if args.channel:
+        opts["fields"] = _channel_map(args.channel)
+    if args.stamp != "log":
+        opts["stamp"] = args.stamp
+    if args.chunk is not None:
+        if args.chunk < 1:
+            raise UsageError(f"--chunk takes a positive number of rows, got {args.chunk}")
+        opts["chunk"] = args.chunk
+    if args.bounds:
+        opts["bounds"] = _parse_bounds(args.bounds)
+    return opts
+
+
+def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
+              ) -> dict[str, Any]:
+    """One log read by `stlopt.logs` (npy / Parquet in chunks, bags and ``--interpolation``
+    in dense time): the JSON of a CSV's ``eval``, plus the extremes over the log."""
+    from .logs import evaluate_file, evaluate_log
+
+    if args.resample is not None:
+        raise UsageError("--resample is for CSV logs; a bag or --interpolation evaluates each "
+                         "channel on its own stamps")
+    params = _parse_params(args.param)
+    names = _metric_names(args.metric)
+    single = len(names) == 1
+    opts = _log_options(args)
+    from .logs.bags import is_bag
+
+    if args.at is not None and (args.interpolation or is_bag(Path(args.trace))):
+        return _eval_dense_at(args, formula, text, source, names, opts)
+    if args.at == "all":
+        if not args.out or args.interpolation or not args.out.endswith(".npy"):
+            raise UsageError("--at all on a .npy or Parquet log writes the signal with --out "
+                             "FILE.npy (one metric); a dense-time signal (--interpolation, "
+                             "bags) is piecewise: use stlopt.logs.Log(...).signal")
+        if not single:
+            raise UsageError("--at all --out writes one metric's signal; give --metric")
+        r = evaluate_log(formula, args.trace, names[0], time_column=args.time_column,
+                         out=_output(args.out), bounds=opts.get("bounds"),
+                         **({"chunk": opts["chunk"]} if "chunk" in opts else {}),
+                         **_params_for(names[0], params, True))
+        return {"spec": source if source != "spec" else text, "trace": args.trace,
+                "samples": r.samples, "horizon": r.horizon, "at": "all", "out": args.out,
+                "metrics": {names[0]: {"min": r.min, "max": r.max}},
+                "complete_samples": r.complete}
+    if args.out:
+        raise UsageError("--out writes the robustness signal: use it with --at all")
+    if args.at is not None:
+        raise UsageError("--at on a .npy or Parquet log: the value is at the first sample, "
+                         "with the extremes over the log; --at all --out FILE.npy writes "
+                         "the signal")
+    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+                              "trace": args.trace, "metrics": {}}
+    first = None
+    for name in names:
+        try:
+            r = evaluate_file(formula, args.trace, name, progress=None, **opts,
+                              **_params_for(name, params, single))
+        except Error as exc:
+            if single:
+                raise
+            result["metrics"][name] = {"robustness": None, "n/a": _na(name, exc)}
+            continue
+        first = first or r
+        result["metrics"][name] = {"robustness": r.robustness,
+                                   "params": METRICS[name].resolve_params(
+                                       _params_for(name, params, single)),
+                                   "min": r.min, "t_min": r.t_min, "max": r.max,
+                                   "t_max": r.t_max}
+    if first is None:
+        raise UsageError("no metric could score this log")
+    result.update(samples=first.samples, horizon=first.horizon, at=first.t0,
+                  satisfied=first.satisfied, complete_samples=first.complete,
+                  interpolation=first.interpolation)
+    return result
+
+
+def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: str,
+                   names: list[str], opts: dict[str, Any]) -> dict[str, Any]:
+    """``--at T`` / ``--at all`` in dense time: the value at T, or the signal's breakpoints
+    as CSV (held: the value from each time to the next; linear: the vertices)."""
+    from .logs import Log
+    from .logs.batch import interpolation_text
+    from .logs.csvlog import time_text
+    from .stl.transforms import channels
+
+    if names != ["space"]:
+        raise UsageError("dense time (--interpolation, bags) evaluates space robustness "
+                         "only: give --metric space")
+    kind = opts.get("interpolation") or "hold"
+    log = Log.read(args.trace, time_column=args.time_column,
+                   names=sorted(channels(formula)), fields=opts.get("fields"),
+                   stamp=opts.get("stamp", "log"))
+    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+                              "trace": args.trace, "horizon": horizon(formula),
+                              "interpolation": interpolation_text(kind)}
+    if args.at != "all":
+        if args.out:
+            raise UsageError("--out writes the robustness signal: use it with --at all")
+        try:
+            at = float(args.at)
+            if not math.isfinite(at):
+                raise ValueError
+        except ValueError:
+            raise UsageError(f"--at takes a finite time in seconds or 'all', got "
+                             f"{args.at!r}") from None
+        value = log.robustness(formula, interpolation=kind, at=at)
+        result.update(at=at, satisfied=value > 0,
+                      metrics={"space": {"robustness": value, "params": {}}})
+        return result
+    sig = log.signal(formula, interpolation=kind)
+    lines = ["t,space"] + [f"{time_text(log.origin + t, 1e-9)},{v:.10g}"
+                           for t, v in zip(sig.t, sig.v, strict=True)]
+    csv_text = "\n".join(lines) + "\n"
+    result.update(at="all", samples=int(sig.t.size), complete_samples=int(sig.t.size),
+                  metrics={"space": {"min": float(sig.v.min()), "max": float(sig.v.max())}})
+    if args.out:
+        _output(args.out).write_text(csv_text)
+        result["out"] = args.out
+    else:
+        result["csv"] = csv_text
+    return result
+
+
+def _eval_many(args: argparse.Namespace, formula: Any, text: str, source: str
+               ) -> dict[str, Any]:
+    from .logs import evaluate_logs
+
+    for flag, value in (("--at", args.at), ("--out", args.out),
+                        ("--resample", args.resample)):
+        if value is not None:
+            raise UsageError(f"{flag} is for one log; many logs give one row each")
+    names = _metric_names(args.metric)
+    if len(names) != 1:
+        raise UsageError("many logs are scored under one metric: give --metric NAME")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs takes a positive number of processes, got {args.jobs}")
+    params = _parse_params(args.param)
+    if args.executor == "ray" and args.jobs is not None:
+        raise UsageError("--jobs sizes the local pool; Ray schedules its own workers")
+    rows = evaluate_logs(formula, args.trace, names[0], jobs=args.jobs,
+                         executor=args.executor or "local",
+                         results=args.results, **_log_options(args), **params)
+    return {"spec": source if source != "spec" else text, "metric": names[0],
+            "logs": rows, "failed": sum(r["error"] is not None for r in rows)}
+
+
 def _na(metric: str, exc: Error) -> str:
     """Why a metric of ``--metric all`` cannot score, said in the CLI's own terms."""
     text = str(exc)
@@ -264,15 +484,42 @@ def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, An
     return {k: v for k, v in params.items() if k in specs}
 
 
-def _csv(columns: dict[str, np.ndarray]) -> str:
+def _csv(columns: dict[str, np.ndarray], step: float | None = None) -> str:
+    """Columns as CSV text; with ``step``, the ``t`` column to a millionth of it (epoch
+    times keep their fraction)."""
+    from .logs.csvlog import time_text
+
     names = list(columns)
     rows = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.10g}" for v in row) for row in rows]
+    lines += [",".join(time_text(v, step) if step and n == "t" else f"{v:.10g}"
+                       for n, v in zip(names, row, strict=True)) for row in rows]
     return "\n".join(lines) + "\n"
 
 
+def _when(t: float | None) -> str | None:
+    """A time in a table: every digit it has (epoch stamps need 15), not 6."""
+    return None if t is None else f"{t:.15g}"
+
+
 def _eval_show(result: dict[str, Any]) -> str:
+    if "logs" in result:
+        rows = [[r["log"], r["samples"], r["robustness"], r["satisfied"], r["min"],
+                 _when(r["t_min"]), r["error"] or ""] for r in result["logs"]]
+        cells = [[c if c is not None else "" for c in row] for row in rows]
+        failed = result["failed"]
+        return (_table(["log", "samples", "robustness", "satisfied", "min", "t_min", "error"],
+                       cells)
+                + f"\n{len(rows)} logs, {failed} failed ({result['metric']})")
+    if any("t_min" in v for v in result["metrics"].values()):
+        # a log read by stlopt.logs: the extremes too
+        rows = [(m, v["robustness"], v["min"], _when(v["t_min"])) if "n/a" not in v
+                else (m, v["n/a"], "", "") for m, v in result["metrics"].items()]
+        how = (f"dense time, {result['interpolation']}" if result["interpolation"]
+               else f"{result['samples']} samples")
+        return (_table(["metric", "robustness", "min over the log", "at t"], rows) +
+                f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:.15g} s; "
+                f"{how})")
     if "csv" in result:
         return result["csv"].rstrip("\n")
     if "out" in result:
@@ -284,7 +531,7 @@ def _eval_show(result: dict[str, Any]) -> str:
     rows = [(m, v["robustness"] if "n/a" not in v else v["n/a"])
             for m, v in result["metrics"].items()]
     return (_table(["metric", "robustness"], rows) +
-            f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:g} s)")
+            f"\nsatisfied: {_fmt(result['satisfied'])}  (at t = {result['at']:.15g} s)")
 
 
 # ------------------------------------------------------------------- simulate
@@ -729,10 +976,10 @@ def _monitor_args(p: argparse.ArgumentParser) -> None:
 
 def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     """Reads CSV lines (a header first) and writes ``t,value`` lines as each value
-    becomes known, flushing each: usable at the end of a pipe from a running robot."""
-    import csv
-
-    from .monitor import Monitor, MonitorError
+    becomes known, flushing each: usable at the end of a pipe from a running robot.
+    The rows are read by `logs.csvlog.CsvRows`, the reader of ``eval``; the monitor gets
+    times relative to the first row's (exact for epoch stamps), printed back absolute."""
+    from .logs.csvlog import CsvRows
 
     text, source = _read_spec(args.spec)
     formula = parse(text, source=source)
@@ -742,19 +989,23 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     except OSError as exc:
         raise UsageError(f"cannot read {args.input}: {exc.strerror or exc}") from None
     params, bounds = _parse_params(args.param), _parse_bounds(args.bounds)
-    rows = csv.reader(stream)
     try:
-        header = [h.strip().lstrip("\ufeff") for h in next(rows)]
-    except StopIteration:
-        raise UsageError(f"{where}: no CSV header (t,x,y,...)") from None
-    time_col = args.time_column or next((h for h in ("t", "time") if h in header), None)
-    if time_col is None or time_col not in header:
-        raise UsageError(f"{where}: no time column {args.time_column or 't or time'!r} in the "
-                         f"header {','.join(header)}")
-    ti = header.index(time_col)
-    names = [h for h in header if h != time_col]
-    pending: list[tuple[float, dict[str, float]]] = []
+        return _monitor_rows(CsvRows(stream, where, time_column=args.time_column,
+                                     missing=False), args, formula, params, bounds)
+    finally:
+        if stream is not sys.stdin:
+            stream.close()
+
+
+def _monitor_rows(rows: Any, args: argparse.Namespace, formula: Any, params: dict[str, Any],
+                  bounds: dict[str, tuple[float, float]]) -> dict[str, Any]:
+    from .logs.csvlog import time_text
+    from .monitor import Monitor, MonitorError
+
+    where, names = rows.where, rows.channels
+    pending: list[tuple[float, dict[str, float], int]] = []
     emitted = 0
+    step = args.dt
 
     def start(dt: float) -> Monitor:
         """The monitor, checked against the header, before anything is written."""
@@ -765,7 +1016,7 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
         missing = [c for c in made.channels if c not in names]
         if missing:
             raise UsageError(f"{where}: the specification reads {', '.join(missing)}, which "
-                             f"the header ({','.join(header)}) does not have")
+                             f"the header ({','.join(rows.header)}) does not have")
         print("t,value", flush=True)
         return made
 
@@ -774,37 +1025,27 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
         try:
             verdicts = mon.update(t, **sample)  # type: ignore[union-attr]
         except MonitorError as exc:
-            raise UsageError(f"{where}: line {line}: {exc}") from None
+            shift = f" (times relative to the first row's, {rows.origin!r})" if rows.origin \
+                else ""
+            raise UsageError(f"{where}: line {line}: {exc}{shift}") from None
         for v in verdicts:
-            print(f"{v.t:.10g},{v.value!r}", flush=True)
+            print(f"{time_text(rows.origin + v.t, step)},{v.value!r}", flush=True)
             emitted += 1
 
     mon: Monitor | None = None if args.dt is None else start(args.dt)
-    line = 1
     for row in rows:
-        line += 1
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != len(header):
-            raise UsageError(f"{where}: line {line} has {len(row)} fields, the header "
-                             f"{len(header)}")
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            raise UsageError(f"{where}: line {line}: not a number in {row!r}") from None
-        sample = {n: v for n, v in zip(header, values, strict=True) if n != time_col}
+        sample = dict(zip(names, row.values, strict=True))
         if mon is None:  # the step comes from the first two time stamps
-            pending.append((values[ti], sample))
+            pending.append((row.t, sample, row.line))
             if len(pending) < 2:
                 continue
-            mon = start(pending[1][0] - pending[0][0])
-            for k, (pt, ps) in enumerate(pending):
-                feed(pt, ps, line - 1 + k)
+            step = pending[1][0] - pending[0][0]
+            mon = start(step)
+            for pt, ps, pl in pending:
+                feed(pt, ps, pl)
             pending = []
             continue
-        feed(values[ti], sample, line)
-    if stream is not sys.stdin:
-        stream.close()
+        feed(row.t, sample, row.line)
     if mon is None and pending:
         raise UsageError(f"{where}: one sample gives no time step; give --dt")
     if mon is None:
@@ -883,7 +1124,8 @@ def build_parser() -> argparse.ArgumentParser:
 # messages written for the Python API name its keywords; on the command line, the flags
 _CLI_WORDS = (("pass time_column= to choose", "give --time-column to choose"),
               ("time_column=", "--time-column"), ("pass resample=DT", "pass --resample DT"),
-              ("at='all'", "--at all"))
+              ("at='all'", "--at all"),
+              ("(stlopt.logs.Log)", "(--interpolation hold|linear)"))
 
 
 def _fail(message: str, as_json: bool) -> int:
@@ -916,6 +1158,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if text or args.json:
             print(text)
         sys.stdout.flush()
+        if args.command == "eval" and result.get("failed"):
+            print(f"stlopt: error: {result['failed']} of {len(result['logs'])} logs could not "
+                  "be evaluated (their rows say why)", file=sys.stderr)
+            return 1
         if args.command == "study" and result.get("failed"):
             return 1  # the table is printed; the failed runs are listed and stored
     except Error as exc:
