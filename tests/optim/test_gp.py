@@ -182,3 +182,44 @@ def test_bo_closes_in_on_a_smooth_maximum():
         x = opt.ask()
         opt.tell(x, _sphere(x))
     assert max(opt.Y) > -1e-3
+
+
+@pytest.mark.parametrize("trend", [False, True])
+def test_shared_objective_gradient_matches_finite_differences(trend):
+    from stlopt.optim.gp import _SharedObjective
+
+    rng = np.random.default_rng(3)
+    X = rng.uniform(size=(12, 3))
+    Y = np.column_stack([np.sin(4 * X[:, 0]), X @ [1.0, -2.0, 0.5], rng.normal(size=12)])
+    obj = _SharedObjective(X, (Y - Y.mean(0)) / Y.std(0), trend)
+    theta = np.array([-1.0, -0.5, 0.3, -4.0])
+    _, grad = obj(theta)
+    h = 1e-6
+    fd = [(obj(theta + h * e)[0] - obj(theta - h * e)[0]) / (2 * h) for e in np.eye(4)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-7)
+
+
+def test_one_column_shared_gp_is_the_single_gp():
+    from stlopt.optim.gp import fit_gp, fit_gp_shared
+
+    rng = np.random.default_rng(1)
+    X = rng.uniform(size=(15, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1]
+    single, shared = fit_gp(X, y), fit_gp_shared(X, y[:, None])
+    Xs = rng.uniform(size=(5, 2))
+    np.testing.assert_allclose(shared.theta, single.theta, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(shared.predict(Xs)[0][:, 0], single.predict(Xs)[0], rtol=1e-5)
+
+
+def test_a_linear_trend_extrapolates_a_linear_outcome():
+    """Far from the data a constant mean falls back to the average; the trend follows
+    the line (what a trace sample does in the waypoint coordinates)."""
+    from stlopt.optim.gp import fit_gp_shared
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0.0, 0.3, size=(8, 2))
+    Y = (2.0 * X[:, 0] - X[:, 1])[:, None]
+    far = np.array([[1.0, 0.0]])
+    lin = fit_gp_shared(X, Y, trend=True).predict(far)[0][0, 0]
+    flat = fit_gp_shared(X, Y, trend=False).predict(far)[0][0, 0]
+    assert abs(lin - 2.0) < 0.1 < abs(flat - 2.0)
