@@ -8,6 +8,11 @@ site_description: Signal Temporal Logic robustness (seven metrics) and STL-drive
 docs_dir: docs
 site_dir: site
 strict: true
+# pages as page.html, not page/index.html: the site is opened from disk (site/index.html),
+# where a link to a folder shows the folder's listing, not its index.html
+use_directory_urls: false
+extra_css:
+  - stylesheets/code.css
 
 theme:
   name: material

@@ -85,6 +85,13 @@ def _default(action: argparse.Action) -> str:
     return f"`{action.default}`"
 
 
+def _sentence(text: str) -> str:
+    """A help text as a sentence: its first letter raised, the rest as written
+    (``str.capitalize`` lowered "Table II", "HTML" and "CSV")."""
+    text = _cell(text)
+    return text[:1].upper() + text[1:] + "."
+
+
 def _cell(text: str) -> str:
     return " ".join(text.split()).replace("|", "\\|")
 
@@ -95,7 +102,7 @@ def render() -> str:
     out = [INTRO]
     for name, command in sub.choices.items():
         out.append(f"## `stlopt {name}`\n")
-        out.append(_cell(COMMANDS[name][0]).capitalize() + ".\n")
+        out.append(_sentence(COMMANDS[name][0]) + "\n")
         out.append(f"```text\n{_usage(name, command)}\n```\n")
         out.append("| argument | value | default | meaning |")
         out.append("|---|---|---|---|")

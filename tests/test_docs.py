@@ -422,7 +422,7 @@ def test_the_site_builds_without_a_warning(built_site):
     site, log = built_site
     assert "WARNING" not in log, log
     for page in REQUIRED:
-        html = "index.html" if page == "index.md" else f"{page[:-3]}/index.html"
+        html = f"{page[:-3]}.html"
         assert (site / html).is_file(), f"no {html} in the built site"
 
 
@@ -467,8 +467,7 @@ def test_formulas_are_mathml_and_nothing_is_fetched(built_site):
             assert "\\" not in math, f"{name}: TeX inside MathML: {math[:300]}"
     for source in PAGES:
         inline, display = formulas(DOCS / source)
-        html = (site / ("index.html" if source == "index.md"
-                        else f"{source[:-3]}/index.html")).read_text(encoding="utf-8")
+        html = (site / f"{source[:-3]}.html").read_text(encoding="utf-8")
         found = len(re.findall(r"<math\b", html))
         shown = len(re.findall(r'<div class="arithmatex"><math\b[^>]*display="block"', html))
         assert (found, shown) == (inline + display, display), (
@@ -477,7 +476,7 @@ def test_formulas_are_mathml_and_nothing_is_fetched(built_site):
     assert sum(formulas(DOCS / "semantics.md")) >= SEMANTICS_FORMULAS
     stylesheet = site / "assets" / "stylesheets" / "mathml.css"
     assert stylesheet.is_file(), "the hook's stylesheet is missing"
-    semantics = (site / "semantics" / "index.html").read_text(encoding="utf-8")
+    semantics = (site / "semantics.html").read_text(encoding="utf-8")
     assert "assets/stylesheets/mathml.css" in semantics
 
 
@@ -544,3 +543,77 @@ def test_the_math_hook_fails_the_build_with_the_page_and_line():
         with pytest.raises(PluginError, match="TeX that is not a formula"):
             hook.on_page_content(stray, page=page)
     assert hook.on_page_content("<pre><code>$ stlopt eval</code></pre>", page=page)
+
+
+# ------------------------------------------------------------------ the site in a browser
+def _in_chromium(page: Path, script: str) -> str:
+    """``page`` opened from disk in headless Chromium at 1280 x 900 with ``script`` run on
+    load (injected into a copy beside it, so that its relative links resolve as the
+    page's own): the DOM as it ends up."""
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert chromium, "Chromium is needed for this test (make system-deps installs it)"
+    probe = page.with_name(f"_probe-{page.name}")
+    html = page.read_text(encoding="utf-8")
+    probe.write_text(html.replace("</body>", f"<script>{script}</script></body>"),
+                     encoding="utf-8")
+    try:
+        done = subprocess.run(
+            [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update",
+             f"--user-data-dir={page.parent.parent / 'chromium-profile'}",
+             "--window-size=1280,900", "--virtual-time-budget=5000", "--dump-dom",
+             probe.as_uri()], capture_output=True, text=True, timeout=120)
+    finally:
+        probe.unlink()
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def test_the_site_navigates_from_disk(built_site):
+    """The README says to open site/index.html: its navigation links must open pages
+    from disk (with MkDocs' directory URLs, ``getting-started/`` showed the folder's
+    listing in Chromium)."""
+    site, _ = built_site
+    dom = _in_chromium(site / "index.html", """addEventListener("load", () => {
+        [...document.querySelectorAll("a.md-nav__link")]
+            .find(a => a.textContent.trim() === "Getting started").click(); });""")
+    assert "Index of" not in dom, "the link opened a folder listing"
+    assert re.search(r'<h1 id="getting-started">Getting started', dom), dom[:2000]
+
+
+@pytest.mark.parametrize("page", ["getting-started", "tasks", "studies", "api", "cli"])
+def test_code_blocks_do_not_scroll_sideways_at_1280_px(built_site, page):
+    site, _ = built_site
+    dom = _in_chromium(site / f"{page}.html", """addEventListener("load", () => {
+        const code = [...document.querySelectorAll("pre > code")];
+        document.body.dataset.blocks = code.length;
+        document.body.dataset.wide = code.filter(c => c.scrollWidth > c.clientWidth + 1)
+            .map(c => c.textContent.split("\\n")[0].slice(0, 60)).join(" | "); });""")
+    blocks_, wide = re.search(r'data-blocks="(\d+)" data-wide="([^"]*)"', dom).groups()
+    assert int(blocks_) > 0
+    assert wide == "", f"{page}.html: code blocks wider than the column: {wide}"
+
+
+def test_api_signatures_are_formatted_over_lines(built_site):
+    """mkdocstrings formats a signature only when Black or Ruff is installed (else one
+    truncated line): the docs extra installs Ruff, and the site shows it."""
+    import html as html_
+    import tomllib
+
+    docs_extra = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]["docs"]
+    assert any(re.match(r"(ruff|black)\b", d) for d in docs_extra), docs_extra
+    site, _ = built_site
+    page = (site / "api.html").read_text(encoding="utf-8")
+    signatures = [html_.unescape(re.sub(r"<[^>]+>", "", s)) for s in re.findall(
+        r'<div class="doc-signature highlight"><pre>(.*?)</pre>', page, re.S)]
+    robustness = next(s for s in signatures if s.startswith("robustness("))
+    assert robustness.splitlines()[1].strip() == "formula: str | Formula,", robustness
+    long_ = [s for s in signatures if len(s.strip()) > 80]
+    assert long_ and all("\n" in s.strip() for s in long_)
+
+
+def test_the_cli_reference_keeps_capitals():
+    text = _docs_script(DOCS / "gen_cli.py").render()
+    assert "Table II of a study database: SR and TS per metric" in text
+    assert "Write the HTML report" in text and "CSV samples in" in text
