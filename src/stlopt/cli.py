@@ -230,6 +230,13 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         else:
             result["csv"] = csv_text
         result["complete_samples"] = int(complete.sum())
+        clipped = trace.T - result["complete_samples"]
+        if clipped and any(not np.all(np.isfinite(c)) for c in columns.values()):
+            result["note"] = (f"the last {clipped} samples have complete=0: their windows reach "
+                              "past the trace end and are cut there; -inf is the value of an "
+                              "empty F or U window, +inf of an empty G or R window")
+            if out_path is None and not args.json:  # stdout stays CSV
+                print(f"stlopt: note: {result['note']}", file=sys.stderr)
         return result
     result["satisfied"] = bool(satisfied(formula, trace, at=at))
     for name in names:
@@ -280,7 +287,8 @@ def _eval_show(result: dict[str, Any]) -> str:
                 for m, v in result["metrics"].items()]
         return (_table(["metric", "min", "max"], rows) +
                 f"\nwrote {result['samples']} samples to {result['out']} "
-                f"({result['complete_samples']} with the full horizon)")
+                f"({result['complete_samples']} with the full horizon)"
+                + (f"\nnote: {result['note']}" if "note" in result else ""))
     rows = [(m, v["robustness"] if "n/a" not in v else v["n/a"])
             for m, v in result["metrics"].items()]
     return (_table(["metric", "robustness"], rows) +
@@ -289,7 +297,7 @@ def _eval_show(result: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------- simulate
 def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("task", help="a task file (TOML), e.g. src/stlopt/tasks/paper.toml")
+    p.add_argument("task", help=_TASK_HELP)
     p.add_argument("--env", default=None,
                    help="an environment the task can run on (default: the task's)")
     which = p.add_mutually_exclusive_group()
@@ -319,13 +327,17 @@ def _parse_assignments(text: str) -> dict[str, float]:
     return out
 
 
+_TASK_HELP = ("a packaged task by name (paper, obstacle, mountain-car, ...: "
+              "stlopt.tasks.packaged_tasks()) or a task file (TOML)")
+
+
 def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     import time as _time
 
     from .scoring import score
-    from .tasks import load_task
+    from .tasks import task_from_ref
 
-    task = load_task(args.task)
+    task = task_from_ref(args.task)
     params = task.params_from(_parse_assignments(args.params) if args.params else {})
     if args.seed is not None:
         from .study.run import check_seed
@@ -394,8 +406,9 @@ def _simulate_show(result: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------- optimize
 def _optimize_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("task", help="a task file (TOML)")
-    p.add_argument("--metric", default="smooth", help="the metric to maximise (default smooth)")
+    p.add_argument("task", help=_TASK_HELP)
+    p.add_argument("--metric", default="space", help="the metric to maximise (default: space, "
+                   "as for eval and monitor)")
     from .optim import OPTIMIZERS
 
     p.add_argument("--optimizer", default="bo",
@@ -419,10 +432,10 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.run import RunConfig, check_seed, run_optimization
     from .study.runner import single_thread
-    from .tasks import load_task
+    from .tasks import task_from_ref
 
     single_thread()  # one BLAS / torch thread, as in study workers
-    task = load_task(args.task)
+    task = task_from_ref(args.task)
     check_seed(args.seed)
     if args.budget < 1:
         raise UsageError(f"--budget must be at least 1 evaluation, got {args.budget}")
@@ -771,7 +784,7 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
         except MonitorError as exc:
             raise UsageError(f"{where}: line {line}: {exc}") from None
         for v in verdicts:
-            print(f"{v.t:.10g},{v.value!r}", flush=True)
+            print(f"{v.t:.10g},{v.value:.10g}", flush=True)  # as eval's CSV
             emitted += 1
 
     mon: Monitor | None = None if args.dt is None else start(args.dt)

@@ -86,6 +86,8 @@ class EnvInfo:
     takes_bounds: bool = True  # its factory takes ``bounds=`` (channel bounds of traces)
     # the parameter names it takes with these settings (None: any), checked at load
     param_names_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None
+    # its factory takes ``**settings``: settings it does not declare pass unchecked
+    open_settings: bool = False
 
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
@@ -100,7 +102,10 @@ class EnvInfo:
 
     def resolve_settings(self, given: Mapping[str, Any]) -> dict[str, Any]:
         """Defaults overlaid with ``given``, each checked, then checked together."""
-        out = resolve(f"environment {self.name!r}", self.settings, given)
+        declared = {p.name for p in self.settings}
+        extra = {k: v for k, v in given.items() if self.open_settings and k not in declared}
+        out = resolve(f"environment {self.name!r}", self.settings,
+                      {k: v for k, v in given.items() if k not in extra}) | extra
         if self.check is not None:
             try:
                 self.check(out)
@@ -237,25 +242,30 @@ def info_from(name: str, target: Any) -> EnvInfo:
     if not callable(target):
         raise EnvSettingsError(f"environment {name!r}: {target!r} is neither an EnvInfo nor "
                                "a class or factory")
-    channels = getattr(target, "channels", None)
-    if not (isinstance(channels, list | tuple) and channels
-            and all(isinstance(c, str) for c in channels)):
-        raise EnvSettingsError(f"environment {name!r}: {getattr(target, '__name__', target)} "
-                               "must declare its channels (a class attribute such as "
-                               "channels = ('x', 'y')), or register an EnvInfo")
     try:
         sig = inspect.signature(target)
     except (TypeError, ValueError):
         sig = None
     settings: list[Param] = []
-    takes_bounds = False
+    takes_bounds = open_settings = False
     if sig is not None:
         for p in sig.parameters.values():
             if p.name == "bounds":
                 takes_bounds = True
+            elif p.kind is p.VAR_KEYWORD:
+                open_settings = True
             elif p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) \
                     and p.default is not p.empty:
                 settings.append(_setting(p.name, p.default))
+    channels = getattr(target, "channels", None)
+    if channels is None:  # a factory function: the environment it builds says
+        channels = _built_channels(name, target, {p.name: p.default for p in settings})
+    if not (isinstance(channels, list | tuple) and channels
+            and all(isinstance(c, str) for c in channels)):
+        raise EnvSettingsError(f"environment {name!r}: {getattr(target, '__name__', target)} "
+                               "must declare its channels (channels = ('x', 'y') on the "
+                               "class, the factory or the environment it returns), or "
+                               f"register an EnvInfo; got channels = {channels!r}")
     doc = (inspect.getdoc(target) or "").split("\n")[0]
     return EnvInfo(name, target, doc or f"plug-in {name}", channels=tuple(channels),
                    n_params=getattr(target, "n_params", None), settings=tuple(settings),
@@ -263,7 +273,21 @@ def info_from(name: str, target: Any) -> EnvInfo:
                    differentiable=bool(getattr(target, "differentiable", False)),
                    renders=hasattr(target, "render"),
                    inputs=getattr(target, "inputs", "parameters"),
-                   axes=tuple(getattr(target, "axes", ())), takes_bounds=takes_bounds)
+                   axes=tuple(getattr(target, "axes", ())), takes_bounds=takes_bounds,
+                   open_settings=open_settings)
+
+
+def _built_channels(name: str, factory: Any, defaults: Mapping[str, Any]) -> Any:
+    """The ``channels`` of the environment a factory builds with its defaults (a
+    factory function rarely carries the attribute itself; what it returns does)."""
+    try:
+        env = factory(**defaults)
+    except Exception as exc:
+        raise EnvSettingsError(
+            f"environment {name!r}: {getattr(factory, '__name__', factory)} declares no "
+            f"channels, and building it with its defaults to read them failed "
+            f"({type(exc).__name__}: {exc}); declare channels = ('x', ...) on it") from None
+    return getattr(env, "channels", None)
 
 
 def sample_limits(settings: Mapping[str, Any], inner: str) -> None:

@@ -33,7 +33,7 @@ from ..checked_toml import TomlReader, read_text
 from ..errors import Error, did_you_mean
 from ..optim import OPTIMIZERS
 from ..semantics import METRICS
-from ..tasks import ENVIRONMENTS, Task, load_task, packaged_task, packaged_tasks, paper_task
+from ..tasks import ENVIRONMENTS, Task, task_from_ref
 from ..tasks.task import TaskError
 from .run import RunConfig, RunError, check_seed
 
@@ -219,13 +219,7 @@ def _task(r: TomlReader, key: str, ref: Any, base: Path | None) -> Task:
         raise r.fail(key, f"expected a packaged task ('paper', ...) or a task file path, "
                           f"got {ref!r}")
     try:
-        if ref == "paper":
-            return paper_task()
-        path = Path(ref) if base is None else base / ref
-        if ref in packaged_tasks() or (not path.exists() and "/" not in ref
-                                       and not ref.endswith(".toml")):
-            return packaged_task(ref)
-        return load_task(path)
+        return task_from_ref(ref, base)
     except TaskError as exc:
         raise r.fail(key, str(exc)) from None
 

@@ -8,7 +8,8 @@ from .task import (
     packaged_task,
     packaged_tasks,
     paper_task,
+    task_from_ref,
 )
 
 __all__ = ["ENVIRONMENTS", "Task", "TaskError", "load_task", "packaged_task", "packaged_tasks",
-           "paper_task"]
+           "paper_task", "task_from_ref"]

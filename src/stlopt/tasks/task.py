@@ -37,7 +37,7 @@ from .parameterization import (
 )
 
 __all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "load_task", "paper_task",
-           "packaged_task", "packaged_tasks",
+           "packaged_task", "packaged_tasks", "task_from_ref",
            "ENVIRONMENTS", "PYTHON_ENV"]
 
 _TOP_KEYS = ("task", "parameter", "parameterization", "channels", "environments", "metrics",
@@ -47,6 +47,10 @@ _FORMULA_TYPES = (_ast.Predicate, _ast.Not, _ast.And, _ast.Or, _ast.Always, _ast
                   _ast.Until, _ast.Release)
 _TASK_KEYS = ("name", "description", "environment", "spec")
 _PARAM_KEYS = ("name", "lower", "upper", "nominal")
+# a simulator function's name that says what it does, not which task it is: a task
+# made from ``def simulate(p)`` is called "task", not "simulate"
+_GENERIC_NAMES = frozenset({"simulate", "simulator", "sim", "run", "rollout", "episode",
+                            "step", "env", "model", "f", "fn", "func", "function", "main"})
 
 
 class TaskError(Error, ValueError):
@@ -121,7 +125,8 @@ class Task:
         put("source", source)
         if name is None:
             name = getattr(simulate, "__name__", None) if simulate is not None else None
-            name = name if isinstance(name, str) and _NAME.fullmatch(name) else "task"
+            name = (name if isinstance(name, str) and _NAME.fullmatch(name)
+                    and name.lower() not in _GENERIC_NAMES else "task")
         put("name", _text(name, "name", fail))
         put("description", description)
         if isinstance(spec, str):
@@ -235,6 +240,15 @@ class Task:
             satisfying = {str(k): float(v) for k, v in satisfying.items()}
         put("satisfying", satisfying)
 
+    def __repr__(self) -> str:
+        """One line (the dataclass's repr was 3 kB: every array, the file's text)."""
+        names = ", ".join(self.param_names) if self.dim <= 6 else \
+            f"{', '.join(self.param_names[:5])}, ... ({self.dim})"
+        spec = " ".join(self.spec.split())
+        spec = spec if len(spec) <= 60 else spec[:57] + "..."
+        return (f"Task({self.name!r}, spec={spec!r}, parameters=[{names}], "
+                f"environment={self.environment!r})")
+
     @property
     def dim(self) -> int:
         return len(self.param_names)
@@ -333,7 +347,16 @@ class TaskEnv:
         return self.task.parameterization(params, self.task.param_names)
 
     def run(self, params: Any, seed: int | None = None) -> Trace:
-        return _as_trace(self.env.run(self.inputs(params), seed=seed), self.info)
+        return self._bounded(_as_trace(self.env.run(self.inputs(params), seed=seed), self.info))
+
+    def _bounded(self, trace: Trace) -> Trace:
+        """The task's ``[channels]`` bounds on the trace where the environment left
+        them out (a factory without ``bounds=``): dropped, AGM would be n/a."""
+        missing = {k: v for k, v in self.task.channel_bounds.items()
+                   if k in trace.channels and k not in trace.bounds}
+        if missing:
+            trace.bounds = {**trace.bounds, **missing}
+        return trace
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
         run_batch = getattr(self.env, "run_batch", None)
@@ -341,7 +364,7 @@ class TaskEnv:
             from ..trace import stack_traces
 
             return stack_traces([self.run(p, seed=seed) for p in params])
-        return _as_trace(run_batch(self.inputs(params), seed=seed), self.info)
+        return self._bounded(_as_trace(run_batch(self.inputs(params), seed=seed), self.info))
 
     def render(self, params: Any, path: Any, **kwargs: Any) -> Any:
         return self.env.render(self.inputs(params), path, **kwargs)
@@ -463,6 +486,18 @@ def load_task(path: str | Path) -> Task:
     """Read and check a task file (see ``src/stlopt/tasks/paper.toml`` for the format)."""
     text = read_text(path, TaskError, "task file")
     return task_from_toml(text, source=str(path))
+
+
+def task_from_ref(ref: str, base: Path | None = None) -> Task:
+    """A packaged task by name (``paper``, ``mountain-car``, ...) or a task file
+    (relative to ``base``), as every command and study file takes them: a packaged
+    name wins; a bare name that is no file is read as a mistyped packaged name (so
+    the error lists the packaged tasks instead of "cannot read the file")."""
+    path = Path(ref) if base is None else base / ref
+    if ref in packaged_tasks() or (not path.exists() and "/" not in ref
+                                   and not ref.endswith(".toml")):
+        return packaged_task(ref)
+    return load_task(path)
 
 
 def task_from_toml(text: str, *, source: str = "<task>") -> Task:

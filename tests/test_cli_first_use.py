@@ -1,0 +1,89 @@
+"""What a new user met on a first try of the CLI and the Python task (issue 26, points
+5 and 9): packaged task names, the same default metric and precision everywhere, what
+``-inf`` means in a robustness signal, a short ``print(task)`` and a task's name."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+
+import stlopt
+from stlopt.cli import build_parser, main
+from stlopt.tasks import packaged_task
+
+
+@pytest.mark.parametrize("command", [
+    ["simulate", "mountain-car", "--json"],
+    ["optimize", "obstacle", "--optimizer", "random", "--budget", "2", "--no-progress",
+     "--json"],
+])
+def test_commands_that_take_a_task_take_a_packaged_name(command, capsys):
+    assert main(command) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["task"] == command[1]
+
+
+def test_a_mistyped_packaged_name_lists_the_packaged_tasks(capsys):
+    assert main(["simulate", "mountain-cat"]) == 1
+    err = capsys.readouterr().err
+    assert "did you mean 'mountain-car'" in err and "packaged tasks: paper" in err
+
+
+def test_optimize_defaults_to_the_metric_of_eval_and_monitor():
+    parser = build_parser()
+    defaults = {c: parser.parse_args([c, *args]).metric for c, args in
+                (("optimize", ["paper"]), ("eval", ["x > 0", "t.csv"]), ("monitor", ["x > 0"]))}
+    assert defaults == {"optimize": "space", "eval": "space", "monitor": "space"}
+
+
+def test_monitor_prints_values_at_the_precision_of_evals_csv(monkeypatch, capsys):
+    monkeypatch.setattr("sys.stdin", io.StringIO("t,x\n0,0.1\n1,0.123456789012345\n"))
+    assert main(["monitor", "x > 0"]) == 0
+    rows = capsys.readouterr().out.split()
+    assert rows == ["t,value", "0,0.1", "1,0.123456789"]  # .10g, as eval --at all
+
+
+def test_eval_signal_says_what_infinite_values_mean(tmp_path, capsys):
+    csv = tmp_path / "tr.csv"
+    csv.write_text("t,x\n" + "".join(f"{k / 10:g},{k / 10:g}\n" for k in range(11)))
+    assert main(["eval", "F[0.3, 0.5] x > 2", str(csv), "--at", "all"]) == 0
+    out, err = capsys.readouterr()
+    rows = out.splitlines()
+    assert rows[-1] == "1,-inf,0,0"  # an empty F window at the last sample
+    assert "the last 5 samples have complete=0" in err
+    assert "-inf is the value of an empty F or U window" in err
+    assert main(["eval", "F[0.3, 0.5] x > 2", str(csv), "--at", "all", "--out",
+                 str(tmp_path / "s.csv")]) == 0
+    assert "note: the last 5 samples have complete=0" in capsys.readouterr().out
+
+
+def test_print_task_is_one_short_line():
+    task = packaged_task("paper")
+    text = repr(task)
+    assert "\n" not in text and len(text) < 200, text
+    assert text.startswith("Task('paper', spec='A := 0.60 < x < 0.70")
+    assert "parameters=[d1, d2, d3, x1, y1, ... (9)], environment='planar')" in text
+
+
+def _ramp(p):
+    t = np.arange(0, 1.01, 0.1)
+    return {"t": t, "x": p["a"] * t}
+
+
+def simulate(p):
+    return _ramp(p)
+
+
+def test_a_python_tasks_name_is_its_functions_unless_that_is_generic():
+    def ramp(p):
+        return _ramp(p)
+
+    made = [stlopt.Task(spec="F[0, 1] x > 0.5", parameters=[("a", 0.0, 1.0)], simulate=f)
+            for f in (ramp, simulate, lambda p: _ramp(p))]
+    assert [t.name for t in made] == ["ramp", "task", "task"]
+    named = stlopt.Task(spec="x > 0", parameters=[("a", 0.0, 1.0)], simulate=simulate,
+                        name="unicycle")
+    assert named.name == "unicycle"
