@@ -42,7 +42,7 @@ def report(tmp_path_factory):
 def test_report_files(report):
     _, index = report
     names = {p.name for p in index.parent.iterdir()}
-    assert {"index.html", "fig1-paths.png", "fig2-waypoints.png", "fig3-surrogate.png",
+    assert {"index.html", "fig1-paths.png", "fig2-parameters.png", "fig3-surrogate.png",
             "fig4-distance.png", "convergence.png", "ts-ecdf.png", "table2.md"} <= names
     page = index.read_text()
     assert page.count("<img ") == 6 and "Table II" in page and "report-test" in page

@@ -1,6 +1,8 @@
-"""The report of a task that is not the paper's: regions, windows and parameters read
-off the task, the figures' runs chosen by what the study holds, a task without regions,
-a study of several tasks; checked in headless Chromium like the paper's report."""
+"""The report of a task that is not the paper's: regions (targets, stay-inside
+constraints and obstacles told apart), windows and parameter pairs read off the task and
+its parameterisation, the figures' runs chosen by what the study holds, a task without a
+target, a Gymnasium task, the suite, a study of several tasks; checked in headless
+Chromium like the paper's report."""
 
 import html
 import re
@@ -10,20 +12,22 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from stlopt.report import html as report_html
-from stlopt.report.figures import waypoints
+from stlopt.report.figures import Plane, box_excursion, planes
 from stlopt.report.html import write_report
 from stlopt.study.config import study_from_toml
 from stlopt.study.runner import run_study
 from stlopt.study.store import Store
-from stlopt.tasks.regions import regions
+from stlopt.tasks import Task, packaged_task, packaged_tasks
+from stlopt.tasks.regions import plane, regions
 from stlopt.tasks.task import task_from_toml
+from stlopt.trace import Trace
 from study.test_multitask import task_file
 from test_report import chromium_dom
 
 GENERIC = """OBSTACLE := 0.45 < x < 0.52 & -0.12 < y < 0.02;
 GOAL := 0.56 < x < 0.66 & 0.02 < y < 0.12;
 G[0, 16] !(OBSTACLE) & F[5, 9] GOAL"""
-NO_REGION = "F[2, 6] (x + y > 0.9) & G[0, 16] y > -0.3"
+NO_REGION = "FLOOR := y > -0.3; F[2, 6] (x + y > 0.9) & G[0, 16] FLOOR"
 PAPER_NAMES = ("region C", "[13, 15]", "x3", "region B", "region A", "[3, 4]", "[8, 10]")
 
 STUDY = """
@@ -94,8 +98,8 @@ def test_regions_and_waypoints_are_read_off_the_task(tmp_path):
     assert [(r.label, r.window, r.kind) for r in regions(task.formula, task.spec)] == [
         ("OBSTACLE", (0.0, 16.0), "avoid"), ("GOAL", (5.0, 9.0), "eventually")]
     assert [r.label for r in regions(task.formula)] == ["A", "B"]  # without the text
-    assert waypoints(task.param_names) == [(1, "x1", "y1"), (2, "x2", "y2"), (3, "x3", "y3")]
-    assert waypoints(("gain", "x", "y1", "x2")) == []
+    assert planes(task, ("x", "y")) == [Plane(f"waypoint {k}", f"x{k}", f"y{k}", ("x", "y"))
+                                        for k in (1, 2, 3)]
 
 
 def test_report_of_another_task_names_its_own_regions(files):
@@ -120,10 +124,12 @@ def test_report_of_several_tasks_has_a_section_each_and_the_cross_task_view(file
     assert "<h2>Cross-task view</h2>" in page and "mean SR rank" in page
     assert "<h2>Task generic</h2>" in page and "<h2>Task plain</h2>" in page
     plain = page[page.index("<h2>Task plain</h2>"):]
-    # a task without regions: its paths and waypoints are drawn, Fig. 4 is a note, and it
-    # keeps convergence, Table II and the ECDF
-    assert "<b>Fig. 4: distance to a region</b>: not drawn, the specification has no region" \
-        in plain
+    # a task without a region to reach: its paths and waypoints are drawn, Fig. 4 shows
+    # how far the path left its one region to stay inside (y > -0.3), and it keeps
+    # convergence, Table II and the ECDF
+    assert "Fig. 4: largest distance out of region FLOOR" in plain
+    assert "the specification has no region to reach; FLOOR is its last region to stay " \
+        "inside, in [0, 16] s" in plain
     assert "task2-plain-convergence.png" in plain and "task2-plain-ts-ecdf.png" in plain
     assert "<h3>Table II</h3>" in plain
     for name in PAPER_NAMES:
@@ -132,15 +138,161 @@ def test_report_of_several_tasks_has_a_section_each_and_the_cross_task_view(file
         assert {r["task"] for r in store.runs()} == {"generic", "plain"}
     assert "| task | optimizer |" in (index.parent / "table2.md").read_text()
     n = page.count("<img ")
-    assert n == 11  # 6 for generic, 5 for plain (no Fig. 4)
+    assert n == 12  # 6 each
     out = chromium_dom(index)
     assert f'<body data-images="loaded" data-count="{n}">' in out.stdout, out.stderr[-2000:]
 
 
-def test_a_task_whose_parameters_name_no_waypoints_skips_those_figures(files, monkeypatch):
-    monkeypatch.setattr(report_html.figures, "waypoints", lambda names: [])
+def test_a_task_without_a_pair_of_parameters_skips_those_figures(files, monkeypatch):
+    monkeypatch.setattr(report_html.figures, "planes", lambda task, pair: [])
     _, page, _ = _report(files, 'task = "generic.toml"', "nowaypoints")
     assert page.count("<img ") == 4
-    assert "<b>Fig. 2: robustness against the waypoints</b>: not drawn, the task's parameters" \
-        " name no waypoints" in html.unescape(page)
-    assert "<b>Fig. 3: a GP surrogate over a waypoint</b>: not drawn" in page
+    assert "<b>Fig. 2: robustness against the parameters</b>: not drawn, no two " \
+        "coordinates of a waypoint are parameters" in html.unescape(page)
+    assert "<b>Fig. 3: a GP surrogate</b>: not drawn" in page
+
+
+# ------------------------------------------------------- stay-inside constraints
+ARENA = """GOAL := 0.60 < x < 0.70 & 0.10 < y < 0.20;
+OBS := 0.45 < x < 0.52 & -0.05 < y < 0.05;
+ARENA := 0.30 < x < 0.75 & -0.30 < y < 0.30;
+F[6, 10] GOAL & G[0, 10] !OBS & G[0, 10] ARENA"""
+
+
+@pytest.mark.parametrize("spec, expected", [
+    (ARENA, [("GOAL", "eventually"), ("OBS", "avoid"), ("ARENA", "stay")]),
+    # reached, then held: a target, not an arena
+    ("A := 0.6 < x < 0.7 & 0.1 < y < 0.2; F[2, 8] G[0, 4] A & G[0, 16] y < 0.3",
+     [("A", "always"), ("B", "stay")]),
+    ("G[0, 10] G[0, 1] (0 < x < 1 & 0 < y < 1)", [("A", "stay")]),
+    ("G[0, 10] F[0, 5] (0 < x < 1 & 0 < y < 1)", [("A", "eventually")]),
+    # B kept until A: B is stayed in, A reached
+    ("(0 < x < 1 & 0 < y < 1) U[0, 8] (2 < x < 3 & 0 < y < 1)", [("A", "stay"),
+                                                               ("B", "eventually")]),
+    ("(!(0 < x < 1 & 0 < y < 1)) U[0, 8] (2 < x < 3 & 0 < y < 1)", [("A", "avoid"),
+                                                                  ("B", "eventually")]),
+])
+def test_targets_arenas_and_obstacles_are_told_apart(spec, expected):
+    from stlopt.stl import parse
+
+    regs = regions(parse(spec), spec)
+    assert [(r.label, r.kind) for r in regs] == expected
+    assert [r.reach for r in regs] == [k in ("eventually", "always") for _, k in expected]
+
+
+def test_a_path_that_leaves_an_arena_is_measured_by_how_far():
+    arena = regions(*(lambda s: (task_from_toml_spec(s).formula, s))(ARENA))[2]
+    x = [0.5, 0.8, 0.5, 0.5]  # 0.05 past x = 0.75 at t = 1
+    y = [0.0, 0.0, 0.34, 0.0]  # 0.04 past y = 0.30 at t = 2
+    trace = Trace.from_arrays(dt=1.0, x=x, y=y)
+    assert box_excursion(trace, arena) == pytest.approx(0.05)
+    inside = Trace.from_arrays(dt=1.0, x=[0.5] * 4, y=[0.0] * 4)
+    assert box_excursion(inside, arena) == 0.0
+
+
+def task_from_toml_spec(spec: str) -> Task:
+    return Task(spec=spec, parameters=[("a", 0.0, 1.0)],
+                simulate=lambda p: {"t": [0.0, 1.0], "x": [0.0, 0.0], "y": [0.0, 0.0]})
+
+
+class Patches:
+    """Every rectangle added to an axes while open: (its corner, filled, linestyle)."""
+
+    def __init__(self):
+        self.boxes: list[tuple[tuple[float, float], bool, str]] = []
+        self._patch = pytest.MonkeyPatch()
+
+    def __enter__(self):
+        original = Axes.add_patch
+        boxes = self.boxes
+
+        def add_patch(ax, p):
+            boxes.append((tuple(round(v, 6) for v in p.get_xy()), bool(p.get_fill()),
+                          p.get_linestyle()))
+            return original(ax, p)
+
+        self._patch.setattr(Axes, "add_patch", add_patch)
+        return self
+
+    def __exit__(self, *exc):
+        self._patch.undo()
+
+
+def test_report_of_a_task_with_an_arena_reads_it_as_a_constraint(files):
+    """The issue's case: Fig. 4 was the distance to ARENA (a flat 0) and GOAL was never
+    shown; Fig. 1 filled the arena like a target, hiding GOAL."""
+    task_file(files / "arena.toml", "arena", ARENA)
+    with Patches() as patches:
+        _, page, texts = _report(files, 'task = "arena.toml"', "arena")
+    assert "Fig. 4: distance to region GOAL" in page and "ARENA" not in page.split(
+        "Fig. 4")[1].split("</figcaption>")[0]
+    assert any("distance to region GOAL during [6, 10] s" in t for t in texts.titles)
+    assert "stay in ARENA [0, 10] s" in texts.labels and "GOAL [6, 10] s" in texts.labels
+    assert "filled: to reach, dashed outline: to stay inside, hatched: to avoid" in page
+    arena = [b for b in patches.boxes if b[0] == (0.3, -0.3)]
+    goal = [b for b in patches.boxes if b[0] == (0.6, 0.1)]
+    assert arena and all(not filled and ls == "--" for _, filled, ls in arena), arena
+    assert goal and any(filled for _, filled, _ in goal), goal
+    assert page.count("<img ") == 6 and "not drawn" not in page
+
+
+# ------------------------------------------------- parameter pairs, not names
+def test_parameter_pairs_come_from_the_parameterisation_not_the_names(tmp_path):
+    def sim(p):
+        return {"t": [0.0, 1.0], "x": [0.0, p["x1"]], "y": [0.0, p["y1"]]}
+
+    # named like waypoints, but the simulator takes the parameters themselves
+    python = Task(spec="F[0, 1] x > 0.5", parameters=[("x1", 0, 1), ("y1", 0, 1),
+                                                       ("gain", 0, 1)], simulate=sim)
+    assert planes(python) == [Plane("parameters x1, y1", "x1", "y1"),
+                              Plane("parameters y1, gain", "y1", "gain")]
+    one = Task(spec="F[0, 1] x > 0.5", parameters=[("x1", 0, 1)], simulate=sim)
+    assert planes(one) == []
+    car = packaged_task("mountain-car")
+    assert [(p.a, p.b, p.channels) for p in planes(car)] == [
+        ("u1", "u2", None), ("u3", "u4", None), ("u4", "u5", None)]
+    panda = packaged_task("panda-3d")  # waypoints along x, y, z: the drawn plane's two
+    assert [(p.a, p.b) for p in planes(panda, ("x", "z"))] == [("x1", "z1"), ("x2", "z2"),
+                                                              ("x3", "z3")]
+    assert planes(panda, ("x", "y"))[0].channels == ("x", "y")
+    # a waypoint whose y is fixed has no pair of parameters
+    names = ["d1", "d2", "d3", "x1", "y1", "x2", "x3", "y3"]
+    fixed = Task(spec="F[5, 9] x > 0.6", parameters=[(n, 0.0, 1.0) for n in names],
+                 environment="planar", parameterization={"kind": "waypoints", "segments": 3,
+                                                         "fixed": {"y2": 0.1}})
+    assert [p.title for p in planes(fixed)] == ["waypoint 1", "waypoint 3"]
+
+
+@pytest.mark.parametrize("name", packaged_tasks())
+def test_every_suite_task_has_a_target_for_fig4_and_its_pairs(name):
+    task = packaged_task(name)
+    regs = regions(task.formula, task.spec)
+    assert any(r.reach for r in regs), [(r.label, r.kind) for r in regs]
+    assert planes(task, plane(task.formula, regs)), name
+
+
+def test_report_of_a_gymnasium_task(tmp_path):
+    pytest.importorskip("gymnasium")
+    study = """
+[study]
+name = "car"
+task = "mountain-car"
+budget = 4
+seeds = 1
+metrics = ["space"]
+optimizers = ["random"]
+"""
+    db = tmp_path / "car.db"
+    run_study(study_from_toml(study, base=tmp_path), db, executor="inline", progress=False)
+    with Texts() as texts:
+        page = write_report(db, tmp_path / "out").read_text()
+    text = html.unescape(page)
+    # one channel in its regions: no plane for paths, said so; its target is the flag
+    assert "<b>Fig. 1: paths per evaluation</b>: not drawn, the specification reads fewer " \
+        "than two channels" in text
+    assert "Fig. 2: robustness against the pairs of parameters" in text
+    assert "read off the task's identity parameterisation" in text
+    assert "Fig. 4: distance to region flag" in text and "flag in [4, 10] s" in text
+    assert any("over parameters u" in t for t in texts.titles)
+    assert "waypoint" not in text.split("<h2>Figures</h2>")[1].split("<h2>Table I")[0]
+    assert page.count("<img ") == 5

@@ -44,8 +44,8 @@ def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "
         draw_regions(ax, regs, pair)
         ax.plot(x, y, color="tab:blue", lw=1.5)
         ax.plot(x[0], y[0], "ko", ms=4, label="start")
-        for i, reg in enumerate(regs):  # where the path is in each window of a region to reach
-            if not reg.avoid and reg.bounds(cx) is not None and reg.bounds(cy) is not None:
+        for i, reg in enumerate(regs):  # where the path is in each window of a target
+            if reg.reach and reg.bounds(cx) is not None and reg.bounds(cy) is not None:
                 k = (t >= reg.window[0]) & (t <= reg.window[1])
                 ax.plot(x[k], y[k], color=COLORS[i % len(COLORS)], lw=3)
         ax.set_xlabel(cx)
@@ -64,8 +64,12 @@ def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "
         for i, reg in mine:  # a half-bounded side is drawn to the edge of the plot
             (lo, hi), (a, b) = reg.box[ch], reg.window
             lo, hi = max(lo, bottom - pad), min(hi, top + pad)
-            axc.add_patch(Rectangle((a, lo), b - a, hi - lo, alpha=0.35,
-                                    color="0.6" if reg.avoid else COLORS[i % len(COLORS)]))
+            if reg.stay:  # an arena: outlined, as in the path's plane, so targets show
+                axc.add_patch(Rectangle((a, lo), b - a, hi - lo, fill=False, ls="--",
+                                        edgecolor=COLORS[i % len(COLORS)]))
+            else:
+                axc.add_patch(Rectangle((a, lo), b - a, hi - lo, alpha=0.35,
+                                        color="0.6" if reg.avoid else COLORS[i % len(COLORS)]))
             axc.annotate(reg.label, (b, hi), fontsize=8)
         axc.set_ylim(bottom - pad, top + pad)
         axc.set_ylabel(ch)

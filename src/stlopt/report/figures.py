@@ -2,30 +2,35 @@
 
 The paper's figures, for any task: Fig. 1 the paths of every evaluation in the plane
 of two channels (the one the specification's regions are boxes in), darker = later,
-the best in red; Fig. 2 robustness against the position of each waypoint, for tasks
-whose parameters name waypoints (``x1, y1, x2, y2, ...``); Fig. 3 a GP surrogate (as
-BO fits one) over one waypoint; Fig. 4 the distance to a region during its window per
-evaluation. Beyond the paper: best-so-far curves with 95% confidence bands, and the
-empirical distribution of TS. Every title and label comes from the task: channel,
-parameter and region names, and the regions' windows.
+the best in red; Fig. 2 robustness against pairs of parameters (`planes`: a waypoint's
+two coordinates for a waypoint parameterisation, else consecutive parameters); Fig. 3
+a GP surrogate (as BO fits one) over one such pair; Fig. 4 the distance to a region to
+reach during its window per evaluation (for a task without one: how far the path left
+a region to stay inside). Beyond the paper: best-so-far curves with 95% confidence
+bands, and the empirical distribution of TS. Every title and label comes from the
+task: channel, parameter and region names, the regions' windows and kinds (to reach,
+to stay inside, to avoid), the parameterisation; never a parameter's name pattern.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..tasks import Task
+from ..tasks.parameterization import Waypoints
 from ..tasks.regions import Region
 from .episode import COLORS
 
-__all__ = ["fig_paths", "fig_waypoints", "fig_surrogate", "fig_distance", "fig_convergence",
-           "fig_ts_ecdf", "box_distance", "waypoints"]
+__all__ = ["fig_paths", "fig_planes", "fig_surrogate", "fig_distance", "fig_convergence",
+           "fig_ts_ecdf", "box_distance", "box_excursion", "planes", "Plane", "draw_regions"]
+
+_MAX_PLANES = 6  # panels of Fig. 2 (and slices Fig. 3 compares)
 
 
 def _plt() -> Any:
@@ -37,23 +42,49 @@ def _plt() -> Any:
     return plt
 
 
-def waypoints(names: Sequence[str]) -> list[tuple[int, str, str]]:
-    """``(k, "xk", "yk")`` for every waypoint k whose coordinates are both parameters,
-    in the order of k (none for a task whose parameters name no waypoints)."""
-    found = []
-    for n in names:
-        m = re.fullmatch(r"x(\d+)", n)
-        if m and f"y{m.group(1)}" in names:
-            found.append((int(m.group(1)), n, f"y{m.group(1)}"))
-    return sorted(found)
+@dataclass(frozen=True)
+class Plane:
+    """Two parameters a figure plots against each other: ``title`` names the pair
+    (``waypoint 2``), ``a`` and ``b`` are parameter names; ``channels``: the channels
+    the pair's values are coordinates in (a waypoint's axes), where the
+    specification's regions can be drawn; None for parameters that are no position."""
+
+    title: str
+    a: str
+    b: str
+    channels: tuple[str, str] | None = None
+
+
+def planes(task: Task, pair: tuple[str, str] | None = None) -> list[Plane]:
+    """The pairs of parameters Figs. 2 and 3 show, read off the task's
+    parameterisation: for waypoints, each waypoint whose two coordinates along the
+    drawn plane ``pair`` (else its first two axes) are both parameters; for any other,
+    consecutive parameters (the last with the one before for an odd count). At most
+    six; none for a task of one parameter."""
+    names = list(task.param_names)
+    p = task.parameterization
+    if isinstance(p, Waypoints) and len(p.axes) >= 2:
+        axes = pair if pair is not None and set(pair) <= set(p.axes) else tuple(p.axes[:2])
+        out = [Plane(f"waypoint {k}", f"{axes[0]}{k}", f"{axes[1]}{k}", (axes[0], axes[1]))
+               for k in range(1, p.segments + 1)]
+        return [w for w in out if w.a in names and w.b in names][:_MAX_PLANES]
+    if isinstance(p, Waypoints) or len(names) < 2:
+        return []
+    firsts = list(range(0, len(names) - 1, 2))
+    if len(names) % 2:
+        firsts.append(len(names) - 2)
+    return [Plane(f"parameters {names[i]}, {names[i + 1]}", names[i], names[i + 1])
+            for i in firsts][:_MAX_PLANES]
 
 
 def draw_regions(ax: Any, regs: Sequence[Region], channels: tuple[str, str], *,
                  label: str = "window") -> None:
-    """The regions that bound both ``channels`` as boxes: regions to reach in their
-    colours, regions to avoid hatched (grey unless the box is also one to reach, as B in
-    ``!B U A & F B``); each box once, labelled with its name and windows (``label="name"``:
-    the name only; ``""``: no label)."""
+    """The regions that bound both ``channels`` as boxes: regions to reach filled in
+    their colours, regions to stay inside as a dashed outline (an arena is no target,
+    and filling it would hide the targets inside it), regions to avoid hatched (grey
+    unless the box is also one to reach, as B in ``!B U A & F B``); each box once,
+    labelled with its name and windows (``label="name"``: the name only; ``""``: no
+    label)."""
     from matplotlib.patches import Rectangle
 
     boxes: dict[tuple[str, tuple[float, float], tuple[float, float]], list[Region]] = {}
@@ -62,11 +93,18 @@ def draw_regions(ax: Any, regs: Sequence[Region], channels: tuple[str, str], *,
         if bx is not None and by is not None:
             boxes.setdefault((reg.label, bx, by), []).append(reg)
     for i, ((name, (x0, x1), (y0, y1)), same) in enumerate(boxes.items()):
-        reach = [r for r in same if not r.avoid]
-        color = COLORS[i % len(COLORS)] if reach else "0.6"
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=color, lw=0,
-                               alpha=0.3 if reach else 0.45))
-        if len(reach) < len(same):
+        reach = [r for r in same if r.reach]
+        color = COLORS[i % len(COLORS)]
+        if reach:
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=color, lw=0,
+                                   alpha=0.3))
+        elif any(r.avoid for r in same):
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="0.6", lw=0,
+                                   alpha=0.45))
+        if any(r.stay for r in same):
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", lw=1.2,
+                                   edgecolor=color))
+        if any(r.avoid for r in same):
             ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, hatch="xx",
                                    edgecolor="0.25", lw=0.6))
         if label:
@@ -103,29 +141,30 @@ def fig_paths(traces: list[Any], values: list[float], regs: Sequence[Region],
     return _save(fig, path)
 
 
-def fig_waypoints(task: Task, params: np.ndarray, values: Sequence[float],
-                  regs: Sequence[Region], path: Path, title: str) -> Path:
-    """Fig. 2: the metric's value at each waypoint position the optimiser tried, one
-    panel per waypoint, over the regions that bound channels x and y."""
+def fig_planes(task: Task, shown: Sequence[Plane], params: np.ndarray,
+               values: Sequence[float], regs: Sequence[Region], path: Path,
+               title: str) -> Path:
+    """Fig. 2: the metric's value at each point the optimiser tried, one panel per
+    pair of parameters, over the regions where the pair is a position."""
     plt = _plt()
-    wps = waypoints(task.param_names)
-    cols = min(len(wps), 3)
-    rows = math.ceil(len(wps) / cols)
+    cols = min(len(shown), 3)
+    rows = math.ceil(len(shown) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows + 0.4),
                              layout="constrained", squeeze=False)
-    for ax in axes.flat[len(wps):]:
+    for ax in axes.flat[len(shown):]:
         ax.set_visible(False)
     names = list(task.param_names)
     vmin, vmax = float(np.min(values)), float(np.max(values))
     sc = None
-    for ax, (k, px, py) in zip(axes.flat, wps, strict=False):
-        xi, yi = names.index(px), names.index(py)
-        draw_regions(ax, regs, ("x", "y"), label="name")
+    for ax, pl in zip(axes.flat, shown, strict=False):
+        xi, yi = names.index(pl.a), names.index(pl.b)
+        if pl.channels is not None:
+            draw_regions(ax, regs, pl.channels, label="name")
         sc = ax.scatter(params[:, xi], params[:, yi], c=values, cmap="viridis", vmin=vmin,
                         vmax=vmax, s=18, edgecolors="k", linewidths=0.3)
-        ax.set_xlabel(px)
-        ax.set_ylabel(py)
-        ax.set_title(f"waypoint {k}", fontsize=9)
+        ax.set_xlabel(pl.a)
+        ax.set_ylabel(pl.b)
+        ax.set_title(pl.title, fontsize=9)
         ax.set_xlim(task.lower[xi], task.upper[xi])
         ax.set_ylim(task.lower[yi], task.upper[yi])
     fig.colorbar(sc, ax=axes.ravel().tolist(), label="robustness")
@@ -133,11 +172,11 @@ def fig_waypoints(task: Task, params: np.ndarray, values: Sequence[float],
     return _save(fig, path)
 
 
-def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Region],
-                  path: Path, title: str) -> int:
+def fig_surrogate(task: Task, shown: Sequence[Plane], X: np.ndarray, Y: np.ndarray,
+                  regs: Sequence[Region], path: Path, title: str) -> Plane:
     """Fig. 3: a GP fitted to a run's evaluations (as BO fits one at the end of a
-    run), over the (x, y) of the waypoint across which its mean varies most, the
-    other parameters at the best evaluation. Returns that waypoint's number."""
+    run), over the pair of ``shown`` across which its mean varies most, the other
+    parameters at the best evaluation. Returns that pair."""
     from ..optim.gp import fit_gp
 
     plt = _plt()
@@ -147,14 +186,14 @@ def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Regio
     U, V = np.meshgrid(g, g)
     base = X[int(np.argmax(Y))]
     slices = []
-    for k, px, py in waypoints(task.param_names):
-        xi, yi = names.index(px), names.index(py)
+    for n, pl in enumerate(shown):
+        xi, yi = names.index(pl.a), names.index(pl.b)
         grid = np.tile(base, (U.size, 1))
         grid[:, xi], grid[:, yi] = U.ravel(), V.ravel()
         mu, var = model.predict(grid)
         mean, std = mu.reshape(U.shape), np.sqrt(var).reshape(U.shape)
-        slices.append((float(np.ptp(mean)), k, px, py, xi, yi, mean, std))
-    _, k, px, py, xi, yi, mean, std = max(slices, key=lambda s: s[0])  # the first on a tie
+        slices.append((float(np.ptp(mean)), -n, pl, xi, yi, mean, std))
+    _, _, pl, xi, yi, mean, std = max(slices, key=lambda s: s[:2])  # the first on a tie
     gx = task.lower[xi] + U * (task.upper[xi] - task.lower[xi])
     gy = task.lower[yi] + V * (task.upper[yi] - task.lower[yi])
     phys = task.from_unit(X)
@@ -163,16 +202,17 @@ def fig_surrogate(task: Task, X: np.ndarray, Y: np.ndarray, regs: Sequence[Regio
                                    "viridis"), (axes[1], std, "GP standard deviation", "magma")):
         im = ax.contourf(gx, gy, data, levels=30, cmap=cmap)
         fig.colorbar(im, ax=ax, label=label)
-        draw_regions(ax, regs, ("x", "y"), label="name")
+        if pl.channels is not None:
+            draw_regions(ax, regs, pl.channels, label="name")
         ax.scatter(phys[:, xi], phys[:, yi], s=8, c="w", edgecolors="k", linewidths=0.3)
-        ax.set_xlabel(px)
-        ax.set_ylabel(py)
+        ax.set_xlabel(pl.a)
+        ax.set_ylabel(pl.b)
     i = np.unravel_index(np.argmin(-mean), mean.shape)
     axes[0].plot(gx[i], gy[i], "o", color="lime", ms=8, label="minimum of the mean cost")
     axes[0].legend(fontsize=8, loc="lower left")
-    fig.suptitle(f"{title}, over waypoint {k}", fontsize=10)
+    fig.suptitle(f"{title}, over {pl.title}", fontsize=10)
     _save(fig, path)
-    return k
+    return pl
 
 
 def box_distance(trace: Any, region: Region) -> float:
@@ -187,8 +227,21 @@ def box_distance(trace: Any, region: Region) -> float:
     return float(np.sqrt(d2.min())) if d2.size else math.inf
 
 
+def box_excursion(trace: Any, region: Region) -> float:
+    """Largest distance of the path outside the region's box during its time window:
+    0 for a path that stayed inside (what a region to stay inside asks)."""
+    t = trace.t
+    k = (t >= region.window[0] - 1e-9) & (t <= region.window[1] + 1e-9)
+    d2 = np.zeros(int(k.sum()))
+    for ch, (lo, hi) in region.box.items():
+        v = np.asarray(trace[ch])[k]
+        d2 += np.maximum(0.0, np.maximum(lo - v, v - hi)) ** 2
+    return float(np.sqrt(d2.max())) if d2.size else math.inf
+
+
 def fig_distance(series: dict[str, list[float]], path: Path, title: str, ylabel: str) -> Path:
-    """Fig. 4: distance to a region during its window, per evaluation, one line per run."""
+    """Fig. 4: distance to (or out of) a region during its window, per evaluation, one
+    line per run."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     for label, d in series.items():

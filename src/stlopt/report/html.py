@@ -1,12 +1,13 @@
 """The static HTML report of a study: per task, the paper's figures drawn from the
-task itself (its regions, windows, channels and waypoint parameters), convergence,
+task itself (its regions told apart as targets, arenas and obstacles, their windows,
+its channels and its parameterisation), convergence,
 Table II; for a study of several tasks, the cross-task view; the study's settings.
 Written as ``index.html`` plus PNGs into one folder.
 
 Which run a figure shows is chosen by what the study holds, never by a metric's or an
 optimiser's name: the run of highest SR in the cell of highest mean SR (ties go to the
 first registered), and each caption says so. A figure the task cannot have (no two
-channels to draw paths in, no waypoint parameters, no region) is replaced by a note
+channels to draw paths in, one parameter, no region) is replaced by a note
 that says why. The page carries a small script that marks ``<body
 data-images="loaded">`` once every image has decoded (``"broken"`` if one has not), so
 a headless browser can check the report as a person would see it.
@@ -196,7 +197,7 @@ def _task_figures(store: Store, study: str, runs: list[dict[str, Any]], out: Pat
         task = None
         why = spec = f"the task could not be rebuilt from the store ({exc})"
         figs += [_Figure(None, t, why) for t in ("Fig. 1: paths per evaluation",
-                                                  "Fig. 2: robustness against the waypoints",
+                                                  "Fig. 2: robustness against the parameters",
                                                   "Fig. 3: a GP surrogate",
                                                   "Fig. 4: distance to a region")]
     if task is not None:
@@ -209,7 +210,6 @@ def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict
                    out: Path, prefix: str) -> list[_Figure]:
     figs: list[_Figure] = []
     regs = regions(task.formula, task.spec)
-    boxes = [r for r in regs if len(r.drawn_channels) >= 2]
     run, why = _choose(runs, sr)
     label = _label(run)
     evs = store.evaluations(run["id"])
@@ -225,54 +225,72 @@ def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict
         figures.fig_paths(traces, values, regs, pair, out / f"{prefix}fig1-paths.png",
                           f"paths in ({pair[0]}, {pair[1]}) per evaluation ({label})")
         del traces
-        shown = [r for r in regs if r.bounds(pair[0]) and r.bounds(pair[1])]
-        drawn = ("; patches = the regions of the specification" if shown else "") + (
-            " (hatched: to avoid)" if any(r.avoid for r in shown) else "")
+        drawn = _legend([r for r in regs if r.bounds(pair[0]) and r.bounds(pair[1])])
         figs.append(_Figure(f"{prefix}fig1-paths.png", title,
                             f"{label}, {why}: darker blue = later evaluation, red = the "
                             f"highest-robustness evaluation{drawn}"))
 
-    wps = figures.waypoints(task.param_names)
-    title = "Fig. 2: robustness against the waypoints"
-    no_wps = "the task's parameters name no waypoints (xK and yK for K = 1, 2, ...)"
-    if not wps:
-        figs.append(_Figure(None, title, no_wps))
+    shown = figures.planes(task, pair)
+    title = "Fig. 2: robustness against the parameters"
+    no_planes = ("the task has one parameter: no pair of parameters to plot against each "
+                 "other" if task.dim < 2 else "no two coordinates of a waypoint are "
+                 "parameters (the others are fixed)")
+    if not shown:
+        figs.append(_Figure(None, title, no_planes))
     else:
-        figures.fig_waypoints(task, np.array([e.params for e in evs]), values, regs,
-                              out / f"{prefix}fig2-waypoints.png",
-                              f"robustness ({run['metric']}) at the waypoints tried ({label})")
-        figs.append(_Figure(f"{prefix}fig2-waypoints.png", title,
+        pair_of, pairs = (("waypoint", "waypoints") if shown[0].channels is not None else
+                          ("pair of parameters", "pairs of parameters"))
+        title = f"Fig. 2: robustness against the {pairs}"
+        figures.fig_planes(task, shown, np.array([e.params for e in evs]), values, regs,
+                           out / f"{prefix}fig2-parameters.png",
+                           f"robustness ({run['metric']}) at the points tried ({label})")
+        figs.append(_Figure(f"{prefix}fig2-parameters.png", title,
                             f"{label} (the run of Fig. 1): each dot an evaluation at its "
-                            "waypoint's position, coloured by its value"))
+                            f"{pair_of}'s values, coloured by its value; the pairs are read "
+                            f"off the task's {task.parameterization.kind} parameterisation"))
 
-    title = "Fig. 3: a GP surrogate over a waypoint"
-    if not wps:
-        figs.append(_Figure(None, title, no_wps))
+    title = "Fig. 3: a GP surrogate"
+    if not shown:
+        figs.append(_Figure(None, title, no_planes))
     else:
         try:
-            k = figures.fig_surrogate(task, np.array([e.x for e in evs]), np.array(values),
-                                      regs, out / f"{prefix}fig3-surrogate.png",
-                                      f"GP surrogate after {len(evs)} evaluations ({label})")
+            pl = figures.fig_surrogate(task, shown, np.array([e.x for e in evs]),
+                                       np.array(values), regs,
+                                       out / f"{prefix}fig3-surrogate.png",
+                                       f"GP surrogate after {len(evs)} evaluations ({label})")
         except (Error, ArithmeticError, ValueError, RuntimeError) as exc:
             figs.append(_Figure(None, title, f"the GP fit failed ({type(exc).__name__}: "
                                              f"{exc})"))
         else:
-            title = f"Fig. 3: a GP surrogate over waypoint {k}"
-            figs.append(_Figure(f"{prefix}fig3-surrogate.png", title,
+            figs.append(_Figure(f"{prefix}fig3-surrogate.png", f"{title} over {pl.title}",
                                 f"a GP fitted, as BO fits one, to the {len(evs)} evaluations "
                                 f"of {label} (the run of Fig. 1): the mean of the cost and "
-                                f"its standard deviation over waypoint {k}, the waypoint "
-                                "across which the mean varies most, the other parameters at "
-                                "the best evaluation; dots = evaluations"))
+                                f"its standard deviation over {pl.title} ({pl.a}, {pl.b}), "
+                                "the pair of Fig. 2 across which the mean varies most, the "
+                                "other parameters at the best evaluation; dots = "
+                                "evaluations"))
     del evs
 
-    reach = [r for r in boxes if not r.avoid]
-    if not reach:
-        figs.append(_Figure(None, "Fig. 4: distance to a region", "the specification has no "
-                            "region to reach (a box over two channels under F, G or U)"))
-    else:
+    reach = [r for r in regs if r.reach]
+    stay = [r for r in regs if r.stay]
+    if reach:
         figs.append(_distance_figure(store, runs, run, reach[-1], out, prefix))
+    elif stay:
+        figs.append(_distance_figure(store, runs, run, stay[-1], out, prefix))
+    else:
+        figs.append(_Figure(None, "Fig. 4: distance to a region", "the specification has no "
+                            "region to reach or stay inside (channels compared with "
+                            "constants under F, G or U)"))
     return figs
+
+
+def _legend(shown: list[Region]) -> str:
+    """What Fig. 1's patches mean, for the kinds of region it draws."""
+    kinds = [k for k, drawn in (("filled: to reach", any(r.reach for r in shown)),
+                                ("dashed outline: to stay inside", any(r.stay for r in shown)),
+                                ("hatched: to avoid", any(r.avoid for r in shown))) if drawn]
+    return f"; patches = the regions of the specification ({', '.join(kinds)})" if kinds \
+        else ""
 
 
 def _distance_runs(runs: list[dict[str, Any]], opt: str) -> list[dict[str, Any]]:
@@ -301,22 +319,32 @@ def traced_runs(store: Store) -> set[int]:
 
 def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str, Any],
                      target: Region, out: Path, prefix: str) -> _Figure:
-    """Fig. 4: distance to the specification's last region to reach, in its window, per
-    evaluation of each metric's run (lowest seed) under the optimiser of ``chosen``."""
+    """Fig. 4, per evaluation of each metric's run (lowest seed) under the optimiser of
+    ``chosen``: for a region to reach (the specification's last), the path's distance
+    to it in its window; for a region to stay inside (a task without a target), how far
+    the path left it in its window."""
     opt = chosen["optimizer"]
     window = f"[{target.window[0]:g}, {target.window[1]:g}] s"
+    if target.stay:
+        measure, what = figures.box_excursion, f"largest distance out of region {target.label}"
+        why = (f"the specification has no region to reach; {target.label} is its last region "
+               f"to stay inside, in {window}: how far each evaluation's path left it")
+        zero = "0 = stayed inside throughout"
+    else:
+        measure, what = figures.box_distance, f"distance to region {target.label}"
+        why = (f"the specification's last region to reach, {target.label} in {window}: its "
+               "distance")
+        zero = "0 = inside the region"
     series = {}
     for r in _distance_runs(runs, opt):
         series[f"{r['metric']} (seed {r['seed']})"] = [
-            figures.box_distance(decode_trace(e.trace, where=f"run {r['key']!r}: a trace"),
-                                 target) for e in store.evaluations(r["id"])]
+            measure(decode_trace(e.trace, where=f"run {r['key']!r}: a trace"), target)
+            for e in store.evaluations(r["id"])]
     figures.fig_distance(series, out / f"{prefix}fig4-distance.png",
-                         f"distance to region {target.label} during {window}, optimiser {opt}",
-                         f"distance to region {target.label} in {window}")
-    return _Figure(f"{prefix}fig4-distance.png", f"Fig. 4: distance to region {target.label}",
-                   f"the specification's last region to reach, {target.label} in {window}: "
-                   f"its distance per evaluation of each metric's {opt} run (the lowest seed; "
-                   f"{opt} is the optimiser of Fig. 1); 0 = inside the region")
+                         f"{what} during {window}, optimiser {opt}", f"{what} in {window}")
+    return _Figure(f"{prefix}fig4-distance.png", f"Fig. 4: {what}",
+                   f"{why} per evaluation of each metric's {opt} run (the lowest seed; "
+                   f"{opt} is the optimiser of Fig. 1); {zero}")
 
 
 def _run_figures(store: Store, runs: list[dict[str, Any]], out: Path,

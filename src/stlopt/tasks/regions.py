@@ -1,10 +1,12 @@
 """Boxes and time windows read off a specification, for drawing.
 
 A region is a conjunction of comparisons of channels with constants (``0.6 < x < 0.7
-& 0.15 < y < 0.25``) under a temporal operator: ``F[a, b] box`` and ``G[a, b] box``
-are regions to reach (or stay in) during ``[a, b]``, ``G[a, b] !box`` (also written
-``!F[a, b] box``) one to avoid, and ``!B U[a, b] A`` reaches A during ``[a, b]`` and
-avoids B until then. Windows of nested operators are absolute (``G[0, 20] F[0, 5]
+& 0.15 < y < 0.25``) under a temporal operator: ``F[a, b] box`` is a region to reach
+during ``[a, b]`` (kind "eventually"), and so is ``F[a, b] G[0, c] box``, reached and
+held (kind "always"); ``G[a, b] box`` outside any ``F`` is a constraint to stay inside
+(kind "stay", an arena, not a target), ``G[a, b] !box`` (also written ``!F[a, b] box``)
+a region to avoid, and ``!B U[a, b] A`` reaches A during ``[a, b]`` and avoids B until
+then (``B U A`` stays in B until then). Windows of nested operators are absolute (``G[0, 20] F[0, 5]
 box`` matters during ``[0, 25]``). A region takes the name of the definition it was
 written as (``GOAL := ...; F[5, 9] GOAL`` is region GOAL), else a letter in reading
 order. Anything else in the formula is simply not drawn.
@@ -41,11 +43,21 @@ class Region:
     label: str
     box: dict[str, tuple[float, float]]  # channel -> (lo, hi); +-inf where unbounded
     window: tuple[float, float]  # seconds, from the start of the trace
-    kind: str  # "eventually", "always" (to reach / stay in) or "avoid"
+    kind: str  # "eventually", "always" (to reach; "always": and hold), "stay" or "avoid"
 
     @property
     def avoid(self) -> bool:
         return self.kind == "avoid"
+
+    @property
+    def reach(self) -> bool:
+        """A target (``F box``, ``F G box``), not a region to stay in or to avoid."""
+        return self.kind in ("eventually", "always")
+
+    @property
+    def stay(self) -> bool:
+        """A constraint to stay inside (``G box`` under no ``F``): an arena."""
+        return self.kind == "stay"
 
     def bounds(self, channel: str) -> tuple[float, float] | None:
         """The region's finite (lo, hi) on ``channel``, None where it does not bound it
@@ -64,7 +76,7 @@ class Region:
     def describe(self) -> str:
         """``GOAL [5, 9] s`` (``avoid O [0, 20] s`` for a region to avoid)."""
         text = f"{self.label} [{self.window[0]:g}, {self.window[1]:g}] s"
-        return f"avoid {text}" if self.avoid else text
+        return f"avoid {text}" if self.avoid else f"stay in {text}" if self.stay else text
 
 
 def _box(f: Formula) -> dict[str, tuple[float, float]] | None:
@@ -131,9 +143,12 @@ def regions(f: Formula, spec: str | None = None) -> list[Region]:
             window: tuple[float, float], kind: str) -> None:
         found.append((name_of(*nodes), box, window, kind))
 
-    def walk(g: Formula, negated: bool, offset: tuple[float, float]) -> None:
+    # ``reached``: under an F (or U's right side), where a G over a box holds a target
+    # once reached; elsewhere it is a constraint to stay inside
+    def walk(g: Formula, negated: bool, offset: tuple[float, float],
+             reached: bool = False) -> None:
         if isinstance(g, Not):
-            walk(g.child, not negated, offset)
+            walk(g.child, not negated, offset, reached)
             return
         if isinstance(g, (Eventually, Always)):
             window = (offset[0] + g.interval.a, offset[1] + g.interval.b)
@@ -142,11 +157,12 @@ def regions(f: Formula, spec: str | None = None) -> list[Region]:
             if box:
                 eventually = isinstance(g, Eventually) != negated  # !F = G!, !G = F!
                 if inner_negated == negated:
-                    add((inner, g), box, window, "eventually" if eventually else "always")
+                    add((inner, g), box, window,
+                        "eventually" if eventually else "always" if reached else "stay")
                 elif not eventually:  # G !box: avoid it throughout the window
                     add((inner, g), box, window, "avoid")
                 return
-            walk(g.child, negated, window)
+            walk(g.child, negated, window, reached or isinstance(g, Eventually) != negated)
             return
         if isinstance(g, Until) and not negated:
             window = (offset[0] + g.interval.a, offset[1] + g.interval.b)
@@ -154,16 +170,16 @@ def regions(f: Formula, spec: str | None = None) -> list[Region]:
             right, right_negated = _strip_not(g.right)
             lbox, rbox = _box(left), _box(right)
             if lbox:  # !B U A: B avoided until A; B U A: B kept until A
-                add((left,), lbox, (offset[0], window[1]), "avoid" if left_negated else "always")
+                add((left,), lbox, (offset[0], window[1]), "avoid" if left_negated else "stay")
             else:
-                walk(g.left, negated, (offset[0], window[1]))
+                walk(g.left, negated, (offset[0], window[1]), reached)
             if rbox and not right_negated:
                 add((right,), rbox, window, "eventually")
             elif not rbox:
-                walk(g.right, negated, window)
+                walk(g.right, negated, window, True)
             return
         for c in children(g):
-            walk(c, negated, offset)
+            walk(c, negated, offset, reached)
 
     walk(f, False, (0.0, 0.0))
     taken = {n for n, *_ in found if n is not None}
