@@ -68,7 +68,6 @@ test: $(VENV)/.stamp-test system-deps
 docs: $(VENV)/.stamp-docs
 	$(PY) docs/gen_figures.py
 	$(PY) docs/gen_cli.py
-	$(PY) docs/gen_performance.py
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict -d site
 
 bench: $(VENV)/.stamp-test

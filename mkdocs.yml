@@ -42,9 +42,11 @@ nav:
       - Online monitoring: monitoring.md
   - Reference:
       - Semantics of the metrics: semantics.md
+      - Semantics conventions and costs: conventions.md
       - Command line: cli.md
       - Python API: api.md
       - Measured performance: performance.md
+      - Status and layout: project.md
 
 validation:
   omitted_files: warn

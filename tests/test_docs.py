@@ -32,8 +32,7 @@ A failure names the page and the line. Also here: the site builds with
 (``docs/hooks/mathml.py``: no TeX left, no script or stylesheet from another host, so it
 reads the same offline), every page the documentation promises exists
 and is in the navigation, every image a page shows is one `docs/gen_figures.py`
-draws, and the committed CLI reference and performance page are the ones `docs/gen_cli.py`
-and `docs/gen_performance.py` generate (the latter from the README's Measured section).
+draws, and the committed CLI reference is the one `docs/gen_cli.py` generates.
 """
 
 from __future__ import annotations
@@ -374,17 +373,14 @@ def test_every_image_is_drawn_by_the_figure_script():
 
 @pytest.mark.parametrize("page, script, source", [
     ("cli.md", "gen_cli.py", "the CLI's arguments"),
-    ("performance.md", "gen_performance.py", "README.md's Measured section"),
 ])
 def test_generated_pages_are_current(page, script, source):
-    """Generated pages are never edited: the CLI reference comes from the parser, the
-    performance page from the README (measured numbers are recorded once, there)."""
+    """Generated pages are never edited: the CLI reference comes from the parser.
+    (Measured numbers are recorded once, in docs/performance.md; the README links there.)"""
     committed = (DOCS / page).read_text(encoding="utf-8")
     assert committed == _docs_script(DOCS / script).render(), (
         f"docs/{page} is stale: {source} changed; run `python docs/{script}` (make docs "
         f"does) and commit docs/{page}")
-    if page == "performance.md":
-        assert sum(line.startswith("|") for line in committed.splitlines()) > 100
 
 
 def _require(*modules: str) -> None:
