@@ -19,8 +19,10 @@ $(PY):
 
 # stamp files: reinstall only when the project's own metadata changes
 # bo and cbo need no extra; torch is for the property audit (stlopt properties)
+# --no-compile: byte-compiling all of torch's sources at install cost the demo about 15 s;
+# Python compiles the modules it imports on first use instead (a few hundred, once)
 $(VENV)/.stamp-demo: pyproject.toml | $(PY)
-	$(PIP) install --quiet -e '.[torch,cma,plot]'
+	$(PIP) install --quiet --no-compile -e '.[torch,cma,plot]'
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
@@ -34,9 +36,17 @@ $(VENV)/.stamp-docs: pyproject.toml | $(PY)
 
 DEMO_DB ?= results-demo.db
 
+# the property audit (one process, one torch thread) runs beside the study, in the time the
+# study's last runs leave a core idle; its output goes to report-properties.log, shown if
+# it fails
 demo: $(VENV)/.stamp-demo
-	$(VENV)/bin/stlopt study examples/demo-study.toml --db $(DEMO_DB) --workers 2
-	$(VENV)/bin/stlopt properties --samples 60 --out report-properties.json > /dev/null
+	@echo "stlopt properties --samples 60 (beside the study; log: report-properties.log)"
+	@OMP_NUM_THREADS=1 $(VENV)/bin/stlopt properties --samples 60 \
+	  --out report-properties.json > report-properties.log 2>&1 & props=$$!; \
+	$(VENV)/bin/stlopt study examples/demo-study.toml --db $(DEMO_DB) --workers 2 \
+	  || { kill $$props 2>/dev/null; exit 1; }; \
+	wait $$props || { cat report-properties.log >&2; \
+	  echo "make: stlopt properties failed (above)" >&2; exit 1; }
 	$(VENV)/bin/stlopt report $(DEMO_DB) -o report --properties report-properties.json
 	$(VENV)/bin/stlopt summary $(DEMO_DB)
 
