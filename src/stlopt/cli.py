@@ -634,8 +634,17 @@ def _report_run(args: argparse.Namespace) -> dict[str, Any]:
     if args.properties is not None and not Path(args.properties).is_file():
         raise UsageError(f"no properties file {args.properties!r}: make it first with "
                          f"`stlopt properties --out {args.properties}`")
-    index = write_report(args.db, out, study=args.study, properties=args.properties)
-    return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir())}
+    left_out: list[tuple[str, str]] = []
+    index = write_report(args.db, out, study=args.study, properties=args.properties,
+                         left_out=left_out)
+    return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir()),
+            "left_out": [{"figure": f, "why": why} for f, why in left_out]}
+
+
+def _report_show(r: dict[str, Any]) -> str:
+    """The files written, and each figure left out with why (the page says it too)."""
+    return "\n".join([f"wrote {r['index']} ({len(r['files'])} files)",
+                      *(f"not drawn: {x['figure']}: {x['why']}" for x in r["left_out"])])
 
 
 # ------------------------------------------------------------------- properties
@@ -860,7 +869,7 @@ COMMANDS: dict[str, Command] = {
     "summary": ("Table II of a study database: SR and TS per metric and optimiser",
                 _summary_args, _summary_run, lambda r: r["text"]),
     "report": ("write the HTML report of a study database", _report_args, _report_run,
-               lambda r: f"wrote {r['index']} ({len(r['files'])} files)"),
+               _report_show),
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),

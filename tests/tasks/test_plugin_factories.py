@@ -117,3 +117,29 @@ def test_a_factory_that_cannot_be_built_says_so(plugin):
 def test_a_typed_setting_is_still_checked(plugin):
     with pytest.raises(TaskError, match=r"parameter 'speed' .* must be a finite number"):
         task_from_toml(task_text(f"{plugin}:make_fixed", 'speed = "fast"'))
+
+
+def test_a_report_without_the_plugin_on_the_path_says_what_it_left_out(plugin, tmp_path,
+                                                                       monkeypatch, capsys):
+    """Issue 26, point 8: the terminal said only "wrote ... (4 files)"."""
+    from stlopt.cli import main
+    from stlopt.study.config import study_from_toml
+    from stlopt.study.runner import run_study
+
+    (tmp_path / "uni.toml").write_text(task_text(f"{plugin}:make_fixed"))
+    study = study_from_toml('[study]\nname = "uni"\ntask = "uni.toml"\nbudget = 3\nseeds = 1\n'
+                            'metrics = ["space"]\noptimizers = ["random"]\n', base=tmp_path)
+    db = tmp_path / "uni.db"
+    run_study(study, db, executor="inline", progress=False)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(tmp_path)])
+    sys.modules.pop(plugin, None)
+    for key in [k for k in ENVIRONMENTS._entries if k.startswith(plugin)]:
+        del ENVIRONMENTS._entries[key]  # as in a fresh process without the plug-in
+    assert main(["report", str(db), "-o", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"wrote {tmp_path / 'out' / 'index.html'} (")
+    left = [line for line in out if line.startswith("not drawn: ")]
+    assert [line.split(": ", 2)[1] for line in left] == [
+        "Fig. 1", "Fig. 2", "Fig. 3", "Fig. 4"], out
+    assert all("the task could not be rebuilt from the store" in line and plugin in line
+               for line in left), left

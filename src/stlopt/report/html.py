@@ -63,10 +63,15 @@ class _Figure:
 
 
 def write_report(db: str | Path, out: str | Path, *, study: str | None = None,
-                 properties: str | Path | None = None) -> Path:
-    """``properties``: the JSON of ``stlopt properties --out``, shown as Table I."""
+                 properties: str | Path | None = None,
+                 left_out: list[tuple[str, str]] | None = None) -> Path:
+    """``properties``: the JSON of ``stlopt properties --out``, shown as Table I.
+    ``left_out``: a list that receives ``(figure, why)`` for every figure the page
+    replaces by a note (a task the store cannot rebuild, one without two channels, ...),
+    so a terminal can say what is missing and not only how many files were written."""
     with Store(db, readonly=True) as store:
-        return _write(store, Path(out), study, properties)
+        return _write(store, Path(out), study, properties,
+                      left_out if left_out is not None else [])
 
 
 def _table_one(path: str | Path | None) -> str:
@@ -94,7 +99,7 @@ def _table_one(path: str | Path | None) -> str:
 
 
 def _write(store: Store, out: Path, study_name: str | None,
-           properties: str | Path | None) -> Path:
+           properties: str | Path | None, left_out: list[tuple[str, str]]) -> Path:
     studies = store.studies()
     if study_name is not None:
         sid = store.study_id(study_name)  # raises with the list of studies
@@ -117,6 +122,7 @@ def _write(store: Store, out: Path, study_name: str | None,
     tasks = list(dict.fromkeys(r["task"] for r in registered))  # in the study's order
     if len(tasks) == 1:
         figs, _ = _task_figures(store, name, runs, out, "")
+        left_out += [(f.title, f.caption) for f in figs if f.file is None]
         body = (f"<h2>Table II</h2>\n{_html_table(*summary_rows(cells))}\n<h2>Figures</h2>\n"
                 f"{_blocks(figs)}")
     else:
@@ -134,6 +140,8 @@ def _write(store: Store, out: Path, study_name: str | None,
                 body += "<p>No finished run of this task yet.</p>"
                 continue
             figs, spec = _task_figures(store, name, mine, out, f"task{i + 1}-{_slug(task)}-")
+            left_out += [(f"{f.title} of task {task}", f.caption) for f in figs
+                         if f.file is None]
             body += (f"<pre>{html.escape(spec)}</pre>\n<h3>Table II</h3>\n"
                      f"{_html_table(*summary_rows([c for c in cells if c.task == task]))}\n"
                      f"<h3>Figures</h3>\n{_blocks(figs)}")
