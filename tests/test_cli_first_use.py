@@ -87,3 +87,48 @@ def test_a_python_tasks_name_is_its_functions_unless_that_is_generic():
     named = stlopt.Task(spec="x > 0", parameters=[("a", 0.0, 1.0)], simulate=simulate,
                         name="unicycle")
     assert named.name == "unicycle"
+
+
+def _leaving_trace() -> str:
+    """x dips to 0 (0.3 below its bound 0.3) at t = 1 and rises to 0.9 (0.15 above 0.75)
+    at t = 15: AGM scales x > 0.4 by its largest |x - 0.4| over [0.3, 0.75], 0.35, so
+    both are clipped (-0.4 / 0.35 and 0.5 / 0.35)."""
+    t = np.arange(0, 20.001, 0.1)
+    x = np.full_like(t, 0.5)
+    x[10], x[150] = 0.0, 0.9
+    return "t,x\n" + "".join(f"{a:.1f},{b:g}\n" for a, b in zip(t, x, strict=True))
+
+
+def test_agms_clipping_says_which_bound_by_how_much(tmp_path):
+    from stlopt.semantics.agm import NormalizationWarning
+
+    (tmp_path / "leaving.csv").write_text(_leaving_trace())
+    trace = stlopt.Trace.from_csv(tmp_path / "leaving.csv", bounds={"x": (0.3, 0.75)})
+    with pytest.warns(NormalizationWarning) as caught:
+        stlopt.robustness(stlopt.parse("G[0, 20] x > 0.4"), trace, "agm")
+    (w,) = caught
+    assert str(w.message) == (
+        "AGM clipped 2 value(s) of predicate 'x > 0.4' to [-1, 1]: channel x fell to 0, 0.3 "
+        "below its lower bound 0.3; channel x rose to 0.9, 0.15 above its upper bound 0.75")
+    assert w.message.count == 2
+    assert w.message.keys == ("x > 0.4 | x<", "x > 0.4 | x>")
+    # a scale given too small, inside the bounds: said so
+    inside = stlopt.Trace.from_arrays(dt=1.0, x=[0.5, 0.7], bounds={"x": (0.3, 0.75)})
+    with pytest.warns(NormalizationWarning, match=r"its scale 0.1 is smaller than the "
+                                                  r"predicate's values reach"):
+        stlopt.robustness(stlopt.parse("G[0, 1] x > 0.4"), inside, "agm", scale=0.1)
+
+
+def test_monitor_says_agms_clipping_once_per_bound_in_one_line(monkeypatch, capsys):
+    monkeypatch.setattr("sys.stdin", io.StringIO(_leaving_trace()))
+    assert main(["monitor", "G[0, 1] x > 0.4", "--metric", "agm",
+                 "--bounds", "x=0.3:0.75"]) == 0
+    out, err = capsys.readouterr()
+    assert len(out.splitlines()) == 1 + 191  # the header and one value per complete sample
+    warned = [line for line in err.splitlines() if "warning" in line]
+    assert warned == [
+        "stlopt: warning: AGM clipped 1 value(s) of predicate 'x > 0.4' to [-1, 1]: channel x "
+        "fell to 0, 0.3 below its lower bound 0.3",
+        "stlopt: warning: AGM clipped 1 value(s) of predicate 'x > 0.4' to [-1, 1]: channel x "
+        "rose to 0.9, 0.15 above its upper bound 0.75"], err
+    assert ".py" not in err

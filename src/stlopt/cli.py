@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -913,6 +914,21 @@ def _fail(message: str, as_json: bool) -> int:
     return 1
 
 
+def _warning_once() -> Callable[..., None]:
+    """A ``warnings.showwarning`` for the terminal: ``stlopt: warning: MESSAGE``, no file
+    path or source line, and each once (AGM's clipping once per predicate and bound
+    left: a monitor re-evaluates every chunk, and printed it hundreds of times)."""
+    seen: set[tuple[str, str]] = set()
+
+    def show(message: Any, category: type, *_: Any, **__: Any) -> None:
+        keys = {(category.__name__, k) for k in getattr(message, "keys", (str(message),))}
+        if keys - seen:
+            seen.update(keys)
+            print(f"stlopt: warning: {message}", file=sys.stderr, flush=True)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
@@ -923,7 +939,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         _, _, run, show = COMMANDS[args.command]
-        result = run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_once()
+            result = run(args)
         if args.json and args.command in ("summary", "properties"):
             text = result["text"]
         elif args.json:

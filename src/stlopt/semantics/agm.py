@@ -50,6 +50,7 @@ import numpy as np
 from ..errors import EvaluationError
 from ..stl.ast import Abs, BinOp, Const, Expr, Formula, Neg, Predicate, Var
 from ..stl.printer import to_text
+from ..stl.transforms import channels as formula_channels
 from ..stl.transforms import predicates
 from .backend import chunked, same_numpy
 from .base import Aggregator, AggregatorSemantics, PredicateContext
@@ -62,11 +63,41 @@ _SUMS = Monoid((0.0, 0.0, 0.0, 0.0), (ADD, ADD, ADD, ADD))
 
 class NormalizationWarning(UserWarning):
     """AGM clipped predicate values that fell outside [-1, 1] after scaling; ``count``
-    says how many."""
+    says how many, ``predicate`` of which predicate (its text), ``keys`` one per bound
+    its channels left (``x < 0.7 | x>``): a command line shows a warning only when it
+    has a key not shown before, however many evaluations clip (a monitor evaluates
+    every chunk)."""
 
-    def __init__(self, message: str, count: int = 0) -> None:
+    def __init__(self, message: str, count: int = 0, predicate: str = "",
+                 keys: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.count = count
+        self.predicate = predicate
+        self.keys = keys or (predicate,)
+
+
+def _left_bounds(xp: Any, ctx: PredicateContext) -> tuple[str, list[str]]:
+    """Which channel of the predicate left which of its bounds, and by how much, on
+    the samples the predicate was read on ("" when none did: the scale was given too
+    small); and the bounds left (``x<``, ``y>``)."""
+    out: list[str] = []
+    sides: list[str] = []
+    for ch in sorted(formula_channels(ctx.predicate)):
+        lo_hi = ctx.trace.bounds.get(ch)
+        if lo_hi is None:
+            continue
+        v = ctx.trace[ch][..., ctx.lo:ctx.hi]
+        low, high = float(xp.min(v)), float(xp.max(v))
+        lo, hi = lo_hi
+        if low < lo:
+            out.append(f"channel {ch} fell to {low:.6g}, {lo - low:.3g} below its lower "
+                       f"bound {lo:g}")
+            sides.append(f"{ch}<")
+        if high > hi:
+            out.append(f"channel {ch} rose to {high:.6g}, {high - hi:.3g} above its upper "
+                       f"bound {hi:g}")
+            sides.append(f"{ch}>")
+    return "; ".join(out), sides
 
 
 def _and_lift(xp: Any, r: Any) -> tuple[Any, ...]:
@@ -269,10 +300,14 @@ class AGM(AggregatorSemantics):
             return r  # nothing to clip (two reductions, no temporary)
         outside = int(xp.sum(xp.astype(xp.abs(r) > 1.0, xp.int64)))
         if outside:
+            text = to_text(ctx.predicate)
+            why, sides = _left_bounds(xp, ctx)
+            why = why or (f"its scale {ctx.prepared[ctx.predicate]:g} is smaller than the "
+                          "predicate's values reach")
             warnings.warn(NormalizationWarning(
-                f"AGM clipped {outside} value(s) of predicate {to_text(ctx.predicate)!r} "
-                "to [-1, 1]: the trace leaves the channel bounds (or the scale is too small)",
-                outside), stacklevel=2)
+                f"AGM clipped {outside} value(s) of predicate {text!r} to [-1, 1]: {why}",
+                outside, text, tuple(f"{text} | {side}" for side in sides or ["scale"])),
+                stacklevel=2)
             r = xp.clip(r, -1.0, 1.0)
         return r
 
