@@ -132,3 +132,45 @@ def test_monitor_says_agms_clipping_once_per_bound_in_one_line(monkeypatch, caps
         "stlopt: warning: AGM clipped 1 value(s) of predicate 'x > 0.4' to [-1, 1]: channel x "
         "rose to 0.9, 0.15 above its upper bound 0.75"], err
     assert ".py" not in err
+
+
+BLOCKED = '''
+import importlib.abc, sys
+class Missing(importlib.abc.MetaPathFinder):  # as in an environment without the extras
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in ("torch", "matplotlib"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, Missing())
+import stlopt
+from stlopt.tasks import packaged_task
+calls = {
+    "optimize": lambda: stlopt.optimize(packaged_task("paper"), metric="smooth",
+                                        optimizer="gradient", budget=2),
+    "plot_episode": lambda: __import__("stlopt.report.episode").report.episode.plot_episode(
+        stlopt.Trace.from_arrays(dt=1.0, x=[0.0, 1.0]), stlopt.parse("x > 0"), "e.png"),
+    "report figures": lambda: __import__("stlopt.report.figures").report.figures._plt(),
+}
+for what, call in calls.items():
+    try:
+        call()
+    except stlopt.Error as exc:
+        print(f"{what}: {type(exc).__name__}: {exc}")
+'''
+
+
+def test_a_missing_extra_is_named_from_python_too(tmp_path):
+    """Issue 26, point 7: stlopt.optimize(optimizer="gradient") without torch raised a
+    bare ModuleNotFoundError (the CLI named the extra)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", BLOCKED], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == [
+        "optimize: MissingExtraError: optimizer 'gradient' needs torch, which is not "
+        "installed: pip install 'stlopt[torch]'",
+        "plot_episode: MissingExtraError: plot_episode needs matplotlib, which is not "
+        "installed: pip install 'stlopt[plot]'",
+        "report figures: MissingExtraError: the report's figures needs matplotlib, which is "
+        "not installed: pip install 'stlopt[plot]'"], done.stdout + done.stderr

@@ -22,7 +22,12 @@ COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab
 def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "",
                  spec: str | None = None) -> Path:
     """``spec``: the specification's text, to name the regions after its definitions."""
-    import matplotlib
+    try:
+        import matplotlib
+    except ModuleNotFoundError as exc:  # named from Python as from the CLI
+        from ..extras import missing_extra
+
+        raise missing_extra(exc, "plot_episode") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -34,8 +34,14 @@ _MAX_PLANES = 6  # panels of Fig. 2 (and slices Fig. 3 compares)
 
 
 def _plt() -> Any:
-    import matplotlib
+    """pyplot on the Agg backend; without matplotlib, the error names the extra (from
+    Python as from the CLI)."""
+    try:
+        import matplotlib
+    except ModuleNotFoundError as exc:
+        from ..extras import missing_extra
 
+        raise missing_extra(exc, "the report's figures") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -297,7 +297,12 @@ class _Parts:
 
 def _gradient(spec: RunConfig, env: Any, x: np.ndarray, seed: int | None
               ) -> tuple[Trace, np.ndarray]:
-    import torch
+    try:
+        import torch
+    except ModuleNotFoundError as exc:  # stlopt.optimize too, not only the CLI, names it
+        from ..extras import missing_extra
+
+        raise missing_extra(exc, f"optimizer {spec.optimizer!r}") from None
 
     task = spec.task
     xt = torch.tensor(x, dtype=torch.float64, requires_grad=True)
