@@ -181,18 +181,16 @@ def test_targets_arenas_and_obstacles_are_told_apart(spec, expected):
 
 
 def test_a_path_that_leaves_an_arena_is_measured_by_how_far():
-    arena = regions(*(lambda s: (task_from_toml_spec(s).formula, s))(ARENA))[2]
+    from stlopt.stl import parse
+
+    arena = regions(parse(ARENA), ARENA)[2]
+    assert arena.label == "ARENA" and arena.stay
     x = [0.5, 0.8, 0.5, 0.5]  # 0.05 past x = 0.75 at t = 1
     y = [0.0, 0.0, 0.34, 0.0]  # 0.04 past y = 0.30 at t = 2
     trace = Trace.from_arrays(dt=1.0, x=x, y=y)
     assert box_excursion(trace, arena) == pytest.approx(0.05)
     inside = Trace.from_arrays(dt=1.0, x=[0.5] * 4, y=[0.0] * 4)
     assert box_excursion(inside, arena) == 0.0
-
-
-def task_from_toml_spec(spec: str) -> Task:
-    return Task(spec=spec, parameters=[("a", 0.0, 1.0)],
-                simulate=lambda p: {"t": [0.0, 1.0], "x": [0.0, 0.0], "y": [0.0, 0.0]})
 
 
 class Patches:
