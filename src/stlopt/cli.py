@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -273,6 +274,13 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         else:
             result["csv"] = csv_text
         result["complete_samples"] = int(complete.sum())
+        clipped = trace.T - result["complete_samples"]
+        if clipped and any(not np.all(np.isfinite(c)) for c in columns.values()):
+            result["note"] = (f"the last {clipped} samples have complete=0: their windows reach "
+                              "past the trace end and are cut there; -inf is the value of an "
+                              "empty F or U window, +inf of an empty G or R window")
+            if out_path is None and not args.json:  # stdout stays CSV
+                print(f"stlopt: note: {result['note']}", file=sys.stderr)
         return result
     result["satisfied"] = bool(satisfied(formula, trace, at=at))
     for name in names:
@@ -527,7 +535,8 @@ def _eval_show(result: dict[str, Any]) -> str:
                 for m, v in result["metrics"].items()]
         return (_table(["metric", "min", "max"], rows) +
                 f"\nwrote {result['samples']} samples to {result['out']} "
-                f"({result['complete_samples']} with the full horizon)")
+                f"({result['complete_samples']} with the full horizon)"
+                + (f"\nnote: {result['note']}" if "note" in result else ""))
     rows = [(m, v["robustness"] if "n/a" not in v else v["n/a"])
             for m, v in result["metrics"].items()]
     return (_table(["metric", "robustness"], rows) +
@@ -536,7 +545,7 @@ def _eval_show(result: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------- simulate
 def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("task", help="a task file (TOML), e.g. src/stlopt/tasks/paper.toml")
+    p.add_argument("task", help=_TASK_HELP)
     p.add_argument("--env", default=None,
                    help="an environment the task can run on (default: the task's)")
     which = p.add_mutually_exclusive_group()
@@ -566,13 +575,17 @@ def _parse_assignments(text: str) -> dict[str, float]:
     return out
 
 
+_TASK_HELP = ("a packaged task by name (paper, obstacle, mountain-car, ...: "
+              "stlopt.tasks.packaged_tasks()) or a task file (TOML)")
+
+
 def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     import time as _time
 
     from .scoring import score
-    from .tasks import load_task
+    from .tasks import task_from_ref
 
-    task = load_task(args.task)
+    task = task_from_ref(args.task)
     params = task.params_from(_parse_assignments(args.params) if args.params else {})
     if args.seed is not None:
         from .study.run import check_seed
@@ -641,8 +654,9 @@ def _simulate_show(result: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------- optimize
 def _optimize_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("task", help="a task file (TOML)")
-    p.add_argument("--metric", default="smooth", help="the metric to maximise (default smooth)")
+    p.add_argument("task", help=_TASK_HELP)
+    p.add_argument("--metric", default="space", help="the metric to maximise (default: space, "
+                   "as for eval and monitor)")
     from .optim import OPTIMIZERS
 
     p.add_argument("--optimizer", default="auto",
@@ -667,10 +681,10 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     from .study.run import RunConfig, check_seed, run_optimization
     from .study.runner import single_thread
-    from .tasks import load_task
+    from .tasks import task_from_ref
 
     single_thread()  # one BLAS / torch thread, as in study workers
-    task = load_task(args.task)
+    task = task_from_ref(args.task)
     check_seed(args.seed)
     if args.budget < 1:
         raise UsageError(f"--budget must be at least 1 evaluation, got {args.budget}")
@@ -873,8 +887,17 @@ def _report_run(args: argparse.Namespace) -> dict[str, Any]:
     if args.properties is not None and not Path(args.properties).is_file():
         raise UsageError(f"no properties file {args.properties!r}: make it first with "
                          f"`stlopt properties --out {args.properties}`")
-    index = write_report(args.db, out, study=args.study, properties=args.properties)
-    return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir())}
+    left_out: list[tuple[str, str]] = []
+    index = write_report(args.db, out, study=args.study, properties=args.properties,
+                         left_out=left_out)
+    return {"index": str(index), "files": sorted(p.name for p in index.parent.iterdir()),
+            "left_out": [{"figure": f, "why": why} for f, why in left_out]}
+
+
+def _report_show(r: dict[str, Any]) -> str:
+    """The files written, and each figure left out with why (the page says it too)."""
+    return "\n".join([f"wrote {r['index']} ({len(r['files'])} files)",
+                      *(f"not drawn: {x['figure']}: {x['why']}" for x in r["left_out"])])
 
 
 # ------------------------------------------------------------------- properties
@@ -1093,7 +1116,7 @@ COMMANDS: dict[str, Command] = {
     "summary": ("Table II of a study database: SR and TS per metric and optimiser",
                 _summary_args, _summary_run, lambda r: r["text"]),
     "report": ("write the HTML report of a study database", _report_args, _report_run,
-               lambda r: f"wrote {r['index']} ({len(r['files'])} files)"),
+               _report_show),
     "properties": ("measure the metric properties of the paper's Table I", _properties_args,
                    _properties_run,
                    lambda r: r["text"] + ("\n\n" + r["details"] if r["details"] else "")),
@@ -1138,6 +1161,21 @@ def _fail(message: str, as_json: bool) -> int:
     return 1
 
 
+def _warning_once() -> Callable[..., None]:
+    """A ``warnings.showwarning`` for the terminal: ``stlopt: warning: MESSAGE``, no file
+    path or source line, and each once (AGM's clipping once per predicate and bound
+    left: a monitor re-evaluates every chunk, and printed it hundreds of times)."""
+    seen: set[tuple[str, str]] = set()
+
+    def show(message: Any, category: type, *_: Any, **__: Any) -> None:
+        keys = {(category.__name__, k) for k in getattr(message, "keys", (str(message),))}
+        if keys - seen:
+            seen.update(keys)
+            print(f"stlopt: warning: {message}", file=sys.stderr, flush=True)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
@@ -1148,7 +1186,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         _, _, run, show = COMMANDS[args.command]
-        result = run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_once()
+            result = run(args)
         if args.json and args.command in ("summary", "properties"):
             text = result["text"]
         elif args.json:
