@@ -687,8 +687,12 @@ def _export_run(args: argparse.Namespace) -> dict[str, Any]:
             from .report.html import traced_runs
 
             keep = traced_runs(store)
+        damage = store.damage()
         store.export(args.out, keep_traces=keep)
-    return {"out": args.out, "compact": args.compact, "studies": [
+    for problem in damage:  # the copy carries the damage along: say so, once per finding
+        print(f"stlopt export: warning: {args.db} is damaged, and so is the copy: {problem}",
+              file=sys.stderr)
+    return {"out": args.out, "compact": args.compact, "damage": damage, "studies": [
         {"name": s["name"], "runs": s.get("states", {})} for s in studies]}
 
 

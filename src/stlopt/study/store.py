@@ -406,8 +406,47 @@ class Store:
                                "(SELECT id FROM runs)")[0][0])
 
     def flags(self, run_id: int) -> list[bool]:
-        return [bool(s) for (s,) in self._query(
-            "SELECT satisfied FROM evaluations WHERE run_id=? ORDER BY idx", (run_id,))]
+        """Satisfaction of each evaluation; a stored value other than 0 / 1 is damage
+        (``summary`` counted ``satisfied = 7`` as satisfied while ``report`` refused)."""
+        rows = self._query("SELECT idx, satisfied FROM evaluations WHERE run_id=? ORDER BY idx",
+                           (run_id,))
+        for i, s in rows:
+            if s not in (0, 1):
+                raise StoreError(f"{self.path}: run {run_id}, evaluation {int(i) + 1} is "
+                                 f"damaged (satisfied is {s!r}, not 0 or 1)")
+        return [bool(s) for _, s in rows]
+
+    def damage(self, limit: int = 5) -> list[str]:
+        """What is damaged in the store (at most ``limit`` findings): the checks readers
+        make (tables, JSON, states, satisfaction flags, traces, runs marked done without
+        their evaluations, evaluations of no run), made over every row, so that a copy
+        (``export``) can say what it carries along."""
+        from .codec import decode_trace
+
+        found: list[str] = []
+        orphans = self.orphans()
+        if orphans:
+            found.append(f"{orphans} evaluations belong to no run")
+        try:
+            runs = self.runs()
+        except StoreError as exc:
+            return [*found, str(exc)]
+        for run in runs:
+            where = f"run {run['key']!r}"
+            try:
+                evs = self.evaluations(run["id"])
+                if run["state"] == "done" and len(evs) != run["budget"]:
+                    found.append(f"{where} is marked done with {len(evs)} of its "
+                                 f"{run['budget']} evaluations")
+                for e in evs:
+                    if e.trace:  # empty: a compact export's dropped trace
+                        decode_trace(e.trace, where=f"{where}, evaluation {e.index + 1}: "
+                                                    "its trace")
+            except StoreError as exc:
+                found.append(str(exc))
+            if len(found) >= limit:
+                break
+        return found[:limit]
 
     def progress(self, study_id: int) -> tuple[int, int]:
         """(evaluations stored, runs no longer running) of a study."""
