@@ -896,6 +896,7 @@ def _fail(message: str, as_json: bool) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv_given = argv
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
     parser = build_parser()
@@ -933,9 +934,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"cannot write{where}: {exc.strerror or exc}", as_json)
     except RecursionError:
         return _fail("the specification is nested too deeply to evaluate", as_json)
-    except KeyboardInterrupt:
-        print("stlopt: interrupted; every completed evaluation is stored (with --db), and "
-              "re-running the same command resumes", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        from .study.runner import StudyInterrupted
+
+        if isinstance(exc, StudyInterrupted):  # says how far the study got
+            print(f"stlopt: {exc}", file=sys.stderr)
+            if argv_given is None:  # the program itself: end now (the store is closed
+                # and its workers are gone; torch's teardown took 2-3 s on a loaded
+                # machine, and Ctrl-C should end the command within a second)
+                import os
+
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(130)
+        else:
+            print("stlopt: interrupted; every completed evaluation is stored (with --db), "
+                  "and re-running the same command resumes", file=sys.stderr)
         return 130
     return 0
 

@@ -11,27 +11,43 @@ transaction. A run that raises is marked ``failed`` with its error; a worker tha
 dies (killed, out of memory) costs its run one retry, then the run is marked failed,
 and the study goes on. Workers run with one BLAS/torch thread each (set before they
 import numpy): parallelism is across runs.
+
+Stopping: on Ctrl-C (SIGINT) the study process kills its workers at once
+(they ignore SIGINT themselves, so a terminal's Ctrl-C, which reaches the whole process
+group, cannot print their tracebacks or mark runs errored), waits until they are gone,
+and raises `StudyInterrupted` saying how far the study got: nothing is written after it.
+Workers die with a study process killed outright (SIGKILL) by the kernel's parent-death
+signal on Linux, elsewhere within a second by polling. A store that fails (a full disk)
+stops the study once, with one message, instead of failing each run in turn.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from ..errors import Error
 from .config import Study, study_from_toml
+from .errors import StoreError
 from .identity import StudyChangedError, compare_studies, study_identity
 from .run import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
 
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
-           "worker_threads", "stored_identity", "compare_identities"]
+           "worker_threads", "stored_identity", "compare_identities",
+           "StudyInterrupted", "describe_error"]
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A study stopped by Ctrl-C: its message says how far it got and how to resume."""
 
 EXECUTORS = ("local", "ray", "inline")  # inline: serial, in this process (plug-ins
 # registered from code, debugging)
@@ -59,15 +75,28 @@ def single_thread() -> None:
         pass
 
 
+def _die_with_parent(parent: int) -> None:
+    """The kernel kills this process when its parent dies (Linux's parent-death signal:
+    at once, where the poll below left 2-3 s of orphaned writes after a SIGKILL)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
+
+
 def _worker_init(parent: int, db: str) -> None:
     """Pool initializer: one thread, the workers' lock, and an end with the parent.
 
     Killed by a signal that only reaches it (``kill PID``, a scheduler's SIGTERM), the
     study process leaves its pool's workers running: they went on writing their runs
-    into the store, even under a study resumed on the same database (seen). A daemon
-    thread polls the parent once a second instead (portable, unlike prctl)."""
-    import threading
-
+    into the store, even under a study resumed on the same database (seen). The kernel's
+    parent-death signal ends them on Linux; elsewhere a daemon thread polls the parent
+    once a second. SIGINT is the study process's to handle: it stops the workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent)
     single_thread()
     hold_worker_lock(db)
 
@@ -97,7 +126,10 @@ def worker_threads() -> dict[str, int]:
     return out
 
 
-def _describe(exc: BaseException) -> str:
+def describe_error(exc: BaseException) -> str:
+    """One line for an error: an stlopt error's message; for another exception, its
+    type, message and where it was raised, blamed on the user's code (a simulator, a
+    plug-in) when it was raised outside stlopt, else reported as an internal error."""
     if isinstance(exc, Error):
         return str(exc)
     frame = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
@@ -124,33 +156,38 @@ def execute_run(store: Store, run_id: int, spec: RunConfig,
 
     try:
         result = run_optimization(spec, on_evaluation=seen, done=done, threads=threads)
-    except (KeyboardInterrupt, SystemExit):
-        raise
+    except (KeyboardInterrupt, SystemExit, StoreError):
+        raise  # the run stays resumable: a failed store (a full disk) is not its fault
     except BaseException as exc:
-        # the store itself may have failed (a full disk): the run then stays resumable
         with contextlib.suppress(Error):
-            store.finish(run_id, error=_describe(exc))
+            store.finish(run_id, error=describe_error(exc))
         raise
     store.finish(run_id, stop=result.stop)
     return result
 
 
+_DONE, _FAILED, _STORE = "done", "failed", "store"  # how a worker's run ended
+
+
 def _execute(db: str, study_text: str, source: str, base: str | None, name: str,
-             key: str) -> str:
-    """One run in a worker: returns "done" or the error text (also stored)."""
+             key: str) -> tuple[str, str]:
+    """One run in a worker: ``(_DONE, "")``, ``(_FAILED, error text)`` (also stored),
+    or ``(_STORE, message)`` when the store failed (the study stops)."""
     study = study_from_toml(study_text, source=source, base=None if base is None else Path(base))
     study = study if study.name == name else study.renamed(name)
     spec = dict(study.runs())[key]
     try:
         store = Store(db)
-    except Error as exc:
-        return f"{key}: {exc}"
+    except StoreError as exc:
+        return _STORE, str(exc)
     try:
         sid = store.study_id(study.name)
         execute_run(store, store.run(sid, key, spec), spec)
-        return "done"
+        return _DONE, ""
+    except StoreError as exc:
+        return _STORE, str(exc)
     except Exception as exc:  # recorded in the store by execute_run where it could be
-        return f"{key}: {_describe(exc)}"
+        return _FAILED, f"{key}: {describe_error(exc)}"
     finally:
         store.close()
 
@@ -280,6 +317,14 @@ def run_study(
             else:
                 errors = _ray(db, args, pending, address, poll)
             poll()
+        except KeyboardInterrupt:
+            bar.close()
+            n_eval, n_done = store.progress(sid)
+            raise StudyInterrupted(
+                f"study {study.name!r} interrupted: {n_eval} of {total_evals} evaluations "
+                f"stored, {n_done} of {len(grid)} runs finished, nothing runs or is "
+                f"written any more; run the same study on {db} again to resume where it "
+                "stopped") from None
         finally:
             bar.close()
     finally:
@@ -314,20 +359,27 @@ def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
         with cf.ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
                                     initializer=_worker_init,
                                     initargs=(os.getpid(), db)) as pool:
-            futures = {pool.submit(_execute, db, *args, key): key for key in todo}
-            remaining = set(futures)
-            while remaining:
-                finished, remaining = cf.wait(remaining, timeout=0.5)
-                started |= {futures[f] for f in remaining if f.running()}
-                for fut in finished:
-                    try:
-                        result = fut.result()
-                    except BrokenProcessPool:
-                        lost.append(futures[fut])
-                        continue
-                    if result != "done":
-                        errors.append(result)
-                poll()
+            try:
+                with _sigint_ignored():  # inherited: a worker starting is not interrupted
+                    futures = {pool.submit(_execute, db, *args, key): key for key in todo}
+                remaining = set(futures)
+                while remaining:
+                    finished, remaining = cf.wait(remaining, timeout=0.5)
+                    started |= {futures[f] for f in remaining if f.running()}
+                    for fut in finished:
+                        try:
+                            status, text = fut.result()
+                        except BrokenProcessPool:
+                            lost.append(futures[fut])
+                            continue
+                        if status == _STORE:  # the disk is full, say: every run would fail
+                            raise StoreError(text)
+                        if status == _FAILED:
+                            errors.append(text)
+                    poll()
+            except BaseException:
+                _stop_pool(pool)
+                raise
         todo = []
         for key in lost:
             crashes[key] = crashes.get(key, 0) + (key in started)
@@ -344,6 +396,43 @@ def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
     return errors
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the pool starts its workers (the pool starts them when
+    work is submitted): an ignored signal stays ignored across exec, so a Ctrl-C to the
+    process group while a worker boots (before its initializer ignores SIGINT) cannot
+    print a KeyboardInterrupt traceback from it. A Ctrl-C in these milliseconds is
+    lost; the next one stops the study."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Kill the pool's workers now and wait until they are gone: a stopped study writes
+    nothing more (its in-flight evaluations are lost; every committed one is kept).
+    A second Ctrl-C meanwhile is ignored, so that the stop completes."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for proc in procs:
+            with contextlib.suppress(OSError, ValueError):
+                proc.kill()
+        for proc in procs:
+            with contextlib.suppress(OSError, ValueError, AssertionError):
+                proc.join(5.0)
+        pool.shutdown(wait=False, cancel_futures=True)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
 def _inline(store: Store, grid: dict[str, RunConfig], keys: list[str], sid: int,
             poll: Callable[[], None]) -> list[str]:
     """Every run in this process, one after the other: what sees metrics, optimisers
@@ -353,8 +442,10 @@ def _inline(store: Store, grid: dict[str, RunConfig], keys: list[str], sid: int,
         try:
             execute_run(store, store.run(sid, key, grid[key]), grid[key],
                         on_evaluation=lambda ev: poll())
+        except StoreError:
+            raise  # every further run would fail alike: stop once
         except Exception as exc:  # recorded in the store by execute_run
-            errors.append(f"{key}: {_describe(exc)}")
+            errors.append(f"{key}: {describe_error(exc)}")
     return errors
 
 
@@ -376,14 +467,24 @@ def _ray(db: str, args: tuple[Any, ...], keys: list[str], address: str | None,
     task = ray.remote(num_cpus=1)(_ray_execute)
     refs = [task.remote(db, *args, key) for key in keys]
     errors = []
-    while refs:
-        ready, refs = ray.wait(refs, timeout=0.5)
-        errors += [r for r in ray.get(ready) if r != "done"]
-        poll()
+    try:
+        while refs:
+            ready, refs = ray.wait(refs, timeout=0.5)
+            for status, text in ray.get(ready):
+                if status == _STORE:
+                    raise StoreError(text)
+                if status == _FAILED:
+                    errors.append(text)
+            poll()
+    except BaseException:
+        for ref in refs:  # the runs still going: stopped, as the pool's workers are
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
     return errors
 
 
 def _ray_execute(db: str, study_text: str, source: str, base: str | None, name: str,
-                 key: str) -> str:
+                 key: str) -> tuple[str, str]:
     single_thread()
     return _execute(db, study_text, source, base, name, key)
