@@ -58,10 +58,20 @@ def run_config(spec: Any) -> dict[str, Any]:
     """Everything that determines a run's evaluations, in canonical form: the task's
     text, the environment, the optimised metric and its resolved parameters (every
     metric is scored, so the task's metric table is in the task text), the optimiser
-    and its resolved options, budget, seed and stlopt's version."""
+    and its resolved options, budget, seed and stlopt's version. A Python task whose
+    simulator's identity is unknown (`fingerprint.unknown_identity`) has none: refused."""
     from ..optim import OPTIMIZERS
     from ..semantics import METRICS
+    from .fingerprint import unknown_identity
 
+    unknown = unknown_identity(spec.task.text)
+    if unknown:
+        raise Error(
+            f"task {spec.task.name!r}: stlopt cannot tell whether its Python simulator is "
+            "the one that made a stored run, so it cannot store or resume the run: "
+            + "; ".join(unknown) + ". Give stlopt.Task(..., version=\"...\"), a name you "
+            "change whenever the simulator's results change (or make those values plain "
+            "numbers, arrays or picklable objects)")
     return _canonical({
         "stlopt": _version(),
         "task": spec.task.text,

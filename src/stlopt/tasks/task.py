@@ -74,6 +74,12 @@ class Task:
     where ``my_function(params: dict[str, float])`` returns a `Trace` or a dict of
     equal-length arrays (with a ``"t"`` entry, or the step ``dt``). Every argument is
     checked here, so a wrong task fails when it is made, not in the middle of a study.
+
+    A stored run continues only with the simulator that made it: its code and the
+    values it closes over (globals, closure cells, defaults, a partial's arguments, an
+    instance's attributes) are its identity (`stlopt.study.fingerprint`). Where one of
+    them cannot be read (an open file, a lock), ``version="..."``, a name changed with
+    every change of the results, stands for it.
     """
 
     name: str
@@ -113,6 +119,7 @@ class Task:
         description: str = "",
         source: str = "<python>",
         text: str | None = None,
+        version: str | None = None,
     ) -> None:
         def fail(key: str, message: str) -> TaskError:
             return TaskError(f"{source}: {key}: {message}")
@@ -154,9 +161,10 @@ class Task:
             if parameterization is None:
                 parameterization = Identity(names)
         else:
-            if simulate_batch is not None or dt is not None or channels is not None:
-                raise fail("simulate", "simulate_batch=, dt= and channels= describe a "
-                                       "simulate= function; give it too")
+            if (simulate_batch is not None or dt is not None or channels is not None
+                    or version is not None):
+                raise fail("simulate", "simulate_batch=, dt=, channels= and version= "
+                                       "describe a simulate= function; give it too")
             info = None
             environment = "planar" if environment is None else environment
         put("simulator", info)
@@ -221,7 +229,8 @@ class Task:
             params[m] = dict(table)
         put("metric_params", params)
         put("text", text if text is not None else
-            (_python_text(self, simulate, simulate_batch, dt) if info is not None else None))
+            (_python_text(self, simulate, simulate_batch, dt, version) if info is not None
+             else None))
         if env_info is not None:
             problem = _mismatch(env_info, self)
             if problem:
@@ -599,26 +608,24 @@ def _qualified(fn: Callable[..., Any]) -> str:
     return f"{module}:{getattr(fn, '__qualname__', type(fn).__name__)}"
 
 
-def _python_text(task: Task, fn: Any, fn_batch: Any, dt: float | None) -> str:
+def _python_text(task: Task, fn: Any, fn_batch: Any, dt: float | None,
+                 version: str | None = None) -> str:
     """A task file for a Python task, so that its runs have an identity like a file's:
-    it names the function and hashes its source (a changed simulator is a changed
-    task), and reads back (detached from the function) for summaries and reports."""
-    import hashlib
-    import inspect
+    it names the function and describes what decides its results, its code and the
+    values it closes over (`stlopt.study.fingerprint`), one comment line each (a
+    refusal to resume shows the line that changed), and reads back (detached from the
+    function) for summaries and reports."""
     import json
 
-    def digest(f: Any) -> str:
-        if f is None:
-            return "none"
-        try:
-            code = inspect.getsource(f)
-        except (OSError, TypeError):
-            code = repr(getattr(f, "__code__", f))
-        return hashlib.sha256(code.encode()).hexdigest()[:16]
+    from ..study.fingerprint import identity_lines
 
+    if version is not None and (not isinstance(version, str) or not version.strip()
+                                or "\n" in version):
+        raise TaskError(f"{task.source}: version: expected a one-line name of the "
+                        f"simulator's version, got {version!r}")
     q = json.dumps
     lines = [f"# made in Python by stlopt.Task(simulate={_qualified(fn)})",
-             f"# simulate source sha256 {digest(fn)}; simulate_batch {digest(fn_batch)}; dt {dt}",
+             *identity_lines(fn, fn_batch, dt, version),
              "[task]", f"name = {q(task.name)}",
              *([f"description = {q(task.description)}"] if task.description else []),
              f"environment = {q(PYTHON_ENV + _qualified(fn))}", f"spec = {q(task.spec)}", "",
