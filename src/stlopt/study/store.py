@@ -33,7 +33,7 @@ import sqlite3
 import time
 import urllib.parse
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -228,16 +228,24 @@ class Store:
         try:
             yield self.db
         except sqlite3.DatabaseError as exc:
-            self.db.execute("ROLLBACK")
+            self._rollback()
             raise StoreError(self._explain(exc)) from None
         except BaseException:
-            self.db.execute("ROLLBACK")
+            self._rollback()
             raise
         try:
             self.db.execute("COMMIT")
         except sqlite3.DatabaseError as exc:
-            self.db.execute("ROLLBACK")
+            self._rollback()
             raise StoreError(self._explain(exc)) from None
+
+    def _rollback(self) -> None:
+        """Undo the open transaction, if SQLite has not already: on a full disk it rolls
+        back by itself, and a second ROLLBACK ("cannot rollback - no transaction is
+        active") used to replace the disk-full error with an internal one."""
+        if self.db.in_transaction:
+            with suppress(sqlite3.DatabaseError):
+                self.db.execute("ROLLBACK")
 
     def _query(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
         try:
