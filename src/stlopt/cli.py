@@ -896,6 +896,8 @@ def _fail(message: str, as_json: bool) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
     argv_given = argv
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
@@ -934,6 +936,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"cannot write{where}: {exc.strerror or exc}", as_json)
     except RecursionError:
         return _fail("the specification is nested too deeply to evaluate", as_json)
+    except Exception as exc:  # raised by a user's plug-in or simulator: one message
+        from .study.runner import describe_error
+
+        text = describe_error(exc)
+        if "raised outside stlopt" not in text or os.environ.get("STLOPT_DEBUG"):
+            raise  # stlopt's own bug (or STLOPT_DEBUG=1): the traceback is the report
+        return _fail(f"{text} (STLOPT_DEBUG=1 shows the traceback)", as_json)
     except KeyboardInterrupt as exc:
         from .study.runner import StudyInterrupted
 
@@ -942,8 +951,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             if argv_given is None:  # the program itself: end now (the store is closed
                 # and its workers are gone; torch's teardown took 2-3 s on a loaded
                 # machine, and Ctrl-C should end the command within a second)
-                import os
-
                 sys.stdout.flush()
                 sys.stderr.flush()
                 os._exit(130)

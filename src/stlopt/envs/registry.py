@@ -121,6 +121,10 @@ class EnvInfo:
             if isinstance(exc, Error):
                 raise
             raise EnvSettingsError(f"environment {self.name!r}: {exc}") from None
+        except Exception as exc:  # the plug-in's constructor fails: say whose it is
+            if not isinstance(exc, Error):
+                exc.add_note(f"in environment {self.name!r}")
+            raise
 
 
 class EnvRegistry(Registry):
@@ -132,23 +136,30 @@ class EnvRegistry(Registry):
     def __init__(self) -> None:
         super().__init__()
         self._discovered = False
+        self.broken: dict[str, str] = {}  # plug-ins that failed to load: name -> why
 
     def _discover(self) -> None:
+        """Register every installed plug-in that loads. One that fails (raises at
+        import, has a SyntaxError, declares no channels) fails alone: it is kept in
+        `broken` with its error, which a lookup of its name raises; every other
+        environment, built-in or plug-in, stays usable (one broken entry point of any
+        installed package disabled every task, the built-in planar one too)."""
         if self._discovered:
             return
         self._discovered = True
         from importlib.metadata import entry_points
 
         for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name in self._entries:
+            if ep.name in self._entries or ep.name in self.broken:
                 continue
             try:
-                target = ep.load()
+                self.register(info_from(ep.name, ep.load()))
             except Exception as exc:  # a broken plug-in must not break stlopt
-                raise EnvSettingsError(f"environment plug-in {ep.name!r} ({ep.value}, entry "
-                                       f"point group {ENTRY_POINT_GROUP}) failed to load: "
-                                       f"{type(exc).__name__}: {exc}") from None
-            self.register(info_from(ep.name, target))
+                why = str(exc) if isinstance(exc, EnvSettingsError) else \
+                    f"{type(exc).__name__}: {exc}{_where(exc)}"
+                self.broken[ep.name] = (f"environment plug-in {ep.name!r} ({ep.value}, entry "
+                                        f"point group {ENTRY_POINT_GROUP}) failed to load: "
+                                        f"{why}")
 
     def __getitem__(self, name: str) -> Any:
         if name not in self._entries:
@@ -156,6 +167,8 @@ class EnvRegistry(Registry):
                 self.register(info_from(name, _load_target(name)))
             else:
                 self._discover()
+                if name in self.broken:
+                    raise EnvSettingsError(self.broken[name])
         return super().__getitem__(name)
 
     def __contains__(self, name: object) -> bool:
@@ -167,7 +180,8 @@ class EnvRegistry(Registry):
                     return False
                 return True
             self._discover()
-        return name in self._entries
+        # a broken plug-in is known (its lookup raises its own error, not "unknown")
+        return name in self._entries or name in self.broken
 
     def __iter__(self) -> Any:
         self._discover()
@@ -216,6 +230,9 @@ def _load_target(name: str) -> Any:
     except ImportError as exc:
         raise EnvSettingsError(f"environment {name!r}: cannot import module {module!r} "
                                f"({exc}); is its package installed, or on PYTHONPATH?") from None
+    except Exception as exc:  # the module itself fails: a SyntaxError, a raise at import
+        raise EnvSettingsError(f"environment {name!r}: importing module {module!r} failed: "
+                               f"{type(exc).__name__}: {exc}{_where(exc)}") from None
     obj = mod
     for part in attr.split("."):
         try:
@@ -224,6 +241,17 @@ def _load_target(name: str) -> Any:
             raise EnvSettingsError(f"environment {name!r}: module {module!r} has no "
                                    f"{attr!r}") from None
     return obj
+
+
+def _where(exc: BaseException) -> str:
+    """`` (at file:line)`` of the innermost frame that raised, or of a SyntaxError."""
+    import traceback
+    from pathlib import Path
+
+    if isinstance(exc, SyntaxError) and exc.filename:
+        return ""  # its message names the file and line already
+    frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ else []
+    return f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
 
 
 def info_from(name: str, target: Any) -> EnvInfo:

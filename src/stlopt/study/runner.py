@@ -136,8 +136,11 @@ def describe_error(exc: BaseException) -> str:
     where = f" at {Path(frame[0].filename).name}:{frame[0].lineno}" if frame else ""
     ours = Path(__file__).resolve().parents[1]  # src/stlopt
     if frame and ours not in Path(frame[0].filename).resolve().parents:
-        # raised by the user's code (a simulator, a plug-in), not by stlopt
-        return f"{type(exc).__name__} raised outside stlopt: {exc}{where}"
+        # raised by the user's code (a simulator, a plug-in), not by stlopt; a note
+        # (``in environment 'NAME'``) says whose
+        whose = "".join(f"{n}: " for n in getattr(exc, "__notes__", ())
+                        if isinstance(n, str) and n.startswith("in "))
+        return f"{whose}{type(exc).__name__} raised outside stlopt: {exc}{where}"
     return f"internal error {type(exc).__name__}: {exc}{where} (please report it)"
 
 

@@ -342,7 +342,13 @@ class TaskEnv:
         return self.task.parameterization(params, self.task.param_names)
 
     def run(self, params: Any, seed: int | None = None) -> Trace:
-        return _as_trace(self.env.run(self.inputs(params), seed=seed), self.info)
+        try:
+            out = self.env.run(self.inputs(params), seed=seed)
+        except Exception as exc:  # the plug-in's own error: say whose (the CLI's message)
+            if not isinstance(exc, Error):
+                exc.add_note(f"in environment {self.info.name!r}")
+            raise
+        return _as_trace(out, self.info)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
         run_batch = getattr(self.env, "run_batch", None)
