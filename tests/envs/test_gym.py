@@ -194,6 +194,21 @@ GOOD = 'id = "MountainCarContinuous-v0"\nknots = 2\nsteps = 150\n' \
 def test_a_good_task_file_loads():
     task = task_from_toml(car_task(GOOD))
     assert task.make_env().run(np.zeros(2)).T == 151
+    # good reset options and a headless render mode still run
+    ok = GOOD.replace("steps = 150", "steps = 150\nreset_options = { low = -0.5, high = -0.4 }"
+                      "\nkwargs = { render_mode = \"rgb_array\" }")
+    assert task_from_toml(car_task(ok)).make_env().run(np.zeros(2)).T == 151
+
+
+def test_bad_reset_options_are_one_cli_message(tmp_path, capsys):
+    from stlopt.cli import main
+
+    path = tmp_path / "car.toml"
+    path.write_text(car_task(GOOD.replace("steps = 150", "reset_options = { low = 1, high = 0 }")))
+    assert main(["simulate", str(path), "--nominal"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "reset_options = {'low': 1, 'high': 0}" in err and "Lower bound (1" in err
 
 
 @pytest.mark.parametrize("settings, params, message", [
@@ -224,6 +239,15 @@ def test_a_good_task_file_loads():
     (GOOD.replace("steps = 150", "kwargs = { goal_speed = 1 }"), None,
      r"gymnasium.make\('MountainCarContinuous-v0', \*\*\{'goal_speed': 1\}\) failed: "
      r"TypeError.*\(check kwargs\)"),
+    # issue 27, item 7: these gave tracebacks (from reset, or pygame's window)
+    (GOOD.replace("steps = 150", 'reset_options = { low = "a", high = 0.1 }'), None,
+     r"reset_options = \{'low': 'a', 'high': 0.1\}: MountainCarContinuous-v0's reset refused "
+     r"them: ValueError: An option \(a\) could not be converted to a float"),
+    (GOOD.replace("steps = 150", "reset_options = { low = 0.5, high = -0.5 }"), None,
+     r"reset_options = .*: ValueError: Lower bound \(0.5\) must be lower than higher bound"),
+    (GOOD.replace("steps = 150", 'kwargs = { render_mode = "human" }'), None,
+     r"kwargs: render_mode = 'human': episodes run without a display .* leave it out, or "
+     r"give 'rgb_array'"),
     (GOOD.replace("MountainCarContinuous-v0", "no_such_pkg:Thing-v0"), None,
      r"cannot import module 'no_such_pkg'"),
     (GOOD, ("u1", "u2", "u3"),

@@ -191,7 +191,8 @@ class _Probe:
     max_episode_steps: int | None
 
 
-_PROBES: dict[tuple[str, str], _Probe] = {}
+_PROBES: dict[tuple[str, str, str], _Probe] = {}
+_RENDER_MODES = (None, "rgb_array")  # what runs without a display
 
 
 def _resolve_id(gym: Any, env_id: str) -> None:
@@ -216,7 +217,8 @@ def _resolve_id(gym: Any, env_id: str) -> None:
 def _probe(settings: Mapping[str, Any]) -> _Probe:
     gym = gymnasium_module()
     env_id, kwargs = settings["id"], settings["kwargs"] or {}
-    key = (env_id, repr(sorted(kwargs.items())))
+    options = settings.get("reset_options")
+    key = (env_id, repr(sorted(kwargs.items())), repr(options))
     if key in _PROBES:
         return _PROBES[key]
     _resolve_id(gym, env_id)
@@ -234,6 +236,11 @@ def _probe(settings: Mapping[str, Any]) -> _Probe:
         if not isinstance(obs, gym.spaces.Box):
             raise ValueError(f"{env_id}'s observation space is {obs}: channels index a Box "
                              "observation")
+        try:  # the options every episode resets with: refused here, not mid-study
+            env.reset(seed=0, options=dict(options) if options else None)
+        except Exception as exc:  # the environment's own check: any error it raises
+            raise ValueError(f"reset_options = {options!r}: {env_id}'s reset refused them: "
+                             f"{type(exc).__name__}: {exc}") from None
         spec = env.spec
         probe = _Probe(int(np.prod(obs.shape)), int(np.prod(act.shape)), tuple(act.shape),
                        np.asarray(obs.low, dtype=float).reshape(-1),
@@ -250,6 +257,11 @@ def check_settings(s: Mapping[str, Any]) -> None:
     if s["id"] is None:
         raise ValueError("setting id is required: a Gymnasium id such as "
                          "'MountainCarContinuous-v0'")
+    mode = (s["kwargs"] or {}).get("render_mode")
+    if mode not in _RENDER_MODES:
+        raise ValueError(f"kwargs: render_mode = {mode!r}: episodes run without a display "
+                         "(a study would open a window per evaluation); leave it out, or "
+                         "give 'rgb_array'")
     probe = _probe(s)
     if s["channels"] is not None:
         parse_channels(s["channels"], probe.n_obs)
