@@ -36,6 +36,8 @@ from .windows import sliding_max, sliding_min
 
 __all__ = ["Avg", "in_fragment"]
 
+_BIG = float(np.finfo(np.float64).max)
+
 
 def _violation(f: Formula, inside: Formula | None = None
                ) -> tuple[Formula, Formula | None] | None:
@@ -102,9 +104,14 @@ class Avg(MinMaxSemantics):
         if T == 0 or n == 0:
             return extreme
         p = np.maximum(x, 0.0) if is_max else np.maximum(-x, 0.0)
-        sums = running_max_sums(p, w, n)  # ... x min(n, T)
+        # sums of up to w values near the float maximum overflow (G[0,10] x > 1e306 gave
+        # -inf where space gives -1e306): scaled by a power of two, exactly, when they could
+        e = int(np.frexp(p.max())[1]) if p.size and p.max() > _BIG / max(w, 1) else 0
+        sums = running_max_sums(np.ldexp(p, -e) if e else p, w, n)  # ... x min(n, T)
         m = sums.shape[-1]
         mean = sums / np.minimum(w, T - np.arange(m))
+        if e:
+            mean = np.ldexp(mean, e)  # a mean never exceeds the largest value: finite
         if not is_max:
             mean = -mean
         head = extreme[..., :m]
