@@ -47,3 +47,20 @@ def test_ordinary_values_follow_the_definition():
     want = np.maximum.accumulate(r).clip(0).sum() / 31 if r.max() > 0 else r.max()
     assert F[0] == pytest.approx(want, rel=1e-15)
     assert np.all(np.isfinite(G))
+
+
+def test_a_parameter_range_wider_than_a_float_is_refused_when_the_task_is_made():
+    """Before: bounds of +-1e308 made every parameter NaN, and the message blamed the
+    simulator ("returned a bad trace: channel 'x' holds NaN")."""
+    from stlopt.tasks.task import TaskError
+
+    def sim(p):
+        return {"t": np.arange(3.0), "x": np.full(3, p["a"])}
+
+    with pytest.raises(TaskError, match=r"parameter\[0\]: the range \[-1e\+308, 1e\+308\] is "
+                                        r"wider than a float holds"):
+        stlopt.Task(spec="F[0,1] x > 0.5", parameters=[("a", -1e308, 1e308, 0.0)],
+                    simulate=sim)
+    task = stlopt.Task(spec="F[0,1] x > 0.5", parameters=[("a", -8e307, 8e307, 0.0)],
+                       simulate=sim)
+    assert np.isfinite(task.from_unit(np.array([0.0, 0.5, 1.0])[:, None])).all()

@@ -413,6 +413,10 @@ def _parameters(parameters: Sequence[Any], fail: Callable[[str, str], TaskError]
         lo, hi = float(lo), float(hi)
         if not lo < hi:
             raise fail(where, f"lower ({lo:g}) must be below upper ({hi:g})")
+        if not math.isfinite(hi - lo):  # from_unit would make every point NaN
+            raise fail(where, f"the range [{lo:g}, {hi:g}] is wider than a float holds "
+                              "(upper - lower overflows): narrow it, or scale the "
+                              "parameter inside the simulator")
         nom = (lo + hi) / 2 if nom is None else float(nom)
         if not lo <= nom <= hi:
             raise fail(f"{where}.nominal", f"{nom:g} is outside [{lo:g}, {hi:g}]")
