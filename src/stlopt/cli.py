@@ -962,8 +962,12 @@ def _export_run(args: argparse.Namespace) -> dict[str, Any]:
             from .report.html import traced_runs
 
             keep = traced_runs(store)
+        damage = store.damage()
         store.export(args.out, keep_traces=keep)
-    return {"out": args.out, "compact": args.compact, "studies": [
+    for problem in damage:  # the copy carries the damage along: say so, once per finding
+        print(f"stlopt export: warning: {args.db} is damaged, and so is the copy: {problem}",
+              file=sys.stderr)
+    return {"out": args.out, "compact": args.compact, "damage": damage, "studies": [
         {"name": s["name"], "runs": s.get("states", {})} for s in studies]}
 
 
@@ -1177,6 +1181,9 @@ def _warning_once() -> Callable[..., None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    argv_given = argv
     argv = list(sys.argv[1:] if argv is None else argv)
     as_json = "--json" in argv
     parser = build_parser()
@@ -1220,9 +1227,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"cannot write{where}: {exc.strerror or exc}", as_json)
     except RecursionError:
         return _fail("the specification is nested too deeply to evaluate", as_json)
-    except KeyboardInterrupt:
-        print("stlopt: interrupted; every completed evaluation is stored (with --db), and "
-              "re-running the same command resumes", file=sys.stderr)
+    except Exception as exc:  # raised by a user's plug-in or simulator: one message
+        from .study.runner import describe_error
+
+        text = describe_error(exc)
+        if "raised outside stlopt" not in text or os.environ.get("STLOPT_DEBUG"):
+            raise  # stlopt's own bug (or STLOPT_DEBUG=1): the traceback is the report
+        return _fail(f"{text} (STLOPT_DEBUG=1 shows the traceback)", as_json)
+    except KeyboardInterrupt as exc:
+        from .study.runner import StudyInterrupted
+
+        if isinstance(exc, StudyInterrupted):  # says how far the study got
+            print(f"stlopt: {exc}", file=sys.stderr)
+            if argv_given is None:  # the program itself: end now (the store is closed
+                # and its workers are gone; torch's teardown took 2-3 s on a loaded
+                # machine, and Ctrl-C should end the command within a second)
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(130)
+        else:
+            print("stlopt: interrupted; every completed evaluation is stored (with --db), "
+                  "and re-running the same command resumes", file=sys.stderr)
         return 130
     return 0
 

@@ -264,7 +264,7 @@ def _run(spec: RunConfig, on_evaluation: Callable[[Evaluation], None] | None,
                                f"non-finite {what} at parameters {at}; an optimiser "
                                "cannot use it")
             told = parts(trace, value, i) if parts is not None else None
-            if told is not None:  # stored exactly: the stored trace is float32
+            if told is not None:  # the parts as scored (the stored trace keeps float64 too)
                 values.update(parts.record(told))
             encoded = encode_trace(trace)
             ev = Evaluation(i, np.asarray(x, dtype=float), params, value, values, sat,
