@@ -96,6 +96,10 @@ class Monitor:
             except Error as exc:
                 raise MonitorError(str(exc)) from None
             raise MonitorError(f"metric {metric!r} cannot evaluate {self.formula}")
+        from .stl.transforms import has_past
+
+        if has_past(self.formula):  # until the monitor keeps the samples they read
+            raise MonitorError("past-time operators (O, H, S, prev) are not monitored yet")
         if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
                 or dt <= 0:
             raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")

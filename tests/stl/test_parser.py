@@ -77,7 +77,8 @@ def test_external_defs():
          "spec:1:3: negative interval bound -1: time bounds must be >= 0\n  G[-1,2] x > 0\n    ^"),
         ("x > 0 &",
          "spec:1:8: unexpected end of the specification; expected one of '!', 'G', 'F', "
-         "'abs', '+', '-', '(', a number, a name\n  x > 0 &\n         ^"),
+         "'O', 'H', 'prev', 'sprev', 'abs', '+', '-', '(', a number, a name\n  x > 0 &\n"
+         "         ^"),
         ("A & x > 0",
          "spec:1:1: undefined name 'A'; a bare name in a formula must be a definition "
          "(NAME := ...;). To test a channel, compare it: A > 0\n  A & x > 0\n  ^"),

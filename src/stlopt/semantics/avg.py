@@ -8,7 +8,9 @@ violating an always late, scores better; N = 1 is space robustness. Boolean oper
 and predicates as in space robustness.
 
 Fragment: F and G whose operand has no temporal operator, boolean operators above
-them; until, release and nested temporal operators are refused by `check` with the
+them; until, release, past-time operators (the running extremum has a direction in
+time that the paper gives only for future windows) and nested temporal operators are
+refused by `check` with the
 operator's position. Cost: O(T) whatever the window, by the compiled kernel
 `kernels.compiled.running_max_sums` (the running-extremum sum is not a monoid: it
 needs each sample's next larger value, a stack scan); the window's extremum (the
@@ -28,7 +30,7 @@ import numpy as np
 from ..errors import EvaluationError
 from ..stl.ast import Formula, Release, Until
 from ..stl.printer import to_text
-from ..stl.transforms import children, is_temporal
+from ..stl.transforms import children, is_past, is_temporal
 from .backend import is_torch
 from .base import MinMaxSemantics, position
 from .kernels.compiled import running_max_sums
@@ -41,7 +43,7 @@ def _violation(f: Formula, inside: Formula | None = None
                ) -> tuple[Formula, Formula | None] | None:
     """The first node outside avg's fragment (until / release, or a temporal operator
     under another, returned with the operator it is inside), or None."""
-    if isinstance(f, (Until, Release)):
+    if isinstance(f, (Until, Release)) or is_past(f):
         return f, inside
     if is_temporal(f):
         if inside is not None:
@@ -67,6 +69,13 @@ class Avg(MinMaxSemantics):
         if found is None:
             return
         node, inside = found
+        if is_past(node):
+            raise EvaluationError(
+                f"metric 'avg' has no past-time operators: its average of running extrema "
+                f"is ordered in time (from the evaluation time forward, so an early "
+                f"satisfaction scores better), and the paper defines no order for a window "
+                f"behind it; the formula uses the past-time {to_text(node)!r} at "
+                f"{_where(formula, node)}")
         if isinstance(node, (Until, Release)):
             op = "until" if isinstance(node, Until) else "release"
             raise EvaluationError(

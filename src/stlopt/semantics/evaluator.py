@@ -31,6 +31,8 @@ import numpy as np
 
 from ..errors import EvaluationError, HorizonError, SpecError, TraceError, UnknownChannelError
 from ..stl.ast import (
+    FUTURE,
+    PAST,
     Abs,
     Always,
     And,
@@ -39,12 +41,17 @@ from ..stl.ast import (
     Eventually,
     Expr,
     Formula,
+    Historically,
     Interval,
     Neg,
     Not,
+    Once,
     Or,
     Predicate,
+    Prev,
     Release,
+    Since,
+    Trigger,
     Until,
     Var,
 )
@@ -57,7 +64,8 @@ from .base import PredicateContext, Semantics, position
 from .boolean import Boolean
 from .registry import METRICS
 
-__all__ = ["robustness", "satisfied", "RobustnessSignal", "evaluate", "sample_offsets"]
+__all__ = ["robustness", "satisfied", "RobustnessSignal", "evaluate", "sample_offsets",
+           "horizon_samples", "past_samples"]
 
 _TOL = 1e-9
 
@@ -102,7 +110,8 @@ def sample_offsets(interval: Interval, dt: float) -> tuple[int, int]:
     return a, b
 
 
-_SYMBOL = {Always: "G", Eventually: "F", Until: "U", Release: "R"}
+_SYMBOL = {Always: "G", Eventually: "F", Until: "U", Release: "R", Once: "O",
+           Historically: "H", Since: "S", Trigger: "trigger"}
 
 
 def _check_intervals(root: Formula, dt: float) -> None:
@@ -110,7 +119,7 @@ def _check_intervals(root: Formula, dt: float) -> None:
     stack = [root]
     while stack:
         f = stack.pop()
-        if isinstance(f, (Always, Eventually, Until, Release)):
+        if isinstance(f, FUTURE + PAST) and not isinstance(f, Prev):
             a, b = sample_offsets(f.interval, dt)
             if a > b:
                 op = f"{_SYMBOL[type(f)]}[{number(f.interval.a)}, {number(f.interval.b)}]"
@@ -121,18 +130,32 @@ def _check_intervals(root: Formula, dt: float) -> None:
         stack.extend(reversed(children(f)))
 
 
-def _horizon_samples(f: Formula, dt: float) -> int:
+def _reach(f: Formula, dt: float, kinds: tuple[type, ...]) -> int:
     if isinstance(f, Predicate):
         return 0
     own = 0
-    if isinstance(f, (Always, Eventually, Until, Release)):
+    if isinstance(f, Prev):
+        own = 1 if Prev in kinds else 0
+    elif isinstance(f, kinds):
         own = max(sample_offsets(f.interval, dt)[1], 0)
-    return own + max(_horizon_samples(c, dt) for c in children(f))
+    return own + max(_reach(c, dt, kinds) for c in children(f))
+
+
+def _horizon_samples(f: Formula, dt: float) -> int:
+    return _reach(f, dt, FUTURE)
 
 
 def horizon_samples(f: Formula, dt: float) -> int:
     """The horizon in samples at step ``dt``: the value at sample k reads k .. k + H."""
     return _horizon_samples(f, dt)
+
+
+def past_samples(f: Formula, dt: float) -> int:
+    """How far back the formula reads, in samples at step ``dt`` (at most; a bound that
+    adds the past reaches along every path): the value at sample k reads no sample before
+    k - P. Past windows are clipped at the trace's first sample, so a value reads exactly
+    what the trace had from its start, or the last P samples."""
+    return _reach(f, dt, PAST)
 
 
 class _Walker:
@@ -254,7 +277,50 @@ class _Walker:
                 right = self.run(f.right, min(lo + a, T), min(hi + b, T))
             op = sem.until if isinstance(f, Until) else sem.release
             return op(xp, left, right, a, b, n)
+        if isinstance(f, (Once, Historically, Prev)):
+            return self._past_window(f, lo, hi)
+        if isinstance(f, (Since, Trigger)):
+            return self._since(f, lo, hi)
         raise TypeError(f"not a formula node: {f!r}")  # pragma: no cover
+
+
+    # Past time is future time on the reversed samples: output k of O[a, b] reads its
+    # operand at k - b .. k - a, which reversed is a future window at offsets a .. b whose
+    # samples before the trace start lie past the reversed end, where the future hooks
+    # clip. So every metric's own window and until hooks serve, unchanged: the past value
+    # is the metric's aggregation over the mirrored window (docs/semantics.md, past time).
+    def _past_window(self, f: Once | Historically | Prev, lo: int, hi: int) -> Any:
+        xp, sem = self.xp, self.sem
+        if isinstance(f, Prev):  # H[1 sample] (weak) or O[1 sample] (strong)
+            a = b = 1
+            op = sem.always if f.weak else sem.eventually
+        else:
+            a, b = sample_offsets(f.interval, self.dt)
+            op = sem.eventually if isinstance(f, Once) else sem.always
+        n = hi - lo
+        start, stop = max(lo - b, 0), max(hi - a, 0)
+        child = self.run(f.child, start, stop)  # reversed index m is sample stop - 1 - m
+        w = min(b - a + 1, max(stop - start, 1))
+        return xp.flip(op(xp, xp.flip(child, axis=-1), w, n), axis=-1)
+
+    def _since(self, f: Since | Trigger, lo: int, hi: int) -> Any:
+        xp, sem = self.xp, self.sem
+        a, b = sample_offsets(f.interval, self.dt)
+        n = hi - lo
+        reach = max(hi - a, 0) - max(lo - b, 0)  # samples of psi the offsets reach
+        if reach <= 0:  # no offset inside the trace: every output is the identity
+            a, b = 0, 0
+        else:  # offsets before the first sample of psi add nothing: leave them out
+            b = min(b, a + reach - 1)
+        # reversed, phi starts at the output's last sample, psi a samples before it
+        left = self.run(f.left, min(max(lo - b + 1, 0), hi), hi)
+        if reach <= 0:
+            right = self.run(f.right, lo, lo)
+        else:
+            right = self.run(f.right, max(lo - b, 0), hi - a)
+        op = sem.until if isinstance(f, Since) else sem.release
+        out = op(xp, xp.flip(left, axis=-1), xp.flip(right, axis=-1), a, b, n)
+        return xp.flip(out, axis=-1)
 
 
 class _SampleWalker(_Walker):

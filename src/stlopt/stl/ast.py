@@ -30,6 +30,14 @@ __all__ = [
     "Eventually",
     "Until",
     "Release",
+    "Once",
+    "Historically",
+    "Since",
+    "Trigger",
+    "Prev",
+    "FORMULA_TYPES",
+    "FUTURE",
+    "PAST",
     "COMPARISONS",
     "ARITH_OPS",
     "MAX_DEPTH",
@@ -157,7 +165,62 @@ class Release(_Node):
     right: Formula
 
 
-Formula = Predicate | Not | And | Or | Always | Eventually | Until | Release
+# ---------------------------------------------------------------- past time
+# The mirror images of the future operators: they read samples before the evaluation
+# time (docs/semantics.md, past-time operators), so their values are known online at once.
+@dataclass(frozen=True, slots=True)
+class Once(_Node):
+    """``O[a, b] phi``: ``phi`` at some sample between ``b`` and ``a`` seconds ago."""
+
+    interval: Interval
+    child: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Historically(_Node):
+    """``H[a, b] phi``: ``phi`` at every sample between ``b`` and ``a`` seconds ago."""
+
+    interval: Interval
+    child: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Since(_Node):
+    """Strict since: ``psi`` at some k' = k - j, j in the window, ``phi`` on every sample of
+    ``(k', k]`` (the mirror of `Until`; RTAMT's ``since``)."""
+
+    interval: Interval
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Trigger(_Node):
+    """The dual of since: ``phi trigger psi == !(!phi S !psi)`` (the negation normal form
+    of a negated since needs it, as a negated until needs `Release`)."""
+
+    interval: Interval
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Prev(_Node):
+    """``prev phi``: ``phi`` at the previous sample. At the first sample there is none:
+    the weak form (``prev``, RTAMT's) holds there (the AND identity, +inf in space
+    robustness), the strong form (``sprev``, its negation dual) fails (-inf)."""
+
+    child: Formula
+    weak: bool = True
+
+
+Formula = (Predicate | Not | And | Or | Always | Eventually | Until | Release | Once
+           | Historically | Since | Trigger | Prev)
+FORMULA_TYPES = (Predicate, Not, And, Or, Always, Eventually, Until, Release, Once,
+                 Historically, Since, Trigger, Prev)
+#: operators that read ahead of the evaluation time, and those that read behind it
+FUTURE = (Always, Eventually, Until, Release)
+PAST = (Once, Historically, Since, Trigger, Prev)
 
 
 T = TypeVar("T")
@@ -171,7 +234,7 @@ def children(f: Formula) -> tuple[Formula, ...]:
     """The sub-formulas of ``f`` in order (a predicate has none)."""
     if isinstance(f, Predicate):
         return ()
-    if isinstance(f, (Not, Always, Eventually)):
+    if isinstance(f, (Not, Always, Eventually, Once, Historically, Prev)):
         return (f.child,)
     if isinstance(f, (And, Or)):
         return f.children
@@ -186,7 +249,9 @@ def with_children(f: Formula, new: tuple[Formula, ...]) -> Formula:
         return Not(new[0])
     if isinstance(f, (And, Or)):
         return type(f)(tuple(new))
-    if isinstance(f, (Always, Eventually)):
+    if isinstance(f, Prev):
+        return Prev(new[0], f.weak)
+    if isinstance(f, (Always, Eventually, Once, Historically)):
         return type(f)(f.interval, new[0])
     return type(f)(f.interval, new[0], new[1])
 

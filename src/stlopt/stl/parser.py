@@ -22,6 +22,7 @@ from ..errors import SpecError, did_you_mean
 from .ast import (
     ARITH_OPS,
     COMPARISONS,
+    FORMULA_TYPES,
     MAX_DEPTH,
     Abs,
     Always,
@@ -31,12 +32,17 @@ from .ast import (
     Eventually,
     Expr,
     Formula,
+    Historically,
     Interval,
     Neg,
     Not,
+    Once,
     Or,
     Predicate,
+    Prev,
     Release,
+    Since,
+    Trigger,
     Until,
     Var,
 )
@@ -45,7 +51,7 @@ from .transforms import depth
 
 __all__ = ["parse"]
 
-_FORMULA_TYPES = (Predicate, Not, And, Or, Always, Eventually, Until, Release)
+_FORMULA_TYPES = FORMULA_TYPES
 _EXPR_TYPES = (Var, Const, BinOp, Neg, Abs)
 # characters no specification text holds anywhere, comments included: control
 # characters other than tab, newline, carriage return and form feed; surrogates (bytes
@@ -64,6 +70,12 @@ _READABLE = {
     "EVENTUALLY": "'F'",
     "UNTIL": "'U'",
     "RELEASE": "'R'",
+    "ONCE": "'O'",
+    "HISTORICALLY": "'H'",
+    "SINCE": "'S'",
+    "TRIGGER": "'trigger'",
+    "PREV": "'prev'",
+    "SPREV": "'sprev'",
     "ABS": "'abs'",
     "DEFINE": "':='",
     "CMP": "a comparison ('>', '>=', '<', '<=')",
@@ -216,13 +228,18 @@ def _check_formula(f: Formula) -> None:
                 raise SpecError(f"malformed Formula: {type(n).__name__} needs a non-empty "
                                 f"tuple of children, got {n.children!r}")
             stack.extend((c, True) for c in n.children)
+        elif isinstance(n, Prev):
+            if not isinstance(n.weak, bool):
+                raise SpecError(f"malformed Formula: Prev's weak= is {n.weak!r}, not a bool")
+            stack.append((n.child, True))
         else:
             if not isinstance(n, Not):
                 i = n.interval
                 if not isinstance(i, Interval) or not _real_interval(i):
                     raise SpecError(f"malformed Formula: {i!r} is not an interval [a, b] "
                                     "with finite 0 <= a <= b")
-            subs = (n.child,) if isinstance(n, (Not, Always, Eventually)) else (n.left, n.right)
+            subs = (n.child,) if isinstance(n, (Not, Always, Eventually, Once, Historically)) \
+                else (n.left, n.right)
             stack.extend((c, True) for c in subs)
     d = depth(f)
     if d > MAX_DEPTH:
@@ -420,8 +437,16 @@ class _Typer:
             node = Always if kind == "always" else Eventually
             with self.down(1, kids[0]):
                 return node(self.interval(kids[1]), self.formula(kids[2]))
-        if kind in ("until", "release"):
-            node = Until if kind == "until" else Release
+        if kind in ("once", "historically"):
+            node = Once if kind == "once" else Historically
+            with self.down(1, kids[0]):
+                return node(self.interval(kids[1]), self.formula(kids[2]))
+        if kind in ("prev", "sprev"):
+            with self.down(1, kids[0]):
+                return Prev(self.formula(kids[1]), weak=kind == "prev")
+        if kind in ("until", "release", "since", "trigger"):
+            node = {"until": Until, "release": Release, "since": Since,
+                    "trigger": Trigger}[kind]
             with self.down(1, kids[1]):
                 return node(self.interval(kids[2]), self.formula(kids[0]),
                             self.formula(kids[3]))

@@ -20,12 +20,17 @@ from .ast import (
     Eventually,
     Expr,
     Formula,
+    Historically,
     Interval,
     Neg,
     Not,
+    Once,
     Or,
     Predicate,
+    Prev,
     Release,
+    Since,
+    Trigger,
     Until,
     Var,
 )
@@ -71,9 +76,9 @@ def _level(f: Formula) -> int:
         return _OR
     if isinstance(f, And):
         return _AND
-    if isinstance(f, (Until, Release)):
+    if isinstance(f, (Until, Release, Since, Trigger)):
         return _BIN
-    if isinstance(f, (Not, Always, Eventually)):
+    if isinstance(f, (Not, Always, Eventually, Once, Historically, Prev)):
         return _PREFIX
     return _ATOM
 
@@ -94,14 +99,22 @@ def _formula(f: Formula, need: int) -> str:
         text = f"G{_interval(f.interval)} " + _formula(f.child, _PREFIX)
     elif isinstance(f, Eventually):
         text = f"F{_interval(f.interval)} " + _formula(f.child, _PREFIX)
-    elif isinstance(f, (Until, Release)):
-        op = "U" if isinstance(f, Until) else "R"
+    elif isinstance(f, (Once, Historically)):
+        op = "O" if isinstance(f, Once) else "H"
+        text = f"{op}{_interval(f.interval)} " + _formula(f.child, _PREFIX)
+    elif isinstance(f, Prev):
+        text = ("prev " if f.weak else "sprev ") + _formula(f.child, _PREFIX)
+    elif isinstance(f, (Until, Release, Since, Trigger)):
+        op = _BINARY_SYMBOL[type(f)]
         # right-associative: the left operand must be prefix-level, the right may chain
         text = (f"{_formula(f.left, _PREFIX)} {op}{_interval(f.interval)} "
                 f"{_formula(f.right, _BIN)}")
     else:
         raise TypeError(f"not a formula node: {f!r}")
     return f"({text})" if _level(f) < need else text
+
+
+_BINARY_SYMBOL = {Until: "U", Release: "R", Since: "S", Trigger: "trigger"}
 
 
 # expression precedence: + - 1 < * / 2 < unary 3 < atom 4

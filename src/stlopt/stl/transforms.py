@@ -12,6 +12,9 @@ from __future__ import annotations
 from functools import singledispatch
 
 from .ast import (
+    FORMULA_TYPES,
+    FUTURE,
+    PAST,
     Abs,
     Always,
     And,
@@ -20,11 +23,16 @@ from .ast import (
     Eventually,
     Expr,
     Formula,
+    Historically,
     Neg,
     Not,
+    Once,
     Or,
     Predicate,
+    Prev,
     Release,
+    Since,
+    Trigger,
     Until,
     Var,
     children,
@@ -34,7 +42,8 @@ from .ast import (
 )
 
 __all__ = ["flatten", "nnf", "horizon", "channels", "predicates", "negate_predicate",
-           "children", "with_children", "map_children", "fold", "is_temporal", "depth"]
+           "children", "with_children", "map_children", "fold", "is_temporal", "is_past",
+           "has_past", "depth"]
 
 _FLIP = {">": "<=", ">=": "<", "<": ">=", "<=": ">"}
 
@@ -48,7 +57,7 @@ def _subnodes(n: Formula | Expr) -> tuple[Formula | Expr, ...]:
         return (n.operand,)
     if isinstance(n, Predicate):
         return (n.lhs, n.rhs)
-    if isinstance(n, (Not, And, Or, Always, Eventually, Until, Release)):
+    if isinstance(n, FORMULA_TYPES):
         return children(n)
     raise TypeError(f"not a formula or expression node: {n!r}")
 
@@ -79,7 +88,18 @@ def depth(node: Formula | Expr) -> int:
 
 
 def is_temporal(f: Formula) -> bool:
-    return isinstance(f, (Always, Eventually, Until, Release))
+    """A future-time operator (it reads ahead: `horizon`)."""
+    return isinstance(f, FUTURE)
+
+
+def is_past(f: Formula) -> bool:
+    """A past-time operator (it reads behind the evaluation time)."""
+    return isinstance(f, PAST)
+
+
+def has_past(f: Formula) -> bool:
+    """Whether any past-time operator occurs in ``f``."""
+    return fold(f, lambda g, below: is_past(g) or any(below))
 
 
 def flatten(f: Formula) -> Formula:
@@ -99,10 +119,16 @@ def negate_predicate(p: Predicate) -> Predicate:
     return Predicate(p.lhs, _FLIP[p.op], p.rhs)
 
 
+_DUAL = {Always: Eventually, Eventually: Always, Once: Historically, Historically: Once,
+         Until: Release, Release: Until, Since: Trigger, Trigger: Since}
+
+
 def nnf(f: Formula, *, negated: bool = False) -> Formula:
     """Negation normal form: no ``Not`` left; a negated predicate flips its comparison.
 
-    ``!(a U b)`` becomes ``!a R !b`` and ``!G`` becomes ``F!``, so every formula has one.
+    ``!(a U b)`` becomes ``!a R !b`` and ``!G`` becomes ``F!`` (past time: ``!(a S b)``
+    is ``!a trigger !b``, ``!H`` is ``O!``, ``!prev`` is ``sprev !``), so every formula
+    has one.
     The robustness of a flipped predicate is the negated robustness of the original
     under every metric, and its Boolean truth is the negated truth, strictness included.
     """
@@ -115,20 +141,22 @@ def nnf(f: Formula, *, negated: bool = False) -> Formula:
         if negated:
             kind = Or if kind is And else And
         return kind(tuple(nnf(c, negated=negated) for c in f.children))
-    if isinstance(f, (Always, Eventually)):
+    if isinstance(f, Prev):  # no previous sample: weak holds, strong fails (duals)
+        return Prev(nnf(f.child, negated=negated), f.weak != negated)
+    if isinstance(f, (Always, Eventually, Once, Historically)):
         kind = type(f)
         if negated:
-            kind = Eventually if kind is Always else Always
+            kind = _DUAL[kind]
         return kind(f.interval, nnf(f.child, negated=negated))
     kind = type(f)
     if negated:
-        kind = Release if kind is Until else Until
+        kind = _DUAL[kind]
     return kind(f.interval, nnf(f.left, negated=negated), nnf(f.right, negated=negated))
 
 
 def horizon(f: Formula) -> float:
     """Seconds of future a formula reads beyond the evaluation time (docs/semantics.md
-    section 1.4)."""
+    section 1.4); past-time operators add none of their own."""
     def step(g: Formula, below: tuple[float, ...]) -> float:
         own = g.interval.b if is_temporal(g) else 0.0
         return own + max(below, default=0.0)
