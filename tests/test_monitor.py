@@ -29,7 +29,8 @@ def test_hand_computed_values_arrive_when_their_window_is_complete():
     assert v.t == 0.5 and v.value == pytest.approx(0.4)
     (v,) = mon.update(2.0, x=0.2)  # max(0.3, 0.0, 0.2) - 0.5 at t = 1
     assert v.value == pytest.approx(-0.2)
-    assert mon.memory == 2  # the horizon's samples, nothing older
+    # the values held: x > 0.5 and F's newest (one each), F's wedge (0.3, 0.2)
+    assert mon.memory == 4
 
 
 @pytest.mark.parametrize("metric", [m for m in METRICS if m not in UNSUPPORTED])
@@ -108,7 +109,8 @@ def test_held_is_the_value_if_the_signal_held_its_last_sample(metric):
 
 def test_space_streams_and_until_uses_the_window_route():
     assert Monitor("G[0, 1] (x > 0 | F[0, 2] y < 1)", dt=0.1).route == "streaming"
-    assert Monitor("x > 0 U[0, 1] y > 0", dt=0.1).route == "window"
+    assert Monitor("x > 0 U[0, 1] y > 0", dt=0.1).route == "streaming"
+    assert Monitor("x > 0 S[0, 1] O[0, 2] y > 0", dt=0.1).route == "streaming"
     assert Monitor("G[0, 1] x > 0", "lse", dt=0.1).route == "window"
 
 

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from .errors import Error
-from .semantics.evaluator import expression_value, horizon_samples, robustness
+from .semantics.evaluator import horizon_samples, past_samples, robustness
 from .semantics.kernels.streaming import build, streamable
-from .stl import Formula, parse
+from .stl import Formula
 from .stl.transforms import channels as formula_channels
 from .trace import Trace, hold_last
 
@@ -69,23 +69,37 @@ class Monitor:
     chunk; each returns the `Verdict` values that became known with it, in time order.
     Samples are on a uniform grid of step ``dt`` starting at the first sample's time.
     ``bounds`` are the channel bounds (AGM); metric parameters are keywords.
-    ``route``: ``"auto"`` streams where it can (space robustness without until /
-    release), ``"window"`` always re-evaluates the window, the faster choice when
-    updates bring many samples at once (``bench/monitor.py``).
+    ``route``: ``"auto"`` streams space robustness (the compiled program of
+    `semantics/kernels/streaming.py`), ``"window"`` always re-evaluates the window with
+    the offline evaluator. A sample or chunk that is refused (an error) leaves the
+    monitor exactly as it was.
     """
 
     def __init__(self, spec: str | Formula, metric: str = "space", *, dt: float,
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  route: str = "auto", **params: Any) -> None:
         from .semantics import METRICS
+        from .semantics.evaluator import _check_intervals, _formula
 
-        self.formula = parse(spec) if isinstance(spec, str) else spec
+        if not isinstance(spec, (str, Formula)):
+            raise MonitorError(f"the specification must be text or a stlopt.Formula, got "
+                               f"{type(spec).__name__} {spec!r}")
+        self.formula = _formula(spec)
+        if not isinstance(metric, str):
+            raise MonitorError(f"metric must be a metric's name, got {metric!r}")
         if metric not in METRICS:
             METRICS[metric]  # raises with suggestions
         if metric in UNSUPPORTED:
             raise MonitorError(f"metric {metric!r} cannot be monitored online: "
                                f"{UNSUPPORTED[metric]}")
         METRICS[metric].resolve_params(params)
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+                or dt <= 0:
+            raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+        try:  # an interval that holds no sample at this dt: refused now, as offline
+            _check_intervals(self.formula, float(dt))
+        except Error as exc:
+            raise MonitorError(str(exc)) from None
         if not METRICS[metric].accepts(self.formula):  # refused now, not at the horizon
             from .semantics.evaluator import _semantics
 
@@ -96,19 +110,13 @@ class Monitor:
             except Error as exc:
                 raise MonitorError(str(exc)) from None
             raise MonitorError(f"metric {metric!r} cannot evaluate {self.formula}")
-        from .stl.transforms import has_past
-
-        if has_past(self.formula):  # until the monitor keeps the samples they read
-            raise MonitorError("past-time operators (O, H, S, prev) are not monitored yet")
-        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
-                or dt <= 0:
-            raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")
         self.metric, self.params, self.dt = metric, dict(params), float(dt)
         self.bounds = dict(bounds or {})
         self.channels = tuple(sorted(formula_channels(self.formula)))
         # a formula of constants reads no channel; a trace needs one: keep a placeholder
         self._store = self.channels or ("_",)
         self.horizon = horizon_samples(self.formula, self.dt)  # H, in samples
+        self.past = past_samples(self.formula, self.dt)  # P: how far back a value reads
         self.t0: float | None = None
         self.n = 0  # samples received
         self.emitted = 0  # values given out: samples 0 .. emitted - 1
@@ -118,14 +126,15 @@ class Monitor:
             raise MonitorError(f"route must be 'auto', 'window' or 'streaming', got {route!r}")
         can_stream = metric == "space" and streamable(self.formula)
         if route == "streaming" and not can_stream:
-            raise MonitorError("the streaming route serves space robustness on formulas "
-                               "without until / release; use route='auto'")
+            raise MonitorError("the streaming route serves space robustness only; use "
+                               "route='auto'")
         self.route = "window"
         if can_stream and route != "window":
             self.route = "streaming"
-            self._root = build(self.formula, self.dt, expression_value)
-            # the pending samples, for `held` (the streaming nodes keep values, not samples)
-            self._recent = {c: deque(maxlen=self.horizon + 1) for c in self._store}
+            self._prog = build(self.formula, self.dt)
+            # the samples `held` reads (the program keeps values, not samples)
+            keep = min(self.horizon + self.past + 1, _MAX_KEEP)
+            self._recent = {c: deque(maxlen=keep) for c in self._store}
 
     def __repr__(self) -> str:
         return (f"Monitor({str(self.formula)!r}, metric={self.metric!r}, dt={self.dt}, "
@@ -133,112 +142,195 @@ class Monitor:
 
     @property
     def memory(self) -> int:
-        """Samples (or, streaming, pending values) held: at most the horizon plus the
-        last update's chunk."""
+        """Samples (or, streaming, values) held: at most what the pending values read
+        (the horizon and the past reach) plus the last update's chunk."""
         if self.route == "streaming":
-            return _held(self._root)
+            return self._prog.memory
         return int(next(iter(self._buf.values())).shape[0]) if self._buf else 0
 
     def update(self, t: float, **channels: float) -> list[Verdict]:
-        """One sample at time ``t``."""
-        return self.update_many(t=[t], **{k: [v] for k, v in channels.items()})
+        """One sample at time ``t``: a number per channel."""
+        return self._update(t, channels, True)
 
     def update_many(self, t: Any, **channels: Any) -> list[Verdict]:
-        """A chunk of samples: ``t`` and each channel 1-D of equal length."""
-        times = np.asarray(t, dtype=float).reshape(-1)
+        """A chunk of samples: ``t`` and each channel 1-D of equal length. Refused
+        whole (an error, the monitor unchanged) if any sample is bad."""
+        return self._update(t, channels, False)
+
+    def _checked(self, t: Any, channels: Mapping[str, Any], single: bool
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The chunk's times and its channels (in `channels` order) as float arrays,
+        checked; raises `MonitorError` naming the first problem. Changes nothing."""
+        what = "a time in seconds" if single else "a 1-D sequence of times in seconds"
+        try:
+            times = np.asarray(t, dtype=float)
+        except (TypeError, ValueError):
+            raise MonitorError(f"t must be {what}, got {t!r}") from None
+        if times.ndim != (0 if single else 1):
+            raise MonitorError(f"t must be {what}, got {t!r} (shape {times.shape})")
+        times = times.reshape(-1)
+        bad_t = ~np.isfinite(times)
+        if bad_t.any():
+            raise MonitorError(f"time {times[int(np.argmax(bad_t))]} at position "
+                               f"{int(np.argmax(bad_t))}: times must be finite")
         missing = [c for c in self.channels if c not in channels]
         if missing:
             raise MonitorError(f"sample at t = {times[0] if times.size else '?'}: no value for "
                                f"channel(s) {', '.join(missing)} (the formula reads "
                                f"{', '.join(self.channels)})")
-        new = {}
-        for c in self.channels:
-            v = np.asarray(channels[c], dtype=float).reshape(-1)
-            if v.shape != times.shape:
-                raise MonitorError(f"channel {c!r} has {v.size} values for {times.size} times")
+        X = np.empty((len(self.channels), times.size))
+        for i, c in enumerate(self.channels):
+            raw = channels[c]
+            try:
+                v = np.asarray(raw, dtype=float)
+            except (TypeError, ValueError):
+                raise MonitorError(f"channel {c!r} must be {'a number' if single else 'numbers'}"
+                                   f", got {raw!r}") from None
+            if single and v.ndim:
+                raise MonitorError(f"channel {c!r} must be a number, got {raw!r} (use "
+                                   "update_many for chunks)")
+            if v.ndim > 1 or v.size != times.size:
+                raise MonitorError(f"channel {c!r} has {v.size} values for {times.size} times "
+                                   f"(shape {v.shape}): one value per time, 1-D")
+            v = v.reshape(-1)
             bad = ~np.isfinite(v)
             if bad.any():
-                i = int(np.argmax(bad))
-                raise MonitorError(f"channel {c!r} is {v[i]} at t = {times[i]:g}: values must be "
+                j = int(np.argmax(bad))
+                raise MonitorError(f"channel {c!r} is {v[j]} at t = {times[j]:g}: values must be "
                                    "finite")
-            new[c] = v
+            X[i] = v
+        if times.size:
+            t0 = float(times[0]) if self.t0 is None else self.t0
+            expect = t0 + (self.n + np.arange(times.size)) * self.dt
+            # off the grid by more than a millionth of dt (or, for large times such as
+            # epoch seconds, than the rounding of the time stamps themselves)
+            tol = _TIME_RTOL * self.dt + 8 * np.spacing(np.abs(expect))
+            off = np.abs(times - expect) > tol
+            if off.any():
+                i = int(np.argmax(off))
+                raise MonitorError(f"sample {self.n + i} is at t = {times[i]:.15g}, expected "
+                                   f"{expect[i]:.15g} (t0 {t0:.15g} + {self.n + i} x dt "
+                                   f"{self.dt:g})")
+        return times, X
+
+    def _update(self, t: Any, channels: Mapping[str, Any], single: bool) -> list[Verdict]:
+        times, X = self._checked(t, channels, single)
         if times.size == 0:
             return []
-        if self.t0 is None:
-            self.t0 = float(times[0])
-        expect = self.t0 + (self.n + np.arange(times.size)) * self.dt
-        off = np.abs(times - expect) > _TIME_RTOL * self.dt
-        if off.any():
-            i = int(np.argmax(off))
-            raise MonitorError(f"sample {self.n + i} is at t = {times[i]:g}, expected "
-                               f"{expect[i]:g} (t0 {self.t0:g} + {self.n + i} x dt {self.dt:g})")
+        t0 = float(times[0]) if self.t0 is None else self.t0
         if self.route == "streaming":
-            return self._stream(times, new)
-        if not self.channels:
-            new["_"] = np.zeros(times.size)
-        for c in self._store:
-            self._buf[c] = np.concatenate([self._buf[c], new[c]])
+            values = self._prog.feed(X)  # raises before any change
+            self.t0 = t0
+            for i, c in enumerate(self.channels):
+                self._recent[c].extend(X[i].tolist())
+            if not self.channels:
+                self._recent["_"].extend([0.0] * times.size)
+            self.n += times.size
+            first = self.emitted
+            self.emitted += values.size
+            late = self.horizon * self.dt
+            return [Verdict(t0 + (first + i) * self.dt, v, t0 + (first + i) * self.dt + late)
+                    for i, v in enumerate(values.tolist())]
+        new = dict(zip(self.channels, X, strict=True)) if self.channels else {
+            "_": np.zeros(times.size)}
+        buf = {c: np.concatenate([self._buf[c], new[c]]) for c in self._store}
+        out, state = self._flush(buf, self.n + times.size, t0)  # raises before any change
+        self.t0 = t0
         self.n += times.size
-        return self._flush()
+        self._buf, self._first, self.emitted = state
+        return out
 
     def held(self) -> Verdict | None:
         """The value at the first sample not yet determined, if every channel held its
         last sample up to that sample's horizon (None while every sample received has
         its value: before the first, or always for a formula without a horizon). It is
-        the sample's value as soon as its horizon has arrived, and it reads the same
-        bounded window, so it costs one window evaluation."""
+        the sample's value as soon as its horizon has arrived. Space robustness pads
+        only as far as the held tail can change a value (min / max ignore repeats), so
+        the cost grows with the samples received, not with the formula's horizon;
+        other metrics count repeats and pad to the horizon, refused beyond
+        ``HELD_LIMIT`` samples."""
         if self.n == self.emitted:
             return None
+        e = self.emitted
+        start = max(e - self.past, 0)  # the first sample the value at e reads
         if self.route == "streaming":
-            keep = self.n - self.emitted
+            keep = self.n - start
             window = {c: np.fromiter(q, float)[len(q) - keep:] for c, q in self._recent.items()}
         else:
-            window = {c: b[self.emitted - self._first:] for c, b in self._buf.items()}
-        window = hold_last(window, self.horizon + 1)
-        t = self.t0 + self.emitted * self.dt
-        trace = Trace(window, dt=self.dt, t0=t,
+            window = {c: b[start - self._first:] for c, b in self._buf.items()}
+        formula, horizon = self.formula, self.horizon
+        if self.metric == "space":
+            formula = held_formula(formula, self.n - 1 - start, self.dt)
+            horizon = horizon_samples(formula, self.dt)
+        length = (e - start) + horizon + 1
+        if length > HELD_LIMIT:
+            raise MonitorError(f"held() would pad the {self.n - start} samples it reads to "
+                               f"{length} (the formula's horizon is {self.horizon} samples), "
+                               f"more than {HELD_LIMIT}: under {self.metric!r} every held "
+                               "sample counts, so no shorter trace gives the value")
+        window = hold_last(window, length)
+        t = self.t0 + e * self.dt
+        trace = Trace(window, dt=self.dt, t0=self.t0 + start * self.dt,
                       bounds={k: v for k, v in self.bounds.items() if k in window})
-        value = robustness(self.formula, trace, self.metric, **self.params)
+        value = robustness(formula, trace, self.metric, at=t, **self.params)
         return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
 
-    def _stream(self, times: np.ndarray, new: Mapping[str, np.ndarray]) -> list[Verdict]:
-        out = []
-        for c in self._store:
-            self._recent[c].extend(new[c].tolist() if c in new else [0.0] * times.size)
-        cols = [new[c].tolist() for c in self.channels]
-        late = self.horizon * self.dt
-        for i in range(times.size):
-            sample = dict(zip(self.channels, (col[i] for col in cols), strict=True))
-            for v in self._root.step(sample):
-                t = self.t0 + self.emitted * self.dt
-                out.append(Verdict(t, v, t + late))
-                self.emitted += 1
-        self.n += times.size
-        return out
-
-    def _flush(self) -> list[Verdict]:
-        ready = self.n - self.horizon  # samples 0 .. ready - 1 are determined
+    def _flush(self, buf: dict[str, np.ndarray], n: int, t0: float
+               ) -> tuple[list[Verdict], tuple[dict[str, np.ndarray], int, int]]:
+        """The window route: the values that ``n`` samples determine, and the state to
+        keep (buffers, their first sample, values emitted), computed without changing
+        the monitor."""
+        ready = n - self.horizon  # samples 0 .. ready - 1 are determined
         if ready <= self.emitted:
-            return []
-        # the window from the first pending sample to the newest
-        lo = self.emitted - self._first
-        window = {c: b[lo:] for c, b in self._buf.items()}
-        trace = Trace(window, dt=self.dt, t0=self.t0 + self.emitted * self.dt,
+            return [], (buf, self._first, self.emitted)
+        # from the first sample the first pending value reads to the newest
+        lo = max(self.emitted - self.past, 0)
+        window = {c: b[lo - self._first:] for c, b in buf.items()}
+        trace = Trace(window, dt=self.dt, t0=t0 + lo * self.dt,
                       bounds={k: v for k, v in self.bounds.items() if k in window})
         sig = robustness(self.formula, trace, self.metric, at="all", **self.params)
-        count = ready - self.emitted
-        values = np.asarray(sig.values)[:count]
-        out = [Verdict(float(sig.t[i]), float(values[i]),
-                       float(sig.t[i]) + self.horizon * self.dt) for i in range(count)]
-        self.emitted = ready
-        keep = self.emitted - self._first  # value k reads k .. k + H: older ones are done
-        self._buf = {c: b[keep:] for c, b in self._buf.items()}
-        self._first = self.emitted
-        return out
+        skip, count = self.emitted - lo, ready - self.emitted
+        values = np.asarray(sig.values)[skip:skip + count]
+        out = [Verdict(float(sig.t[skip + i]), float(values[i]),
+                       float(sig.t[skip + i]) + self.horizon * self.dt) for i in range(count)]
+        first = max(ready - self.past, 0)  # value k reads k - P .. k + H: older are done
+        kept = {c: b[first - self._first:] for c, b in buf.items()}
+        return out, (kept, first, ready)
 
 
-def _held(node: Any) -> int:
-    """Values a streaming node tree keeps (its deques and pending queues)."""
-    own = len(getattr(node, "window", ())) + sum(len(q) for q in getattr(node, "pending", ()))
-    kids = getattr(node, "children", None) or [c for c in (getattr(node, "child", None),) if c]
-    return own + sum(_held(c) for c in kids)
+HELD_LIMIT = 10**7  # samples: the longest padded window `held` builds (80 MB a channel)
+_MAX_KEEP = 2**62
+
+
+def held_formula(f: Formula, last: int, dt: float) -> Formula:
+    """``f`` with each future interval cut to what a signal that is constant from
+    sample ``last`` on (a held tail; sample 0 the first one read) can distinguish,
+    which gives the same value under space robustness: min and max ignore repeats.
+
+    Every node's value is constant from sample ``L`` on (``L = last`` at the
+    predicates; a past window ``[a, b]`` adds ``b``, prev 1). A future window at
+    ``j >= 0`` that reaches past its operand's ``L`` sees the operand's values up to
+    ``L`` and then repeats of the constant, so ``[a, b]`` can become
+    ``[min(a, L + 1), max(a', min(b, L + 1))]``: the same set of values (until and
+    release: the terms beyond ``L`` only decrease, the first of them is kept)."""
+    from .semantics.evaluator import sample_offsets
+    from .stl.ast import FUTURE, PAST, Interval, Prev
+    from .stl.transforms import children, with_children
+
+    def walk(g: Formula) -> tuple[Formula, int]:
+        kids = [walk(c) for c in children(g)]
+        new = with_children(g, tuple(k for k, _ in kids)) if kids else g
+        L = max((lc for _, lc in kids), default=last)
+        if isinstance(new, Prev):
+            return new, L + 1
+        if isinstance(new, PAST):
+            return new, L + sample_offsets(new.interval, dt)[1]
+        if isinstance(new, FUTURE):
+            a, b = sample_offsets(new.interval, dt)
+            a2 = min(a, L + 1)
+            b2 = max(a2, min(b, L + 1))
+            if (a2, b2) != (a, b):
+                new = type(new)(Interval(a2 * dt, b2 * dt), *children(new))
+        return new, L
+
+    return walk(f)[0]

@@ -1,117 +1,280 @@
-"""Space robustness online in O(1) amortised per sample: the monitor's fast route.
+"""Space robustness online, as a compiled flat program: the monitor's fast route.
 
-Min and max are the only aggregations whose sliding windows can be kept exactly in
-O(1) amortised time with a monotonic deque (Lemire's "ascending minima"), so this
-route serves space robustness on formulas of predicates, negation, and / or,
-eventually and always; until and release, whose nested windows are not a sliding
-min / max, take the monitor's window route instead. Each node emits its values in
-sample order as soon as it can: a predicate at once, ``F[a, b]`` at sample ``k`` once
-its child's value at ``k + b`` is known. Predicates are computed with the
-evaluator's own expression code on the sample's floats, and min / max return one of
-their operands, so the values are the offline signal's, bit for bit (checked by
-the monitor's differential test).
+Min and max are the aggregations whose sliding windows can be kept exactly in O(1)
+amortised time with a monotonic wedge (Lemire's "ascending minima"), so this route
+serves space robustness on every formula: predicates, negation, and / or, eventually,
+always, once, historically, prev / sprev and since / trigger in O(1) amortised per
+sample and node; until and release in O(b) per sample (each output scans its window,
+as their nested windows are not one sliding min / max). `Program` compiles the formula
+once into a node table run by the numba kernel of `monitor_program` (one call per
+update or chunk, not a Python call per node); each node emits its value at sample
+``k`` once its sub-formula's horizon has arrived, and past operators add no delay.
+Predicates use the evaluator's order of operations on float64, and min / max return
+one of their operands, so the values are the offline signal's, bit for bit (checked by
+the monitor's differential tests). Memory: each node keeps the values its parent still
+reads, and its wedges; buffers grow with the samples received up to that bound, so a
+formula with an enormous horizon costs memory only for the samples it has seen.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable, Mapping
+import math
 from typing import Any
 
-from ...errors import EvaluationError
-from ...stl.ast import Always, And, Eventually, Formula, Not, Or, Predicate
-from ...stl.printer import to_text
+import numpy as np
 
-__all__ = ["streamable", "build"]
+from ...errors import EvaluationError
+from ...stl.ast import (
+    Abs,
+    Always,
+    And,
+    BinOp,
+    Const,
+    Eventually,
+    Expr,
+    Formula,
+    Historically,
+    Neg,
+    Not,
+    Once,
+    Or,
+    Predicate,
+    Prev,
+    Release,
+    Since,
+    Trigger,
+    Until,
+    Var,
+)
+from ...stl.printer import to_text
+from ...stl.transforms import channels as formula_channels
+
+__all__ = ["streamable", "build", "Program"]
+
+# column and opcode numbers: the same as monitor_program's (which imports numba)
+(OP, D, C0, C1, A, B, BOFF, CAP, W1, W1CAP, W2, W2CAP, KOFF, NK, EXPR0, EXPR1) = range(16)
+NCOL = 16
+(PRED, NOT, AND, OR, EVENTUALLY, ALWAYS, ONCE, HISTORICALLY, PREV, SPREV, SINCE, TRIGGER,
+ UNTIL, RELEASE) = range(14)
+E_VAR, E_CONST, E_ADD, E_SUB, E_MUL, E_DIV, E_NEG, E_ABS = range(8)
+_UNARY = {Eventually: EVENTUALLY, Always: ALWAYS, Once: ONCE, Historically: HISTORICALLY}
+_BINARY = {Since: SINCE, Trigger: TRIGGER, Until: UNTIL, Release: RELEASE}
+_ARITH = {"+": E_ADD, "-": E_SUB, "*": E_MUL, "/": E_DIV}
+_LIMIT = 2**62  # a buffer never needs more (offsets are capped there)
 
 
 def streamable(f: Formula) -> bool:
-    """Whether ``f`` has only the operators this route keeps."""
-    if isinstance(f, Predicate):
-        return True
-    if isinstance(f, Not):
-        return streamable(f.child)
-    if isinstance(f, And | Or):
-        return all(streamable(c) for c in f.children)
-    if isinstance(f, Always | Eventually):
-        return streamable(f.child)
-    return False
+    """Whether ``f`` has only the operators this route keeps: every operator now."""
+    return isinstance(f, Formula)
 
 
-class _Pred:
-    def __init__(self, p: Predicate, expr: Callable[[Any, Mapping[str, float]], float]) -> None:
-        self.p, self.expr, self.greater = p, expr, p.op in (">", ">=")
+class Program:
+    """``f`` compiled for the kernel; `feed` runs a chunk (channels x samples)."""
 
-    def step(self, sample: Mapping[str, float]) -> list[float]:
-        lhs, rhs = self.expr(self.p.lhs, sample), self.expr(self.p.rhs, sample)
-        value = lhs - rhs if self.greater else rhs - lhs
-        if value != value or value in (float("inf"), float("-inf")):
-            raise EvaluationError(f"predicate {to_text(self.p)!r} is not finite on the sample "
-                                  f"{dict(sample)}")
-        return [value]
+    def __init__(self, f: Formula, dt: float) -> None:
+        from ..evaluator import sample_offsets
+
+        self.channels = tuple(sorted(formula_channels(f)))
+        self._where = {c: i for i, c in enumerate(self.channels)}
+        rows: list[list[int]] = []
+        kids: list[int] = []
+        eops: list[int] = []
+        eargs: list[int] = []
+        consts: list[float] = []
+        self.texts: list[str] = []  # each node's formula text, for error messages
+        memo: dict[Formula, int] = {}
+        self._depth = 1
+
+        def expr(e: Expr, depth: int) -> int:
+            """Emit ``e``; returns the stack depth it needs."""
+            if isinstance(e, Var):
+                eops.append(E_VAR)
+                eargs.append(self._where[e.name])
+                return depth + 1
+            if isinstance(e, Const):
+                eops.append(E_CONST)
+                eargs.append(len(consts))
+                consts.append(float(e.value))
+                return depth + 1
+            if isinstance(e, (Neg, Abs)):
+                need = expr(e.operand, depth)
+                eops.append(E_NEG if isinstance(e, Neg) else E_ABS)
+                eargs.append(0)
+                return need
+            assert isinstance(e, BinOp)
+            need = max(expr(e.left, depth), expr(e.right, depth + 1))
+            eops.append(_ARITH[e.op])
+            eargs.append(0)
+            return need
+
+        def node(g: Formula) -> int:
+            if g in memo:
+                return memo[g]
+            row = [0] * NCOL
+            if isinstance(g, Predicate):
+                row[OP] = PRED
+                row[EXPR0] = len(eops)
+                first, second = (g.lhs, g.rhs) if g.op in (">", ">=") else (g.rhs, g.lhs)
+                self._depth = max(self._depth, expr(first, 0), expr(second, 1))
+                eops.append(E_SUB)
+                eargs.append(0)
+                row[EXPR1] = len(eops)
+            elif isinstance(g, Not):
+                row[OP], row[C0] = NOT, node(g.child)
+                row[D] = rows[row[C0]][D]
+            elif isinstance(g, (And, Or)):
+                ids = [node(c) for c in g.children]
+                row[OP] = AND if isinstance(g, And) else OR
+                row[KOFF], row[NK] = len(kids), len(ids)
+                kids.extend(ids)
+                row[D] = max(rows[i][D] for i in ids)
+            elif isinstance(g, Prev):
+                row[OP], row[C0] = (PREV if g.weak else SPREV), node(g.child)
+                row[D] = rows[row[C0]][D]
+            elif type(g) in _UNARY:
+                row[OP], row[C0] = _UNARY[type(g)], node(g.child)
+                row[A], row[B] = sample_offsets(g.interval, dt)
+                row[D] = rows[row[C0]][D] + (row[B] if row[OP] in (EVENTUALLY, ALWAYS) else 0)
+            else:
+                row[OP], row[C0], row[C1] = _BINARY[type(g)], node(g.left), node(g.right)
+                row[A], row[B] = sample_offsets(g.interval, dt)
+                row[D] = max(rows[row[C0]][D], rows[row[C1]][D]) + (
+                    row[B] if row[OP] in (UNTIL, RELEASE) else 0)
+            row[D] = min(row[D], _LIMIT)
+            rows.append(row)
+            self.texts.append(to_text(g))
+            memo[g] = len(rows) - 1
+            return len(rows) - 1
+
+        root = node(f)
+        if root != len(rows) - 1:  # the root shared with a sub-formula: cannot happen
+            raise AssertionError("the root must be the last node")  # pragma: no cover
+        n = len(rows)
+        # how much of each ring each node needs: the lag of its parents' reads, + 1
+        need_v = [1] * n
+        need_w1 = [0] * n
+        need_w2 = [0] * n
+
+        def lag(c: int, back: int, parent: list[int]) -> None:
+            need_v[c] = min(max(need_v[c], parent[D] - rows[c][D] + back + 1), _LIMIT)
+
+        for i, r in enumerate(rows):
+            op, a, b = r[OP], r[A], r[B]
+            if op in (NOT,):
+                lag(r[C0], 0, r)
+            elif op in (AND, OR):
+                for c in kids[r[KOFF]:r[KOFF] + r[NK]]:
+                    lag(c, 0, r)
+            elif op in (EVENTUALLY, ALWAYS):  # reads the child's newest value, k + b
+                lag(r[C0], -b, r)
+                need_w1[i] = min(b + 2, _LIMIT)
+            elif op in (ONCE, HISTORICALLY):
+                lag(r[C0], a, r)
+                need_w1[i] = min(b - a + 2, _LIMIT)
+            elif op in (PREV, SPREV):
+                lag(r[C0], 1, r)
+            elif op in (SINCE, TRIGGER):
+                lag(r[C0], a, r)
+                lag(r[C1], a, r)
+                need_w1[i] = min(a + 2, _LIMIT)
+                need_w2[i] = min(b - a + 2, _LIMIT)
+            elif op in (UNTIL, RELEASE):
+                lag(r[C0], 0, r)
+                lag(r[C1], 0, r)
+        self.nodes = np.array(rows, dtype=np.int64).reshape(n, NCOL)
+        self.kids = np.array(kids or [0], dtype=np.int64)
+        self.eops = np.array(eops or [0], dtype=np.int64)
+        self.eargs = np.array(eargs or [0], dtype=np.int64)
+        self.econst = np.array(consts or [0.0], dtype=np.float64)
+        self._stack = np.empty(self._depth + 1)
+        self.delay = int(self.nodes[-1, D])
+        self._need = (need_v, need_w1, need_w2)
+        self.nvals = np.zeros(n, dtype=np.int64)
+        self.ws = np.zeros((n, 4), dtype=np.int64)  # wedge head / tail counters
+        is_trigger = self.nodes[:, OP] == TRIGGER
+        self.sstate = np.where(is_trigger, math.inf, -math.inf)  # unbounded since
+        self.received = 0
+        self._caps = ([0] * n, [0] * n, [0] * n)
+        self.buf = np.zeros(0)
+        self.widx = np.zeros(0, dtype=np.int64)
+        self.wval = np.zeros(0)
+        self._room = -1  # samples the buffers hold room for
+        self._kernel: Any = None
+        self._grow(16)
+
+    @property
+    def memory(self) -> int:
+        """Values held: each node's ring of recent values (those its parents still
+        read) and the entries of its wedges."""
+        rings = np.minimum(self.nvals, self.nodes[:, CAP]).sum()
+        wedges = (self.ws[:, 1] - self.ws[:, 0]).sum() + (self.ws[:, 3] - self.ws[:, 2]).sum()
+        return int(rings + wedges)
+
+    def _grow(self, total: int) -> None:
+        """Re-lay the rings for ``total`` samples received: each ring holds what its
+        reads need, at most, and never more than the samples seen (doubling)."""
+        old_caps = self._caps
+        caps = tuple([min(need, max(2 * old, total + 2, 4)) if need else 0
+                      for need, old in zip(needs, olds, strict=True)]
+                     for needs, olds in zip(self._need, old_caps, strict=True))
+        nodes = self.nodes
+        old_nodes = nodes.copy()
+        voff = np.cumsum([0, *caps[0]])
+        w1 = np.cumsum([0, *caps[1]])
+        w2 = np.cumsum([0, *caps[2]]) + w1[-1]
+        buf = np.zeros(int(voff[-1]))
+        widx = np.zeros(int(w2[-1]), dtype=np.int64)
+        wval = np.zeros(int(w2[-1]))
+        for i in range(nodes.shape[0]):
+            nodes[i, BOFF], nodes[i, CAP] = voff[i], caps[0][i]
+            nodes[i, W1], nodes[i, W1CAP] = w1[i], max(caps[1][i], 1)
+            nodes[i, W2], nodes[i, W2CAP] = w2[i], max(caps[2][i], 1)
+            oc = old_caps[0][i]
+            if oc:  # the last oc values, at their new places
+                nv = int(self.nvals[i])
+                ks = np.arange(max(0, nv - oc), nv)
+                buf[voff[i] + ks % caps[0][i]] = self.buf[old_nodes[i, BOFF] + ks % oc]
+            for slot, col, new_off, new_cap, old_cap in (
+                    (0, W1, w1[i], caps[1][i], old_caps[1][i]),
+                    (2, W2, w2[i], caps[2][i], old_caps[2][i])):
+                if new_cap and old_cap:
+                    ooff = old_nodes[i, col]
+                    cnt = np.arange(int(self.ws[i, slot]), int(self.ws[i, slot + 1]))
+                    widx[new_off + cnt % new_cap] = self.widx[ooff + cnt % old_cap]
+                    wval[new_off + cnt % new_cap] = self.wval[ooff + cnt % old_cap]
+        self.buf, self.widx, self.wval, self._caps = buf, widx, wval, caps
+        # samples received up to which every ring still has room (full ones always do)
+        self._room = min((c - 2 for cs, needs in zip(caps, self._need, strict=True)
+                          for c, need in zip(cs, needs, strict=True) if c < need),
+                         default=_LIMIT)
+
+    def feed(self, X: np.ndarray) -> np.ndarray:
+        """Run the chunk ``X`` (channels in `channels` order x samples, finite): the
+        root's new values, in sample order. A predicate that is not finite raises
+        `EvaluationError` before any state changes."""
+        if self._kernel is None:
+            from . import monitor_program
+
+            self._kernel = monitor_program
+        k = self._kernel
+        m = X.shape[1]
+        pv = np.empty((self.nodes.shape[0], m))
+        node, j, division = k.predicates(self.nodes, self.eops, self.eargs, self.econst, X,
+                                         pv, self._stack)
+        if node >= 0:
+            sample = {c: float(X[i, j]) for i, c in enumerate(self.channels)}
+            why = "a division by zero or overflow" if division else "it overflows float64"
+            raise EvaluationError(f"predicate {self.texts[node]!r} is not finite on the "
+                                  f"sample {sample} (sample {self.received + j}: {why})")
+        if self.received + m > self._room:
+            self._grow(self.received + m)
+        out = np.empty(m)
+        count = k.run(self.nodes, self.kids, pv, self.received, self.buf, self.nvals,
+                      self.widx, self.wval, self.ws, self.sstate, out)
+        self.received += m
+        return out[:count]
 
 
-class _Not:
-    def __init__(self, child: Any) -> None:
-        self.child = child
-
-    def step(self, sample: Mapping[str, float]) -> list[float]:
-        return [-v for v in self.child.step(sample)]
-
-
-class _Bool:
-    """n-ary and / or: children run at different delays; pair their values by sample."""
-
-    def __init__(self, children: list[Any], pick: Callable[..., float]) -> None:
-        self.children, self.pick = children, pick
-        self.pending: list[deque[float]] = [deque() for _ in children]
-
-    def step(self, sample: Mapping[str, float]) -> list[float]:
-        for q, c in zip(self.pending, self.children, strict=True):
-            q.extend(c.step(sample))
-        out = []
-        while all(self.pending):
-            out.append(self.pick(q.popleft() for q in self.pending))
-        return out
-
-
-class _Window:
-    """``F`` / ``G`` over offsets ``[a, b]``: a monotonic deque of the child's values."""
-
-    def __init__(self, child: Any, a: int, b: int, better: Callable[[float, float], bool]
-                 ) -> None:
-        self.child, self.a, self.b, self.better = child, a, b, better
-        self.window: deque[tuple[int, float]] = deque()
-        self.i = 0  # index of the child's next value
-
-    def step(self, sample: Mapping[str, float]) -> list[float]:
-        out = []
-        for v in self.child.step(sample):
-            w = self.window
-            while w and not self.better(w[-1][1], v):
-                w.pop()
-            w.append((self.i, v))
-            j = self.i - self.b
-            if j >= 0:
-                while w[0][0] < j + self.a:
-                    w.popleft()
-                out.append(w[0][1])
-            self.i += 1
-        return out
-
-
-def build(f: Formula, dt: float, expr: Callable[[Any, Mapping[str, float]], float]) -> Any:
-    """The node tree of ``f``; ``root.step(sample)`` returns the values it determines."""
-    from ..evaluator import sample_offsets
-
-    if isinstance(f, Predicate):
-        return _Pred(f, expr)
-    if isinstance(f, Not):
-        return _Not(build(f.child, dt, expr))
-    if isinstance(f, And | Or):
-        return _Bool([build(c, dt, expr) for c in f.children], min if isinstance(f, And) else max)
-    a, b = sample_offsets(f.interval, dt)
-    # keep a strictly better value behind an equal newer one out: the newer one lasts longer
-    better = (lambda old, new: old > new) if isinstance(f, Eventually) else \
-        (lambda old, new: old < new)
-    return _Window(build(f.child, dt, expr), a, b, better)
+def build(f: Formula, dt: float, expr: Any = None) -> Program:
+    """The compiled program of ``f`` (``expr`` is accepted for compatibility)."""
+    return Program(f, dt)
