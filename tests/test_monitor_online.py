@@ -137,7 +137,7 @@ def snapshot(mon: Monitor) -> tuple:
     if mon.route == "streaming":
         p = mon._prog
         state += [p.received, p.buf.copy(), p.nvals.copy(), p.widx.copy(), p.wval.copy(),
-                  p.ws.copy(), p.sstate.copy(), {c: list(q) for c, q in mon._recent.items()}]
+                  p.ws.copy(), p.sstate.copy(), p.ring.copy()]
     return state
 
 
@@ -247,3 +247,23 @@ def test_held_under_a_counting_metric_is_refused_past_the_limit():
     with pytest.raises(MonitorError, match="held\\(\\) would pad"):
         mon.held()
     assert mon.update(1.0, x=2.0) == []  # still usable
+
+
+def test_long_windows_and_mixed_chunk_sizes():
+    """Rings re-laid as samples and chunk sizes grow: still the offline floats."""
+    spec = ("F[30, 40] (0.6 < x < 0.7 & y > 0.1) & G[0, 150] O[5, 60] x > y - 1 & "
+            "(x > 0 S[2, 90] y < 0.2) & (y > -2 U[10, 25] x < 0.3)")
+    rng = np.random.default_rng(4)
+    n = 3000
+    x = np.round(0.5 + 0.3 * np.sin(np.arange(n) / 37.0) + rng.normal(0, 0.1, n), 3)
+    y = np.round(0.2 * np.cos(np.arange(n) / 23.0) + rng.normal(0, 0.1, n), 3)
+    sig = stlopt.robustness(spec, stlopt.Trace.from_arrays(dt=0.1, x=x, y=y), at="all")
+    mon = Monitor(spec, dt=0.1)
+    got, start = [], 0
+    for size in [1, 1, 7, 400, 3, 1, 1200, 2, 50, 2000]:
+        stop = min(start + size, n)
+        got += mon.update_many(t=np.arange(start, stop) * 0.1, x=x[start:stop], y=y[start:stop])
+        start = stop
+    assert start == n
+    np.testing.assert_array_equal([v.value for v in got], sig.values[: sig.n_complete])
+    assert len(got) == sig.n_complete == n - mon.horizon

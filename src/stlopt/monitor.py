@@ -28,7 +28,6 @@ so no bounded window determines it.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -131,10 +130,9 @@ class Monitor:
         self.route = "window"
         if can_stream and route != "window":
             self.route = "streaming"
-            self._prog = build(self.formula, self.dt)
-            # the samples `held` reads (the program keeps values, not samples)
-            keep = min(self.horizon + self.past + 1, _MAX_KEEP)
-            self._recent = {c: deque(maxlen=keep) for c in self._store}
+            # the program keeps the samples `held` reads, too
+            self._prog = build(self.formula, self.dt, self.horizon + self.past + 1)
+            self._x1 = np.empty((len(self.channels), 1))  # one sample's column
 
     def __repr__(self) -> str:
         return (f"Monitor({str(self.formula)!r}, metric={self.metric!r}, dt={self.dt}, "
@@ -150,6 +148,27 @@ class Monitor:
 
     def update(self, t: float, **channels: float) -> list[Verdict]:
         """One sample at time ``t``: a number per channel."""
+        if self.route == "streaming" and self.t0 is not None:
+            # the fast path: plain floats; anything unusual takes the checked path
+            try:
+                tf = float(t)
+                row = [float(channels[c]) for c in self.channels]
+            except (KeyError, TypeError, ValueError):
+                return self._update(t, channels, True)
+            expect = self.t0 + self.n * self.dt
+            if (abs(tf - expect) <= _TIME_RTOL * self.dt + 8 * math.ulp(expect)
+                    and all(map(math.isfinite, row)) and math.isfinite(tf)):
+                x1 = self._x1
+                for i, v in enumerate(row):
+                    x1[i, 0] = v
+                values = self._prog.feed(x1)  # raises before any change
+                self.n += 1
+                if not values.size:
+                    return []
+                k = self.emitted
+                self.emitted += 1
+                t_k = self.t0 + k * self.dt
+                return [Verdict(t_k, float(values[0]), t_k + self.horizon * self.dt)]
         return self._update(t, channels, True)
 
     def update_many(self, t: Any, **channels: Any) -> list[Verdict]:
@@ -221,10 +240,6 @@ class Monitor:
         if self.route == "streaming":
             values = self._prog.feed(X)  # raises before any change
             self.t0 = t0
-            for i, c in enumerate(self.channels):
-                self._recent[c].extend(X[i].tolist())
-            if not self.channels:
-                self._recent["_"].extend([0.0] * times.size)
             self.n += times.size
             first = self.emitted
             self.emitted += values.size
@@ -254,8 +269,8 @@ class Monitor:
         e = self.emitted
         start = max(e - self.past, 0)  # the first sample the value at e reads
         if self.route == "streaming":
-            keep = self.n - start
-            window = {c: np.fromiter(q, float)[len(q) - keep:] for c, q in self._recent.items()}
+            window = self._prog.recent(self.n - start) if self.channels else {
+                "_": np.zeros(self.n - start)}
         else:
             window = {c: b[start - self._first:] for c, b in self._buf.items()}
         formula, horizon = self.formula, self.horizon
@@ -299,7 +314,6 @@ class Monitor:
 
 
 HELD_LIMIT = 10**7  # samples: the longest padded window `held` builds (80 MB a channel)
-_MAX_KEEP = 2**62
 
 
 def held_formula(f: Formula, last: int, dt: float) -> Formula:

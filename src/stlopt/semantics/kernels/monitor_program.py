@@ -17,11 +17,12 @@ select one of their operands, so every value is one of the offline signal's floa
 
 Two passes per chunk: the predicates of every sample first (stateless; an error is
 returned before any state changes), then the temporal program. So a chunk that is
-refused leaves the monitor as it was.
+refused leaves the monitor as it was. Ring capacities are powers of two (an index is
+``k & (cap - 1)``, no division).
 """
 
 # numba compiles these loops: plain comparisons, no tuple membership
-# ruff: noqa: SIM102, SIM109
+# ruff: noqa: SIM102, SIM108, SIM109
 from __future__ import annotations
 
 import numpy as np
@@ -40,78 +41,86 @@ INF = np.inf
 
 
 @njit(cache=True, nogil=True)
-def _push(widx, wval, off, cap, ws, n, slot, i, v, keep_max):  # pragma: no cover
+def _push(widx, wval, off, mask, ws, n, slot, i, v, keep_max):  # pragma: no cover
     head = ws[n, slot]
     tail = ws[n, slot + 1]
     while tail > head:  # an equal newer value replaces the older: it lasts longer
-        p = off + (tail - 1) % cap
+        p = off + ((tail - 1) & mask)
         if keep_max:
             if wval[p] > v:
                 break
         elif wval[p] < v:
             break
         tail -= 1
-    p = off + tail % cap
+    p = off + (tail & mask)
     widx[p] = i
     wval[p] = v
     ws[n, slot + 1] = tail + 1
 
 
 @njit(cache=True, nogil=True)
-def _front(widx, wval, off, cap, ws, n, slot, lo, empty):  # pragma: no cover
+def _front(widx, wval, off, mask, ws, n, slot, lo, empty):  # pragma: no cover
     head = ws[n, slot]
     tail = ws[n, slot + 1]
-    while tail > head and widx[off + head % cap] < lo:
+    while tail > head and widx[off + (head & mask)] < lo:
         head += 1
     ws[n, slot] = head
     if tail > head:
-        return wval[off + head % cap]
+        return wval[off + (head & mask)]
     return empty
 
 
 @njit(cache=True, nogil=True)
 def predicates(nodes, eops, eargs, econst, X, pv, stack):  # pragma: no cover
     """Every predicate node's value on every sample of the chunk ``X`` (channels x m)
-    into ``pv`` (nodes x m), with ``stack`` as deep as the deepest expression. Returns
-    (-1, -1, 0) or, for the first value or division that is not finite, (node, sample
-    in the chunk, 1 for a division)."""
+    into ``pv`` (nodes x m); ``stack`` (depth x m) holds the expression's operands, one
+    operation at a time over the whole chunk. Returns (-1, -1, 0) or, for a value or
+    division that is not finite, (node, sample in the chunk, 1 for a division)."""
     m = X.shape[1]
     for n in range(nodes.shape[0]):
         if nodes[n, OP] != PRED:
             continue
-        e0, e1 = nodes[n, EXPR0], nodes[n, EXPR1]
-        for j in range(m):
-            top = 0
-            for q in range(e0, e1):
-                op = eops[q]
-                if op == E_VAR:
-                    stack[top] = X[eargs[q], j]
-                    top += 1
-                elif op == E_CONST:
-                    stack[top] = econst[eargs[q]]
-                    top += 1
-                elif op == E_NEG:
-                    stack[top - 1] = -stack[top - 1]
-                elif op == E_ABS:
-                    stack[top - 1] = abs(stack[top - 1])
+        top = 0
+        for q in range(nodes[n, EXPR0], nodes[n, EXPR1]):
+            op = eops[q]
+            if op == E_VAR:
+                ch = eargs[q]
+                for j in range(m):
+                    stack[top, j] = X[ch, j]
+                top += 1
+            elif op == E_CONST:
+                c = econst[eargs[q]]
+                for j in range(m):
+                    stack[top, j] = c
+                top += 1
+            elif op == E_NEG:
+                for j in range(m):
+                    stack[top - 1, j] = -stack[top - 1, j]
+            elif op == E_ABS:
+                for j in range(m):
+                    stack[top - 1, j] = abs(stack[top - 1, j])
+            else:
+                top -= 1
+                if op == E_ADD:
+                    for j in range(m):
+                        stack[top - 1, j] = stack[top - 1, j] + stack[top, j]
+                elif op == E_SUB:
+                    for j in range(m):
+                        stack[top - 1, j] = stack[top - 1, j] - stack[top, j]
+                elif op == E_MUL:
+                    for j in range(m):
+                        stack[top - 1, j] = stack[top - 1, j] * stack[top, j]
                 else:
-                    r = stack[top - 1]
-                    left = stack[top - 2]
-                    top -= 1
-                    if op == E_ADD:
-                        stack[top - 1] = left + r
-                    elif op == E_SUB:
-                        stack[top - 1] = left - r
-                    elif op == E_MUL:
-                        stack[top - 1] = left * r
-                    else:
+                    for j in range(m):
+                        r = stack[top, j]
                         if r == 0.0:
                             return n, j, 1
-                        out = left / r
-                        if not np.isfinite(out):
+                        o = stack[top - 1, j] / r
+                        if not np.isfinite(o):
                             return n, j, 1
-                        stack[top - 1] = out
-            v = stack[0]
+                        stack[top - 1, j] = o
+        for j in range(m):
+            v = stack[0, j]
             if not np.isfinite(v):
                 return n, j, 0
             pv[n, j] = v
@@ -119,20 +128,46 @@ def predicates(nodes, eops, eargs, econst, X, pv, stack):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def step(nodes, kids, eops, eargs, econst, stack, X, pv, s0, buf, nvals, widx, wval, ws,
+         sstate, out, ring):  # pragma: no cover
+    """One call per update: the predicates (an error returned before any change), then
+    the program. Returns (values out, -1, -1, 0) or (0, node, sample, division)."""
+    node, j, division = predicates(nodes, eops, eargs, econst, X, pv, stack)
+    if node >= 0:
+        return 0, node, j, division
+    mask = ring.shape[1] - 1
+    for j in range(X.shape[1]):  # the recent samples, for `held`
+        for c in range(ring.shape[0]):
+            ring[c, (s0 + j) & mask] = X[c, j]
+    return run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out), -1, -1, 0
+
+
+@njit(cache=True, nogil=True)
 def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma: no cover
     """The temporal program over the chunk whose predicate values are ``pv``, starting
-    at input sample ``s0``; the root's new values into ``out``. Returns their count."""
+    at input sample ``s0``; the root's new values into ``out``. Returns their count.
+    Node by node over the whole chunk (children first), so each node's loop is tight;
+    the rings hold a chunk more than the reads' lags."""
     m = pv.shape[1]
     nn = nodes.shape[0]
     count = 0
-    for j in range(m):
-        s = s0 + j
-        for n in range(nn):
-            op = nodes[n, OP]
-            k = s - nodes[n, D]
-            c0 = nodes[n, C0]
-            a = nodes[n, A]
-            b = nodes[n, B]
+    for n in range(nn):
+        op = nodes[n, OP]
+        d = nodes[n, D]
+        c0 = nodes[n, C0]
+        c1 = nodes[n, C1]
+        a = nodes[n, A]
+        b = nodes[n, B]
+        bo, mk = nodes[n, BOFF], nodes[n, CAP] - 1
+        bo0, mk0, d0 = nodes[c0, BOFF], nodes[c0, CAP] - 1, nodes[c0, D]
+        bo1, mk1 = nodes[c1, BOFF], nodes[c1, CAP] - 1
+        w1, m1 = nodes[n, W1], nodes[n, W1CAP] - 1
+        w2, m2 = nodes[n, W2], nodes[n, W2CAP] - 1
+        root = n == nn - 1
+        ko, nk = nodes[n, KOFF], nodes[n, NK]
+        for j in range(m):
+            s = s0 + j
+            k = s - d
             done = False
             v = 0.0
             if op == PRED:
@@ -140,14 +175,13 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
                 done = True
             elif op == NOT:
                 if k >= 0:
-                    v = -buf[nodes[c0, BOFF] + k % nodes[c0, CAP]]
+                    v = -buf[bo0 + (k & mk0)]
                     done = True
             elif op == AND or op == OR:
                 if k >= 0:
-                    ko = nodes[n, KOFF]
-                    for q in range(nodes[n, NK]):
+                    for q in range(nk):
                         c = kids[ko + q]
-                        x = buf[nodes[c, BOFF] + k % nodes[c, CAP]]
+                        x = buf[nodes[c, BOFF] + (k & (nodes[c, CAP] - 1))]
                         if q == 0:
                             v = x
                         elif op == AND:
@@ -157,52 +191,45 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
                             v = x
                     done = True
             elif op == EVENTUALLY or op == ALWAYS:
-                i = s - nodes[c0, D]  # the child's newest value
+                i = s - d0  # the child's value at this sample
                 if i >= 0:
-                    x = buf[nodes[c0, BOFF] + i % nodes[c0, CAP]]
-                    _push(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0, i, x,
-                          op == EVENTUALLY)
+                    x = buf[bo0 + (i & mk0)]
+                    _push(widx, wval, w1, m1, ws, n, 0, i, x, op == EVENTUALLY)
                     if k >= 0:
-                        v = _front(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0, k + a,
+                        v = _front(widx, wval, w1, m1, ws, n, 0, k + a,
                                    -INF if op == EVENTUALLY else INF)
                         done = True
             elif op == ONCE or op == HISTORICALLY:
                 if k >= 0:
                     if k - a >= 0:
-                        x = buf[nodes[c0, BOFF] + (k - a) % nodes[c0, CAP]]
-                        _push(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0, k - a, x,
-                              op == ONCE)
-                    v = _front(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0, k - b,
-                               -INF if op == ONCE else INF)
+                        x = buf[bo0 + ((k - a) & mk0)]
+                        _push(widx, wval, w1, m1, ws, n, 0, k - a, x, op == ONCE)
+                    v = _front(widx, wval, w1, m1, ws, n, 0, k - b, -INF if op == ONCE else INF)
                     done = True
             elif op == PREV or op == SPREV:
                 if k >= 0:
                     if k >= 1:
-                        v = buf[nodes[c0, BOFF] + (k - 1) % nodes[c0, CAP]]
+                        v = buf[bo0 + ((k - 1) & mk0)]
                     else:
                         v = INF if op == PREV else -INF
                     done = True
             elif op == SINCE or op == TRIGGER:
                 if k >= 0:
-                    c1 = nodes[n, C1]
                     since = op == SINCE
                     big = INF if since else -INF  # the inner (AND) identity
                     g = big
                     if a > 0:  # phi on (k - a, k]
-                        x = buf[nodes[c0, BOFF] + k % nodes[c0, CAP]]
-                        _push(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0, k, x,
-                              not since)
-                        g = _front(widx, wval, nodes[n, W1], nodes[n, W1CAP], ws, n, 0,
-                                   k - a + 1, big)
+                        x = buf[bo0 + (k & mk0)]
+                        _push(widx, wval, w1, m1, ws, n, 0, k, x, not since)
+                        g = _front(widx, wval, w1, m1, ws, n, 0, k - a + 1, big)
                     f = -big
                     sv = -big
                     if k - a >= 0:
                         mm = k - a
-                        y = buf[nodes[c1, BOFF] + mm % nodes[c1, CAP]]
-                        _push(widx, wval, nodes[n, W2], nodes[n, W2CAP], ws, n, 2, mm, y, since)
-                        f = _front(widx, wval, nodes[n, W2], nodes[n, W2CAP], ws, n, 2, k - b,
-                                   -big)
-                        x = buf[nodes[c0, BOFF] + mm % nodes[c0, CAP]]
+                        y = buf[bo1 + (mm & mk1)]
+                        _push(widx, wval, w2, m2, ws, n, 2, mm, y, since)
+                        f = _front(widx, wval, w2, m2, ws, n, 2, k - b, -big)
+                        x = buf[bo0 + (mm & mk0)]
                         prev = sstate[n]
                         if since:
                             inner = x if x < prev else prev
@@ -220,15 +247,12 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
                     done = True
             elif op == UNTIL or op == RELEASE:
                 if k >= 0:
-                    c1 = nodes[n, C1]
                     until = op == UNTIL
                     best = -INF if until else INF
                     run_ = INF if until else -INF
-                    bo0, cp0 = nodes[c0, BOFF], nodes[c0, CAP]
-                    bo1, cp1 = nodes[c1, BOFF], nodes[c1, CAP]
                     for jj in range(b + 1):
                         if jj >= a:
-                            y = buf[bo1 + (k + jj) % cp1]
+                            y = buf[bo1 + ((k + jj) & mk1)]
                             if until:
                                 t = y if y < run_ else run_
                                 if t > best:
@@ -238,7 +262,7 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
                                 if t < best:
                                     best = t
                         if jj < b:
-                            x = buf[bo0 + (k + jj) % cp0]
+                            x = buf[bo0 + ((k + jj) & mk0)]
                             if until:
                                 if x < run_:
                                     run_ = x
@@ -247,9 +271,11 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
                     v = best
                     done = True
             if done:
-                buf[nodes[n, BOFF] + k % nodes[n, CAP]] = v
-                nvals[n] = k + 1
-                if n == nn - 1:
+                buf[bo + (k & mk)] = v
+                if root:
                     out[count] = v
                     count += 1
+        produced = s0 + m - d
+        if produced > 0:
+            nvals[n] = produced
     return count

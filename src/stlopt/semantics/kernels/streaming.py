@@ -63,6 +63,11 @@ _ARITH = {"+": E_ADD, "-": E_SUB, "*": E_MUL, "/": E_DIV}
 _LIMIT = 2**62  # a buffer never needs more (offsets are capped there)
 
 
+def _pow2(n: int) -> int:
+    """The least power of two >= ``n`` (ring indices are masks)."""
+    return 1 << max(int(n) - 1, 0).bit_length()
+
+
 def streamable(f: Formula) -> bool:
     """Whether ``f`` has only the operators this route keeps: every operator now."""
     return isinstance(f, Formula)
@@ -71,7 +76,8 @@ def streamable(f: Formula) -> bool:
 class Program:
     """``f`` compiled for the kernel; `feed` runs a chunk (channels x samples)."""
 
-    def __init__(self, f: Formula, dt: float) -> None:
+    def __init__(self, f: Formula, dt: float, keep: int = 1) -> None:
+        """``keep``: how many of the latest samples to keep (`recent`)."""
         from ..evaluator import sample_offsets
 
         self.channels = tuple(sorted(formula_channels(f)))
@@ -186,7 +192,7 @@ class Program:
         self.eops = np.array(eops or [0], dtype=np.int64)
         self.eargs = np.array(eargs or [0], dtype=np.int64)
         self.econst = np.array(consts or [0.0], dtype=np.float64)
-        self._stack = np.empty(self._depth + 1)
+        self._stack1 = np.empty((self._depth + 1, 1))
         self.delay = int(self.nodes[-1, D])
         self._need = (need_v, need_w1, need_w2)
         self.nvals = np.zeros(n, dtype=np.int64)
@@ -198,25 +204,41 @@ class Program:
         self.buf = np.zeros(0)
         self.widx = np.zeros(0, dtype=np.int64)
         self.wval = np.zeros(0)
+        self._keep = min(max(int(keep), 1), _LIMIT)
+        self.ring = np.zeros((len(self.channels), 0))
         self._room = -1  # samples the buffers hold room for
+        self._chunk = 1  # the longest chunk the rings hold room for
         self._kernel: Any = None
-        self._grow(16)
+        self._pv1 = np.empty((n, 1))  # scratch of one-sample updates
+        self._out1 = np.empty(1)
+        self._grow(16, 1)
+
+    def recent(self, count: int) -> dict[str, np.ndarray]:
+        """The last ``count`` samples of each channel (at most `keep`), oldest first."""
+        cap = self.ring.shape[1]
+        count = min(count, self.received, cap)
+        idx = np.arange(self.received - count, self.received) % max(cap, 1)
+        return {c: self.ring[i, idx] for i, c in enumerate(self.channels)}
 
     @property
     def memory(self) -> int:
         """Values held: each node's ring of recent values (those its parents still
         read) and the entries of its wedges."""
-        rings = np.minimum(self.nvals, self.nodes[:, CAP]).sum()
+        rings = np.minimum(self.nvals, np.array(self._need[0], dtype=np.int64)).sum()
         wedges = (self.ws[:, 1] - self.ws[:, 0]).sum() + (self.ws[:, 3] - self.ws[:, 2]).sum()
         return int(rings + wedges)
 
-    def _grow(self, total: int) -> None:
-        """Re-lay the rings for ``total`` samples received: each ring holds what its
-        reads need, at most, and never more than the samples seen (doubling)."""
+    def _grow(self, total: int, chunk: int) -> None:
+        """Re-lay the rings for ``total`` samples received in chunks of at most
+        ``chunk``: a value ring holds its reads' lag plus a chunk (the kernel runs node
+        by node over the chunk), a wedge its window, and neither more than the samples
+        seen; capacities double, so re-laying is O(1) amortised."""
         old_caps = self._caps
-        caps = tuple([min(need, max(2 * old, total + 2, 4)) if need else 0
+        self._chunk = chunk
+        full = ([min(need + chunk, _LIMIT) for need in self._need[0]], *self._need[1:])
+        caps = tuple([_pow2(min(need, max(2 * old, total + 2, 4))) if need else 0
                       for need, old in zip(needs, olds, strict=True)]
-                     for needs, olds in zip(self._need, old_caps, strict=True))
+                     for needs, olds in zip(full, old_caps, strict=True))
         nodes = self.nodes
         old_nodes = nodes.copy()
         voff = np.cumsum([0, *caps[0]])
@@ -243,10 +265,19 @@ class Program:
                     widx[new_off + cnt % new_cap] = self.widx[ooff + cnt % old_cap]
                     wval[new_off + cnt % new_cap] = self.wval[ooff + cnt % old_cap]
         self.buf, self.widx, self.wval, self._caps = buf, widx, wval, caps
+        old_ring = self.ring
+        rcap = _pow2(min(self._keep, max(2 * old_ring.shape[1], total + 2, 4)))
+        ring = np.zeros((len(self.channels), rcap))
+        if old_ring.shape[1]:
+            ks = np.arange(max(0, self.received - old_ring.shape[1]), self.received)
+            ring[:, ks % rcap] = old_ring[:, ks % old_ring.shape[1]]
+        self.ring = ring
         # samples received up to which every ring still has room (full ones always do)
-        self._room = min((c - 2 for cs, needs in zip(caps, self._need, strict=True)
+        self._room = min((c - 2 for cs, needs in zip(caps, full, strict=True)
                           for c, need in zip(cs, needs, strict=True) if c < need),
                          default=_LIMIT)
+        if rcap < self._keep:  # (a power of two at least keep is enough)
+            self._room = min(self._room, rcap - 2)
 
     def feed(self, X: np.ndarray) -> np.ndarray:
         """Run the chunk ``X`` (channels in `channels` order x samples, finite): the
@@ -256,25 +287,24 @@ class Program:
             from . import monitor_program
 
             self._kernel = monitor_program
-        k = self._kernel
         m = X.shape[1]
-        pv = np.empty((self.nodes.shape[0], m))
-        node, j, division = k.predicates(self.nodes, self.eops, self.eargs, self.econst, X,
-                                         pv, self._stack)
+        if self.received + m > self._room or m > self._chunk:  # a new layout, same state
+            self._grow(self.received + m, max(m, self._chunk))
+        pv, out, stack = (self._pv1, self._out1, self._stack1) if m == 1 else (
+            np.empty((self.nodes.shape[0], m)), np.empty(m), np.empty((self._depth + 1, m)))
+        count, node, j, division = self._kernel.step(
+            self.nodes, self.kids, self.eops, self.eargs, self.econst, stack, X, pv,
+            self.received, self.buf, self.nvals, self.widx, self.wval, self.ws, self.sstate,
+            out, self.ring)
         if node >= 0:
             sample = {c: float(X[i, j]) for i, c in enumerate(self.channels)}
             why = "a division by zero or overflow" if division else "it overflows float64"
             raise EvaluationError(f"predicate {self.texts[node]!r} is not finite on the "
                                   f"sample {sample} (sample {self.received + j}: {why})")
-        if self.received + m > self._room:
-            self._grow(self.received + m)
-        out = np.empty(m)
-        count = k.run(self.nodes, self.kids, pv, self.received, self.buf, self.nvals,
-                      self.widx, self.wval, self.ws, self.sstate, out)
         self.received += m
-        return out[:count]
+        return out[:count].copy() if m == 1 else out[:count]
 
 
-def build(f: Formula, dt: float, expr: Any = None) -> Program:
-    """The compiled program of ``f`` (``expr`` is accepted for compatibility)."""
-    return Program(f, dt)
+def build(f: Formula, dt: float, keep: int = 1) -> Program:
+    """The compiled program of ``f``, keeping the last ``keep`` samples."""
+    return Program(f, dt, keep)
