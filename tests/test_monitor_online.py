@@ -267,3 +267,44 @@ def test_long_windows_and_mixed_chunk_sizes():
     assert start == n
     np.testing.assert_array_equal([v.value for v in got], sig.values[: sig.n_complete])
     assert len(got) == sig.n_complete == n - mon.horizon
+
+
+@pytest.mark.parametrize(("metric", "params"), [("lse", {"k": 5.0}), ("smooth", {}),
+                                                ("agm", {}), ("new", {}), ("avg", {})])
+def test_window_route_is_within_the_documented_bound(metric, params):
+    """Issue 27 item 15: the window route's sums start at the window's first sample, so
+    a value can differ from the offline signal's in its last bits. docs/monitoring.md
+    states the bound: |online - offline| <= 8 eps max(S, |offline|), S the largest
+    predicate magnitude on the trace (measured: at most 2 eps S on these cases, about
+    one value in 15 differing at all for lse)."""
+    from stlopt.properties.generate import random_formula
+    from stlopt.stl.transforms import predicates
+
+    rng, nrng = random.Random(7), np.random.default_rng(7)
+    eps = np.finfo(float).eps
+    differing = checked = 0
+    for _ in range(80):
+        f = random_formula(rng, depth=3, dt=DT)
+        data = {k: np.clip(v, -3, 3) for k, v in
+                random_trace_arrays(nrng, int(nrng.integers(5, 60))).items()}
+        tr = stlopt.Trace.from_arrays(dt=DT, bounds=BOUNDS, **data)
+        try:
+            sig = stlopt.robustness(f, tr, metric, at="all", **params)
+            mon = Monitor(f, metric, dt=DT, bounds=BOUNDS, **params)
+        except stlopt.Error:
+            continue
+        S = max(float(np.max(np.abs(stlopt.robustness(p, tr, at="all").values)))
+                for p in predicates(f))
+        want = np.asarray(sig.values)[: sig.n_complete]
+        for chunk in (1, 4):
+            got = np.array([v.value for v in feed(Monitor(f, metric, dt=DT, bounds=BOUNDS,
+                                                          **params), data, chunk)])
+            finite = np.isfinite(want)
+            np.testing.assert_array_equal(got[~finite], want[~finite])
+            diff = np.abs(got[finite] - want[finite])
+            bound = 8 * eps * np.maximum(S, np.abs(want[finite]))
+            assert (diff <= bound).all(), (f, (diff / (eps * np.maximum(S, 1e-300))).max())
+            differing += int((diff > 0).sum())
+        checked += 1
+        del mon
+    assert checked >= 20

@@ -1,19 +1,22 @@
 """`Monitor`: robustness online, sample by sample or in chunks, as values become known.
 
-A future-time formula's value at sample k reads samples k .. k + H (H its horizon in
-samples, docs/semantics.md section 1.4) and nothing else, so it is determined as soon
-as sample k + H has arrived, and only the last H + 1 samples need to be kept. The
-monitor keeps exactly those and evaluates the pending values with the offline
-evaluator on that window: the values are the offline signal's by construction (one
-implementation of every metric, not a second, online one to keep in step), for
-every metric whose value at k reads only that window.
+A formula's value at sample k reads samples k - P .. k + H (H its horizon in samples,
+docs/semantics.md section 1.4; P how far its past-time operators reach back, section
+3.1) and nothing else, so it is determined as soon as sample k + H has arrived (past
+operators add no delay), and only the samples those reads cover need to be kept.
 
-Two routes. Space robustness on formulas without until / release streams through
-`semantics/kernels/streaming.py`: O(1) amortised per sample (monotonic deques), the
-same floats. Every other case (the other metrics, until, release) re-evaluates the
-window: an update that brings m samples evaluates a window of H + m samples, O(H + m)
-vectorised work for m values, so O(1) amortised per sample when updates come in
-chunks of at least H samples and O(H) per sample when they come one at a time.
+Two routes. Space robustness streams through the compiled program of
+`semantics/kernels/streaming.py`: every operator, O(1) amortised per sample (until and
+release O(b)), the offline signal's floats bit for bit, one numba call per update or
+chunk. The other metrics re-evaluate the window with the offline evaluator (one
+implementation of every metric, not a second online one to keep in step): an update
+that brings m samples evaluates P + H + m samples, so O(1) amortised per sample when
+updates come in chunks of at least P + H samples and O(P + H) per sample one at a time.
+Their window sums start at the window's first sample, so the last bits of a value can
+differ from the offline signal's (docs/monitoring.md states the bound a test checks).
+
+Every check, and every predicate, runs before any state changes: a refused update
+(an error) leaves the monitor exactly as it was.
 
 Before a value is determined, `held` gives the value it would have if every channel
 held its last sample to the horizon: a provisional value that becomes the value once
