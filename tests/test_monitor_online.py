@@ -308,3 +308,21 @@ def test_window_route_is_within_the_documented_bound(metric, params):
         checked += 1
         del mon
     assert checked >= 20
+
+
+def test_the_monitor_command_names_a_binary_or_oversized_input(tmp_path, capsys):
+    """Issue 27 item 8: one line naming the file and the line, exit 1, no traceback."""
+    from stlopt.cli import main
+
+    binary = tmp_path / "blob.csv"
+    binary.write_bytes(b"t,x\n0,1\n\xd0\xff\x00\x01garbage\n")
+    assert main(["monitor", "F[0, 1] x > 0.5", "--input", str(binary)]) == 1
+    err = capsys.readouterr().err
+    assert "blob.csv: not UTF-8 text (a binary file?)" in err and "Traceback" not in err
+    big = tmp_path / "big.csv"
+    big.write_text("t,x\n0," + "1" * 200_000 + "\n")
+    assert main(["monitor", "F[0, 1] x > 0.5", "--input", str(big)]) == 1
+    err = capsys.readouterr().err
+    assert "big.csv: line 2: field larger than field limit" in err
+    assert main(["monitor", "F[0.1,0.2] x > 0.5", "--dt", "0.25", "--input", str(big)]) == 1
+    assert "holds no sample at dt = 0.25" in capsys.readouterr().err

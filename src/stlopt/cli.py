@@ -722,6 +722,24 @@ def _monitor_args(p: argparse.ArgumentParser) -> None:
                    help="read samples from this file instead of standard input")
 
 
+def _csv_rows(reader: Any, where: str) -> Any:
+    """The reader's rows; a file that is not UTF-8 text (a binary) or a field past the
+    csv module's limit is one error naming the line, not a traceback."""
+    import csv
+
+    while True:
+        try:
+            yield next(reader)
+        except StopIteration:
+            return
+        except UnicodeDecodeError:
+            raise UsageError(f"{where}: not UTF-8 text (a binary file?); give a CSV file of "
+                             "numbers") from None
+        except csv.Error as exc:
+            raise UsageError(f"{where}: line {reader.line_num}: {exc} (not a CSV of "
+                             "numbers?)") from None
+
+
 def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     """Reads CSV lines (a header first) and writes ``t,value`` lines as each value
     becomes known, flushing each: usable at the end of a pipe from a running robot."""
@@ -737,7 +755,7 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
     except OSError as exc:
         raise UsageError(f"cannot read {args.input}: {exc.strerror or exc}") from None
     params, bounds = _parse_params(args.param), _parse_bounds(args.bounds)
-    rows = csv.reader(stream)
+    rows = _csv_rows(csv.reader(stream), where)
     try:
         header = [h.strip().lstrip("\ufeff") for h in next(rows)]
     except StopIteration:
