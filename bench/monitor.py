@@ -1,15 +1,23 @@
-"""Online monitoring: stlopt's `Monitor` beside RTAMT's discrete-time online monitor.
+"""Online monitoring: stlopt's `Monitor` beside mstlo-python and RTAMT's online monitor.
 
-    python bench/monitor.py [--samples 6000] [--repeat 3]
+    python bench/monitor.py [--samples 3000] [--repeat 3] [--windows 10,100,1000,10000]
+                            [--peers mstlo,rtamt]
 
-The paper's specification (horizon 15 s = 1500 samples at 100 Hz) on a smooth random
-(x, y) trace. RTAMT monitors a bounded-future formula online by "pastifying" it (each
-value comes out H samples late, as ours do); its Python monitor is fed one sample per
-`update`. Ours is fed one sample per update, then in chunks, on both of its routes
-(streaming: O(1) per sample; window: O(H + m) per update of m samples). The table gives the
-per-update latency (mean and 99th percentile, microseconds), the throughput in
-samples per second, and whether the values equal the offline signal (space
-robustness, to 1e-9). Run it on an otherwise idle machine; the load is printed.
+Rows: mstlo's synthetic shapes (``G[0, w] x > 0.5``, ``F[0, w] x > 0.5`` and
+``x > 0.5 U[0, w] y > 0.2``, the window w stated in samples on each row) and the paper's
+specification (horizon 1500 samples at 100 Hz), space robustness, time in samples
+(dt = 1, so every monitor sees the same integer time stamps and intervals). For each:
+
+- stlopt ``update`` (one sample per call) and ``update_many`` (chunks of 1000 samples);
+- mstlo-python (a Rust monitor; ``update(signal, value, t)``, one call per channel per
+  sample; DelayedQuantitative semantics, Incremental algorithm), if it is importable;
+- RTAMT's discrete-time online monitor (Python), pastified, one ``update`` per sample,
+  if rtamt is installed (slow: run on fewer samples with ``--rtamt-samples``).
+
+Latency is per sample (a call per channel for mstlo counts as one sample), mean and
+99th percentile in microseconds; throughput in samples per second; every row's values
+are compared with the offline signal (to 1e-9). The load average is printed: the
+machine is shared, so compare rows of one run, not runs.
 """
 
 from __future__ import annotations
@@ -17,59 +25,113 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 import stlopt
 from stlopt.monitor import Monitor
 
-SPEC = """
-A := 0.60 < x < 0.70 & 0.15 < y < 0.25;
-B := 0.35 < x < 0.45 & -0.05 < y < 0.05;
-C := 0.55 < x < 0.65 & -0.25 < y < -0.15;
-F[3, 4] A & F[8, 10] B & F[13, 15] C
-"""
-DT = 0.01
+PAPER = ("F[300, 400] (0.60 < x < 0.70 & 0.15 < y < 0.25) & "
+         "F[800, 1000] (0.35 < x < 0.45 & -0.05 < y < 0.05) & "
+         "F[1300, 1500] (0.55 < x < 0.65 & -0.25 < y < -0.15)")
 
 
-def rtamt_text() -> str:
-    def region(xl, xh, yl, yh):
+def shapes(windows: list[int]) -> list[tuple[str, str, str, str]]:
+    """(row name, stlopt text, mstlo text, RTAMT text) for each shape and window."""
+    rows = []
+    for w in windows:
+        rows.append((f"G, w = {w}", f"G[0, {w}] x > 0.5", f"G[0, {w}](x > 0.5)",
+                     f"always[0:{w}] (x > 0.5)"))
+        rows.append((f"F, w = {w}", f"F[0, {w}] x > 0.5", f"F[0, {w}](x > 0.5)",
+                     f"eventually[0:{w}] (x > 0.5)"))
+        rows.append((f"until, w = {w}", f"x > 0.5 U[0, {w}] y > 0.2",
+                     f"(x > 0.5) U[0, {w}] (y > 0.2)",
+                     f"(x > 0.5) until[0:{w}] (y > 0.2)"))
+
+    def region(xl, xh, yl, yh, style):
+        if style == "mstlo":
+            return f"(x > {xl} && x < {xh} && y > {yl} && y < {yh})"
         return f"((x > {xl}) and (x < {xh}) and (y > {yl}) and (y < {yh}))"
 
-    return (f"(eventually[300:400] {region(0.60, 0.70, 0.15, 0.25)}) and "
-            f"(eventually[800:1000] {region(0.35, 0.45, -0.05, 0.05)}) and "
-            f"(eventually[1300:1500] {region(0.55, 0.65, -0.25, -0.15)})")
+    def paper(style):
+        op = "F" if style == "mstlo" else "eventually"
+        iv = (lambda a, b: f"[{a}, {b}]") if style == "mstlo" else (lambda a, b: f"[{a}:{b}]")
+        join = " && " if style == "mstlo" else " and "
+        return join.join([f"({op}{iv(300, 400)} {region(0.60, 0.70, 0.15, 0.25, style)})",
+                          f"({op}{iv(800, 1000)} {region(0.35, 0.45, -0.05, 0.05, style)})",
+                          f"({op}{iv(1300, 1500)} {region(0.55, 0.65, -0.25, -0.15, style)})"])
+
+    rows.append(("paper spec (H = 1500)", PAPER, paper("mstlo"), paper("rtamt")))
+    return rows
 
 
 def trace(n: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(0)
-    t = np.arange(n) * DT
+    t = np.arange(n) * 0.01
     x = 0.5 + 0.15 * np.sin(0.31 * t + 1.0) + 0.01 * rng.normal(size=n)
     y = 0.2 * np.sin(0.53 * t + 2.0) + 0.01 * rng.normal(size=n)
     return x, y
 
 
-def run_ours(x: np.ndarray, y: np.ndarray, chunk: int, route: str = "auto"
-             ) -> tuple[list[float], np.ndarray]:
-    mon = Monitor(SPEC, "space", dt=DT, route=route)
+def run_update(spec: str, x: np.ndarray, y: np.ndarray) -> tuple[list[float], list[float]]:
+    mon = Monitor(spec, dt=1.0)
+    reads = mon.channels
     lat, values = [], []
-    t = np.arange(x.size) * DT
-    for start in range(0, x.size, chunk):
-        s = slice(start, start + chunk)
-        t0 = time.perf_counter()
-        out = mon.update_many(t=t[s], x=x[s], y=y[s])
-        lat.append(time.perf_counter() - t0)
+    xs, ys = x.tolist(), y.tolist()
+    clock = time.perf_counter
+    for i in range(len(xs)):
+        kw = {"x": xs[i], "y": ys[i]} if len(reads) == 2 else {"x": xs[i]}
+        t0 = clock()
+        out = mon.update(float(i), **kw)
+        lat.append(clock() - t0)
         values += [v.value for v in out]
-    return lat, np.array(values)
+    return lat, values
 
 
-def run_rtamt(x: np.ndarray, y: np.ndarray, horizon: int) -> tuple[list[float], np.ndarray]:
+def run_many(spec: str, x: np.ndarray, y: np.ndarray, chunk: int = 1000
+             ) -> tuple[list[float], list[float]]:
+    mon = Monitor(spec, dt=1.0)
+    two = len(mon.channels) == 2
+    t = np.arange(x.size, dtype=float)
+    lat, values = [], []
+    for s in range(0, x.size, chunk):
+        sl = slice(s, s + chunk)
+        kw = {"x": x[sl], "y": y[sl]} if two else {"x": x[sl]}
+        t0 = time.perf_counter()
+        out = mon.update_many(t=t[sl], **kw)
+        lat.append((time.perf_counter() - t0) / (min(s + chunk, x.size) - s))
+        values += [v.value for v in out]
+    return lat, values
+
+
+def run_mstlo(text: str, x: np.ndarray, y: np.ndarray, two: bool
+              ) -> tuple[list[float], list[float]]:
+    import mstlo_python
+
+    mon = mstlo_python.Monitor(mstlo_python.parse_formula(text), semantics="DelayedQuantitative")
+    lat, values = [], []
+    xs, ys = x.tolist(), y.tolist()
+    clock = time.perf_counter
+    for i in range(len(xs)):
+        t0 = clock()
+        outs = [mon.update("x", xs[i], float(i))]
+        if two:
+            outs.append(mon.update("y", ys[i], float(i)))
+        lat.append(clock() - t0)
+        for out in outs:
+            values += [float(v) for _, v in out.verdicts()]
+    return lat, values
+
+
+def run_rtamt(text: str, x: np.ndarray, y: np.ndarray, horizon: int
+              ) -> tuple[list[float], list[float]]:
     import rtamt
 
     spec = rtamt.StlDiscreteTimeOnlineSpecification()
     spec.declare_var("x", "float")
     spec.declare_var("y", "float")
-    spec.spec = rtamt_text()
+    spec.spec = text
     spec.parse()
     spec.pastify()
     lat, values = [], []
@@ -79,48 +141,82 @@ def run_rtamt(x: np.ndarray, y: np.ndarray, horizon: int) -> tuple[list[float], 
         lat.append(time.perf_counter() - t0)
         if i >= horizon:  # the pastified value at i is the formula's at i - H
             values.append(v)
-    return lat, np.array(values)
+    return lat, values
+
+
+def best_of(fn: Callable[[], tuple[list[float], list[float]]], repeat: int
+            ) -> tuple[float, list[float], list[float]]:
+    best = None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        lat, values = fn()
+        wall = time.perf_counter() - start
+        if best is None or wall < best[0]:
+            best = (wall, lat, values)
+    assert best is not None
+    return best
+
+
+def importable(name: str) -> bool:
+    try:
+        __import__(name)
+    except ImportError:
+        return False
+    return True
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--samples", type=int, default=6000)
+    ap.add_argument("--samples", type=int, default=3000)
+    ap.add_argument("--rtamt-samples", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--windows", default="10,100,1000,10000")
+    ap.add_argument("--peers", default="mstlo,rtamt")
+    ap.add_argument("--paper-only", action="store_true")
     args = ap.parse_args()
-    x, y = trace(args.samples)
-    tr = stlopt.Trace.from_arrays(dt=DT, x=x, y=y)
-    sig = stlopt.robustness(SPEC, tr, "space", at="all")
-    want = np.asarray(sig.values)[: sig.n_complete]
-    horizon = Monitor(SPEC, dt=DT).horizon
-    rows = []
-    runs = [("stlopt Monitor, streaming", lambda: run_ours(x, y, 1), 1),
-            ("stlopt Monitor, streaming", lambda: run_ours(x, y, 100), 100),
-            ("stlopt Monitor, window", lambda: run_ours(x, y, 1, "window"), 1),
-            ("stlopt Monitor, window", lambda: run_ours(x, y, 100, "window"), 100),
-            ("stlopt Monitor, window", lambda: run_ours(x, y, 1500, "window"), 1500),
-            ("RTAMT online (Python), 1 sample / update", lambda: run_rtamt(x, y, horizon), 1)]
-    for name, fn, chunk in runs:
-        best = None
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            lat, values = fn()
-            wall = time.perf_counter() - start
-            if best is None or wall < best[0]:
-                best = (wall, lat, values)
-        wall, lat, values = best
-        n = min(values.size, want.size)
-        same = values.size == want.size and np.allclose(values[:n], want[:n], rtol=0, atol=1e-9)
-        lat_us = np.array(lat) * 1e6
-        rows.append((name, chunk, lat_us.mean(), np.percentile(lat_us, 99),
-                     args.samples / wall, "yes" if same else f"NO ({values.size} values)"))
-    load = os.getloadavg()[0]
-    print(f"paper spec, horizon {horizon} samples, {args.samples} samples, best of "
-          f"{args.repeat}; load average {load:.2f} on {os.cpu_count()} cores\n")
-    print("| monitor | samples / update | latency mean (us) | latency p99 (us) | "
+    windows = [int(w) for w in args.windows.split(",") if w]
+    peers = [p for p in args.peers.split(",") if p]
+    have_mstlo = "mstlo" in peers and importable("mstlo_python")
+    have_rtamt = "rtamt" in peers and importable("rtamt")
+    rows = shapes(windows)
+    if args.paper_only:
+        rows = rows[-1:]
+    table = []
+    load0 = os.getloadavg()[0]
+    for name, ours, mstlo_text, rtamt_text in rows:
+        n = args.samples
+        two = "y" in stlopt.stl.channels(stlopt.parse(ours))
+        x, y = trace(n)
+        sig = stlopt.robustness(ours, stlopt.Trace.from_arrays(dt=1.0, x=x, y=y), at="all")
+        want = np.asarray(sig.values)[: sig.n_complete]
+        horizon = Monitor(ours, dt=1.0).horizon
+        runs = [("stlopt update", lambda: run_update(ours, x, y), n),
+                ("stlopt update_many (1000)", lambda: run_many(ours, x, y), n)]
+        if have_mstlo:
+            runs.append(("mstlo-python 0.2.2", lambda: run_mstlo(mstlo_text, x, y, two), n))
+        if have_rtamt and horizon < args.rtamt_samples:
+            m = args.rtamt_samples
+            runs.append(("RTAMT online (Python)",
+                         lambda: run_rtamt(rtamt_text, x[:m], y[:m], horizon), m))
+        for who, fn, count in runs:
+            wall, lat, values = best_of(fn, args.repeat)
+            ref = want[: len(values)] if count == n else np.asarray(stlopt.robustness(
+                ours, stlopt.Trace.from_arrays(dt=1.0, x=x[:count], y=y[:count]),
+                at="all").values)[: max(count - horizon, 0)]
+            got = np.asarray(values, dtype=float)
+            same = got.size == ref.size and np.allclose(got, ref, rtol=0, atol=1e-9)
+            lat_us = np.asarray(lat) * 1e6
+            table.append((name, who, lat_us.mean(), np.percentile(lat_us, 99), count / wall,
+                          "yes" if same else f"NO ({got.size} values, {ref.size} expected)"))
+    load1 = os.getloadavg()[0]
+    print(f"{args.samples} samples a row (RTAMT: {args.rtamt_samples}), best of {args.repeat}; "
+          f"load average {load0:.2f} at the start, {load1:.2f} at the end, on "
+          f"{os.cpu_count()} cores\n")
+    print("| formula (window in samples) | monitor | latency / sample mean (us) | p99 (us) | "
           "samples / s | values = offline |")
-    print("|---|---:|---:|---:|---:|---|")
-    for name, chunk, mean, p99, rate, same in rows:
-        print(f"| {name} | {chunk} | {mean:,.0f} | {p99:,.0f} | {rate:,.0f} | {same} |")
+    print("|---|---|---:|---:|---:|---|")
+    for name, who, mean, p99, rate, same in table:
+        print(f"| {name} | {who} | {mean:,.2f} | {p99:,.2f} | {rate:,.0f} | {same} |")
 
 
 if __name__ == "__main__":

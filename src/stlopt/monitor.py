@@ -32,8 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -55,9 +54,9 @@ class MonitorError(Error, ValueError):
     """A sample the monitor cannot take (off the time grid, a missing channel, NaN)."""
 
 
-@dataclass(frozen=True)
-class Verdict:
-    """The value at one sample time, known from ``known_at`` (the last sample it reads)."""
+class Verdict(NamedTuple):
+    """The value at one sample time, known from ``known_at`` (the last sample it reads).
+    (A named tuple: made per value, it must be cheap.)"""
 
     t: float
     value: float
@@ -135,7 +134,9 @@ class Monitor:
             self.route = "streaming"
             # the program keeps the samples `held` reads, too
             self._prog = build(self.formula, self.dt, self.horizon + self.past + 1)
-            self._x1 = np.empty((len(self.channels), 1))  # one sample's column
+        self._fast = self.route == "streaming" and bool(self.channels)
+        self._tol = _TIME_RTOL * self.dt  # the fast path's grid check (small times)
+        self._late = self.horizon * self.dt
 
     def __repr__(self) -> str:
         return (f"Monitor({str(self.formula)!r}, metric={self.metric!r}, dt={self.dt}, "
@@ -151,7 +152,7 @@ class Monitor:
 
     def update(self, t: float, **channels: float) -> list[Verdict]:
         """One sample at time ``t``: a number per channel."""
-        if self.route == "streaming" and self.t0 is not None:
+        if self._fast and self.t0 is not None:
             # the fast path: plain floats; anything unusual takes the checked path
             try:
                 tf = float(t)
@@ -159,19 +160,18 @@ class Monitor:
             except (KeyError, TypeError, ValueError):
                 return self._update(t, channels, True)
             expect = self.t0 + self.n * self.dt
-            if (abs(tf - expect) <= _TIME_RTOL * self.dt + 8 * math.ulp(expect)
-                    and all(map(math.isfinite, row)) and math.isfinite(tf)):
-                x1 = self._x1
-                for i, v in enumerate(row):
-                    x1[i, 0] = v
-                values = self._prog.feed(x1)  # raises before any change
+            # a non-finite value makes the sum non-finite; then the checked path decides
+            if abs(tf - expect) <= self._tol and math.isfinite(sum(row)):
+                prog = self._prog
+                prog.x1[:, 0] = row
+                count = prog.feed1()  # raises before any change
                 self.n += 1
-                if not values.size:
+                if not count:
                     return []
                 k = self.emitted
                 self.emitted += 1
                 t_k = self.t0 + k * self.dt
-                return [Verdict(t_k, float(values[0]), t_k + self.horizon * self.dt)]
+                return [Verdict(t_k, float(prog._out1[0]), t_k + self._late)]
         return self._update(t, channels, True)
 
     def update_many(self, t: Any, **channels: Any) -> list[Verdict]:

@@ -208,9 +208,9 @@ class Program:
         self.ring = np.zeros((len(self.channels), 0))
         self._room = -1  # samples the buffers hold room for
         self._chunk = 1  # the longest chunk the rings hold room for
-        self._kernel: Any = None
         self._pv1 = np.empty((n, 1))  # scratch of one-sample updates
         self._out1 = np.empty(1)
+        self.x1 = np.zeros((len(self.channels), 1))  # the one sample of `feed1`
         self._grow(16, 1)
 
     def recent(self, count: int) -> dict[str, np.ndarray]:
@@ -278,31 +278,58 @@ class Program:
                          default=_LIMIT)
         if rcap < self._keep:  # (a power of two at least keep is enough)
             self._room = min(self._room, rcap - 2)
+        self._bind()
 
     def feed(self, X: np.ndarray) -> np.ndarray:
         """Run the chunk ``X`` (channels in `channels` order x samples, finite): the
         root's new values, in sample order. A predicate that is not finite raises
         `EvaluationError` before any state changes."""
-        if self._kernel is None:
-            from . import monitor_program
-
-            self._kernel = monitor_program
         m = X.shape[1]
+        if m == 1:
+            self.x1[:, 0] = X[:, 0]
+            return self._out1[:self.feed1()].copy()
         if self.received + m > self._room or m > self._chunk:  # a new layout, same state
             self._grow(self.received + m, max(m, self._chunk))
-        pv, out, stack = (self._pv1, self._out1, self._stack1) if m == 1 else (
-            np.empty((self.nodes.shape[0], m)), np.empty(m), np.empty((self._depth + 1, m)))
-        count, node, j, division = self._kernel.step(
+        pv, out, stack = (np.empty((self.nodes.shape[0], m)), np.empty(m),
+                          np.empty((self._depth + 1, m)))
+        count, node, j, division = self._kernel().step(
             self.nodes, self.kids, self.eops, self.eargs, self.econst, stack, X, pv,
             self.received, self.buf, self.nvals, self.widx, self.wval, self.ws, self.sstate,
             out, self.ring)
         if node >= 0:
-            sample = {c: float(X[i, j]) for i, c in enumerate(self.channels)}
-            why = "a division by zero or overflow" if division else "it overflows float64"
-            raise EvaluationError(f"predicate {self.texts[node]!r} is not finite on the "
-                                  f"sample {sample} (sample {self.received + j}: {why})")
+            raise self._error(X, node, j, division)
         self.received += m
-        return out[:count].copy() if m == 1 else out[:count]
+        return out[:count]
+
+    def feed1(self) -> int:
+        """Run the one sample in `x1` (the monitor's fast path: no allocation, one
+        kernel call): how many values came out, in ``_out1[:count]``."""
+        if self.received + 1 > self._room:
+            self._grow(self.received + 1, self._chunk)
+        count, node, j, division = self._step(*self._args1, self.received, *self._args2)
+        if node >= 0:
+            raise self._error(self.x1, node, j, division)
+        self.received += 1
+        return count
+
+    def _kernel(self) -> Any:
+        from . import monitor_program
+
+        return monitor_program
+
+    def _bind(self) -> None:
+        """The kernel's arguments for one-sample updates (after each re-layout)."""
+        self._step = self._kernel().step
+        self._args1 = (self.nodes, self.kids, self.eops, self.eargs, self.econst,
+                       self._stack1, self.x1, self._pv1)
+        self._args2 = (self.buf, self.nvals, self.widx, self.wval, self.ws, self.sstate,
+                       self._out1, self.ring)
+
+    def _error(self, X: np.ndarray, node: int, j: int, division: int) -> EvaluationError:
+        sample = {c: float(X[i, j]) for i, c in enumerate(self.channels)}
+        why = "a division by zero or overflow" if division else "it overflows float64"
+        return EvaluationError(f"predicate {self.texts[node]!r} is not finite on the sample "
+                               f"{sample} (sample {self.received + j}: {why})")
 
 
 def build(f: Formula, dt: float, keep: int = 1) -> Program:
