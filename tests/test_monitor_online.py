@@ -326,3 +326,28 @@ def test_the_monitor_command_names_a_binary_or_oversized_input(tmp_path, capsys)
     assert "big.csv: line 2: field larger than field limit" in err
     assert main(["monitor", "F[0.1,0.2] x > 0.5", "--dt", "0.25", "--input", str(big)]) == 1
     assert "holds no sample at dt = 0.25" in capsys.readouterr().err
+
+
+def test_stl_reward_with_an_enormous_horizon_costs_the_episode():
+    """Issue 27 item 11, the reward side: STLReward's step and terminal modes under space
+    robustness pay for the episode's samples, not the horizon's (F[0, 1e300] used to
+    allocate the horizon); a counting metric is one clear error."""
+    gymnasium = pytest.importorskip("gymnasium")
+    from tests.test_gym_reward import Integrator, episode
+
+    from stlopt.gym_reward import STLReward
+
+    for mode in ("step", "terminal"):
+        env = STLReward(gymnasium.wrappers.TimeLimit(Integrator(), 4), "F[0, 1e300] x > 1.5",
+                        channels={"x": 0}, mode=mode)
+        started = time.perf_counter()
+        _, infos = episode(env, [1, 1, 1, 1])
+        assert time.perf_counter() - started < 5
+        # x = 0, 1, 2, 3, 4 held for ever: F reads them all, max 4 - 1.5
+        assert infos[-1]["stl_robustness"] == 2.5
+        if mode == "step":
+            assert [i["stl_robustness"] for i in infos] == [-1.5, -0.5, 0.5, 1.5, 2.5]
+    env = STLReward(gymnasium.wrappers.TimeLimit(Integrator(), 4), "F[0, 1e300] x > 1.5",
+                    channels={"x": 0}, metric="lse", mode="step")
+    with pytest.raises(stlopt.Error, match="every held sample counts"):
+        episode(env, [1])

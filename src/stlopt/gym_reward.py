@@ -212,7 +212,7 @@ class STLReward(gymnasium.Wrapper):
                                        "the robustness of a trace needs finite values")
         n = self._n
         if n == 0:
-            cap = max(self.horizon + 1, 64)
+            cap = max(min(self.horizon + 1, 4096), 64)  # doubles as the episode goes on
             self._buf = {c: np.empty(cap) for c in self.sources}
         elif n == next(iter(self._buf.values())).shape[0]:
             self._buf = {c: np.concatenate([b, np.empty(b.shape[0])])
@@ -235,10 +235,24 @@ class STLReward(gymnasium.Wrapper):
 
     def _value(self, n: int) -> float:
         """Robustness at the first sample of the first ``n`` recorded samples, padded to
-        the horizon by holding the last one."""
-        chans = hold_last({c: b[:n] for c, b in self._buf.items()}, self.horizon + 1)
+        the horizon by holding the last one. Under space robustness the padding stops
+        where the held tail can no longer change the value (`monitor.held_formula`), so
+        the cost is the episode's, not the horizon's; other metrics count every held
+        sample and are refused past `monitor.HELD_LIMIT` samples."""
+        from .monitor import HELD_LIMIT, held_formula
+
+        formula, horizon = self.formula, self.horizon
+        if self.metric == "space":
+            formula = held_formula(formula, n - 1, self.dt)
+            horizon = horizon_samples(formula, self.dt)
+        if horizon + 1 > HELD_LIMIT:
+            raise STLRewardError(
+                f"the episode's value pads its {n} samples to the horizon, {self.horizon} "
+                f"samples, more than {HELD_LIMIT}: under {self.metric!r} every held sample "
+                "counts; shorten the formula's intervals or use space robustness")
+        chans = hold_last({c: b[:n] for c, b in self._buf.items()}, horizon + 1)
         tr = Trace(chans, dt=self.dt, bounds=self.bounds)
-        return float(evaluate(self.formula, tr, self._sem, metric_name=self.metric))
+        return float(evaluate(formula, tr, self._sem, metric_name=self.metric))
 
     def _prefix_value(self) -> float:
         """``rho_t`` of the step mode: the monitor's held value of sample 0, then its

@@ -163,7 +163,9 @@ class Monitor:
             # a non-finite value makes the sum non-finite; then the checked path decides
             if abs(tf - expect) <= self._tol and math.isfinite(sum(row)):
                 prog = self._prog
-                prog.x1[:, 0] = row
+                x1 = prog.x1
+                for i, v in enumerate(row):
+                    x1[i, 0] = v
                 count = prog.feed1()  # raises before any change
                 self.n += 1
                 if not count:

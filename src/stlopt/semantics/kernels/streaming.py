@@ -306,7 +306,11 @@ class Program:
         kernel call): how many values came out, in ``_out1[:count]``."""
         if self.received + 1 > self._room:
             self._grow(self.received + 1, self._chunk)
-        count, node, j, division = self._step(*self._args1, self.received, *self._args2)
+        a = self._args1
+        b = self._args2
+        count, node, j, division = self._step(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7],
+                                              self.received, b[0], b[1], b[2], b[3], b[4],
+                                              b[5], b[6], b[7])
         if node >= 0:
             raise self._error(self.x1, node, j, division)
         self.received += 1
