@@ -8,7 +8,8 @@ Rows: mstlo's synthetic shapes (``G[0, w] x > 0.5``, ``F[0, w] x > 0.5`` and
 specification (horizon 1500 samples at 100 Hz), space robustness, time in samples
 (dt = 1, so every monitor sees the same integer time stamps and intervals). For each:
 
-- stlopt ``update`` (one sample per call) and ``update_many`` (chunks of 1000 samples);
+- stlopt ``update`` (one sample per call), ``update_many`` (chunks of 1000 samples, a
+  Verdict per value) and ``update_arrays`` (chunks of ``--chunk``, arrays out);
 - mstlo-python (a Rust monitor; ``update(signal, value, t)``, one call per channel per
   sample; DelayedQuantitative semantics, Incremental algorithm), if it is importable;
 - RTAMT's discrete-time online monitor (Python), pastified, one ``update`` per sample,
@@ -26,6 +27,7 @@ import argparse
 import os
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -89,8 +91,9 @@ def run_update(spec: str, x: np.ndarray, y: np.ndarray) -> tuple[list[float], li
     return lat, values
 
 
-def run_many(spec: str, x: np.ndarray, y: np.ndarray, chunk: int = 1000
-             ) -> tuple[list[float], list[float]]:
+def run_many(spec: str, x: np.ndarray, y: np.ndarray, chunk: int = 1000,
+             arrays: bool = False) -> tuple[list[float], list[float]]:
+    """``update_many`` (a Verdict per value) or ``update_arrays`` (arrays out)."""
     mon = Monitor(spec, dt=1.0)
     two = len(mon.channels) == 2
     t = np.arange(x.size, dtype=float)
@@ -99,9 +102,12 @@ def run_many(spec: str, x: np.ndarray, y: np.ndarray, chunk: int = 1000
         sl = slice(s, s + chunk)
         kw = {"x": x[sl], "y": y[sl]} if two else {"x": x[sl]}
         t0 = time.perf_counter()
-        out = mon.update_many(t=t[sl], **kw)
+        if arrays:
+            out = mon.update_arrays(t=t[sl], **kw)[1]
+        else:
+            out = [v.value for v in mon.update_many(t=t[sl], **kw)]
         lat.append((time.perf_counter() - t0) / (min(s + chunk, x.size) - s))
-        values += [v.value for v in out]
+        values += list(out)
     return lat, values
 
 
@@ -173,6 +179,7 @@ def main() -> None:
     ap.add_argument("--windows", default="10,100,1000,10000")
     ap.add_argument("--peers", default="mstlo,rtamt")
     ap.add_argument("--paper-only", action="store_true")
+    ap.add_argument("--chunk", type=int, default=10000, help="update_arrays' chunk")
     args = ap.parse_args()
     windows = [int(w) for w in args.windows.split(",") if w]
     peers = [p for p in args.peers.split(",") if p]
@@ -190,14 +197,16 @@ def main() -> None:
         sig = stlopt.robustness(ours, stlopt.Trace.from_arrays(dt=1.0, x=x, y=y), at="all")
         want = np.asarray(sig.values)[: sig.n_complete]
         horizon = Monitor(ours, dt=1.0).horizon
-        runs = [("stlopt update", lambda: run_update(ours, x, y), n),
-                ("stlopt update_many (1000)", lambda: run_many(ours, x, y), n)]
+        runs = [("stlopt update", partial(run_update, ours, x, y), n),
+                ("stlopt update_many (1000)", partial(run_many, ours, x, y), n),
+                (f"stlopt update_arrays ({args.chunk})",
+                 partial(run_many, ours, x, y, args.chunk, arrays=True), n)]
         if have_mstlo:
-            runs.append(("mstlo-python 0.2.2", lambda: run_mstlo(mstlo_text, x, y, two), n))
+            runs.append(("mstlo-python 0.2.2", partial(run_mstlo, mstlo_text, x, y, two), n))
         if have_rtamt and horizon < args.rtamt_samples:
             m = args.rtamt_samples
             runs.append(("RTAMT online (Python)",
-                         lambda: run_rtamt(rtamt_text, x[:m], y[:m], horizon), m))
+                         partial(run_rtamt, rtamt_text, x[:m], y[:m], horizon), m))
         for who, fn, count in runs:
             wall, lat, values = best_of(fn, args.repeat)
             ref = want[: len(values)] if count == n else np.asarray(stlopt.robustness(

@@ -267,6 +267,13 @@ def test_long_windows_and_mixed_chunk_sizes():
     assert start == n
     np.testing.assert_array_equal([v.value for v in got], sig.values[: sig.n_complete])
     assert len(got) == sig.n_complete == n - mon.horizon
+    for route in ("auto", "window"):  # the array form: the same times and values
+        arr = Monitor(spec, dt=0.1, route=route)
+        ts, vs = zip(*(arr.update_arrays(t=np.arange(a, min(a + 700, n)) * 0.1,
+                                         x=x[a:a + 700], y=y[a:a + 700])
+                       for a in range(0, n, 700)), strict=True)
+        np.testing.assert_array_equal(np.concatenate(vs), sig.values[: sig.n_complete])
+        np.testing.assert_array_equal(np.concatenate(ts), [v.t for v in got])
 
 
 @pytest.mark.parametrize(("metric", "params"), [("lse", {"k": 5.0}), ("smooth", {}),

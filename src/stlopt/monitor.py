@@ -237,28 +237,42 @@ class Monitor:
                                    f"{self.dt:g})")
         return times, X
 
+    def update_arrays(self, t: Any, **channels: Any) -> tuple[np.ndarray, np.ndarray]:
+        """`update_many` as arrays, for throughput: ``(times, values)`` of the values that
+        became known (each known at its time plus the horizon), no object per value."""
+        first, values = self._advance(t, channels, False)
+        return self.t0 + (first + np.arange(values.size)) * self.dt if values.size else \
+            np.empty(0), values
+
     def _update(self, t: Any, channels: Mapping[str, Any], single: bool) -> list[Verdict]:
+        first, values = self._advance(t, channels, single)
+        t0, dt, late = self.t0, self.dt, self.horizon * self.dt
+        return [Verdict(t0 + (first + i) * dt, v, t0 + (first + i) * dt + late)
+                for i, v in enumerate(values.tolist())]
+
+    def _advance(self, t: Any, channels: Mapping[str, Any], single: bool
+                 ) -> tuple[int, np.ndarray]:
+        """Take the chunk (checked first; nothing changes if it is refused): the index
+        of the first new value and the new values."""
         times, X = self._checked(t, channels, single)
+        first = self.emitted
         if times.size == 0:
-            return []
+            return first, np.empty(0)
         t0 = float(times[0]) if self.t0 is None else self.t0
         if self.route == "streaming":
             values = self._prog.feed(X)  # raises before any change
             self.t0 = t0
             self.n += times.size
-            first = self.emitted
             self.emitted += values.size
-            late = self.horizon * self.dt
-            return [Verdict(t0 + (first + i) * self.dt, v, t0 + (first + i) * self.dt + late)
-                    for i, v in enumerate(values.tolist())]
+            return first, values
         new = dict(zip(self.channels, X, strict=True)) if self.channels else {
             "_": np.zeros(times.size)}
         buf = {c: np.concatenate([self._buf[c], new[c]]) for c in self._store}
-        out, state = self._flush(buf, self.n + times.size, t0)  # raises before any change
+        values, state = self._flush(buf, self.n + times.size, t0)  # raises before any change
         self.t0 = t0
         self.n += times.size
         self._buf, self._first, self.emitted = state
-        return out
+        return first, values
 
     def held(self) -> Verdict | None:
         """The value at the first sample not yet determined, if every channel held its
@@ -296,13 +310,13 @@ class Monitor:
         return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
 
     def _flush(self, buf: dict[str, np.ndarray], n: int, t0: float
-               ) -> tuple[list[Verdict], tuple[dict[str, np.ndarray], int, int]]:
+               ) -> tuple[np.ndarray, tuple[dict[str, np.ndarray], int, int]]:
         """The window route: the values that ``n`` samples determine, and the state to
         keep (buffers, their first sample, values emitted), computed without changing
         the monitor."""
         ready = n - self.horizon  # samples 0 .. ready - 1 are determined
         if ready <= self.emitted:
-            return [], (buf, self._first, self.emitted)
+            return np.empty(0), (buf, self._first, self.emitted)
         # from the first sample the first pending value reads to the newest
         lo = max(self.emitted - self.past, 0)
         window = {c: b[lo - self._first:] for c, b in buf.items()}
@@ -310,12 +324,10 @@ class Monitor:
                       bounds={k: v for k, v in self.bounds.items() if k in window})
         sig = robustness(self.formula, trace, self.metric, at="all", **self.params)
         skip, count = self.emitted - lo, ready - self.emitted
-        values = np.asarray(sig.values)[skip:skip + count]
-        out = [Verdict(float(sig.t[skip + i]), float(values[i]),
-                       float(sig.t[skip + i]) + self.horizon * self.dt) for i in range(count)]
+        values = np.asarray(sig.values, dtype=float)[skip:skip + count]
         first = max(ready - self.past, 0)  # value k reads k - P .. k + H: older are done
         kept = {c: b[first - self._first:] for c, b in buf.items()}
-        return out, (kept, first, ready)
+        return values, (kept, first, ready)
 
 
 HELD_LIMIT = 10**7  # samples: the longest padded window `held` builds (80 MB a channel)
