@@ -15,8 +15,9 @@ specification (horizon 1500 samples at 100 Hz), space robustness, time in sample
 - RTAMT's discrete-time online monitor (Python), pastified, one ``update`` per sample,
   if rtamt is installed (slow: run on fewer samples with ``--rtamt-samples``).
 
-Latency is per sample (a call per channel for mstlo counts as one sample), mean and
-99th percentile in microseconds; throughput in samples per second; every row's values
+Latency is per sample (a call per channel for mstlo counts as one sample; a chunk's
+time divided by its samples), median, mean and 99th percentile in microseconds; throughput in
+samples per second of time spent inside the monitors' calls; every row's values
 are compared with the offline signal (to 1e-9). The load average is printed: the
 machine is shared, so compare rows of one run, not runs.
 """
@@ -106,7 +107,8 @@ def run_many(spec: str, x: np.ndarray, y: np.ndarray, chunk: int = 1000,
             out = mon.update_arrays(t=t[sl], **kw)[1]
         else:
             out = [v.value for v in mon.update_many(t=t[sl], **kw)]
-        lat.append((time.perf_counter() - t0) / (min(s + chunk, x.size) - s))
+        size = min(s + chunk, x.size) - s
+        lat += [(time.perf_counter() - t0) / size] * size  # per sample
         values += list(out)
     return lat, values
 
@@ -152,13 +154,14 @@ def run_rtamt(text: str, x: np.ndarray, y: np.ndarray, horizon: int
 
 def best_of(fn: Callable[[], tuple[list[float], list[float]]], repeat: int
             ) -> tuple[float, list[float], list[float]]:
+    """The run with the least time inside the monitor's calls (the throughput's
+    denominator: making the monitor and the bench's own loop are left out)."""
     best = None
     for _ in range(repeat):
-        start = time.perf_counter()
         lat, values = fn()
-        wall = time.perf_counter() - start
-        if best is None or wall < best[0]:
-            best = (wall, lat, values)
+        busy = float(np.sum(lat))
+        if best is None or busy < best[0]:
+            best = (busy, lat, values)
     assert best is not None
     return best
 
@@ -208,24 +211,25 @@ def main() -> None:
             runs.append(("RTAMT online (Python)",
                          partial(run_rtamt, rtamt_text, x[:m], y[:m], horizon), m))
         for who, fn, count in runs:
-            wall, lat, values = best_of(fn, args.repeat)
+            busy, lat, values = best_of(fn, args.repeat)
             ref = want[: len(values)] if count == n else np.asarray(stlopt.robustness(
                 ours, stlopt.Trace.from_arrays(dt=1.0, x=x[:count], y=y[:count]),
                 at="all").values)[: max(count - horizon, 0)]
             got = np.asarray(values, dtype=float)
             same = got.size == ref.size and np.allclose(got, ref, rtol=0, atol=1e-9)
             lat_us = np.asarray(lat) * 1e6
-            table.append((name, who, lat_us.mean(), np.percentile(lat_us, 99), count / wall,
+            table.append((name, who, np.median(lat_us), lat_us.mean(), np.percentile(lat_us, 99),
+                          count / busy,
                           "yes" if same else f"NO ({got.size} values, {ref.size} expected)"))
     load1 = os.getloadavg()[0]
     print(f"{args.samples} samples a row (RTAMT: {args.rtamt_samples}), best of {args.repeat}; "
           f"load average {load0:.2f} at the start, {load1:.2f} at the end, on "
           f"{os.cpu_count()} cores\n")
-    print("| formula (window in samples) | monitor | latency / sample mean (us) | p99 (us) | "
-          "samples / s | values = offline |")
-    print("|---|---|---:|---:|---:|---|")
-    for name, who, mean, p99, rate, same in table:
-        print(f"| {name} | {who} | {mean:,.2f} | {p99:,.2f} | {rate:,.0f} | {same} |")
+    print("| formula (window in samples) | monitor | latency / sample median (us) | mean (us) | "
+          "p99 (us) | samples / s | values = offline |")
+    print("|---|---|---:|---:|---:|---:|---|")
+    for name, who, med, mean, p99, rate, same in table:
+        print(f"| {name} | {who} | {med:,.2f} | {mean:,.2f} | {p99:,.2f} | {rate:,.0f} | {same} |")
 
 
 if __name__ == "__main__":

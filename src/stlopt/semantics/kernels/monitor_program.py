@@ -80,8 +80,22 @@ def predicates(nodes, eops, eargs, econst, X, pv, stack):  # pragma: no cover
     for n in range(nodes.shape[0]):
         if nodes[n, OP] != PRED:
             continue
+        e0 = nodes[n, EXPR0]
+        if nodes[n, EXPR1] - e0 == 3 and eops[e0 + 2] == E_SUB and (
+                (eops[e0] == E_VAR and eops[e0 + 1] == E_CONST)
+                or (eops[e0] == E_CONST and eops[e0 + 1] == E_VAR)):
+            # the common x - c or c - x: one pass, the same operation
+            var_first = eops[e0] == E_VAR
+            ch = eargs[e0] if var_first else eargs[e0 + 1]
+            c = econst[eargs[e0 + 1]] if var_first else econst[eargs[e0]]
+            for j in range(m):
+                v = X[ch, j] - c if var_first else c - X[ch, j]
+                if not np.isfinite(v):
+                    return n, j, 0
+                pv[n, j] = v
+            continue
         top = 0
-        for q in range(nodes[n, EXPR0], nodes[n, EXPR1]):
+        for q in range(e0, nodes[n, EXPR1]):
             op = eops[q]
             if op == E_VAR:
                 ch = eargs[q]
