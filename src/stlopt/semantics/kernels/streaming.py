@@ -61,6 +61,7 @@ _UNARY = {Eventually: EVENTUALLY, Always: ALWAYS, Once: ONCE, Historically: HIST
 _BINARY = {Since: SINCE, Trigger: TRIGGER, Until: UNTIL, Release: RELEASE}
 _ARITH = {"+": E_ADD, "-": E_SUB, "*": E_MUL, "/": E_DIV}
 _LIMIT = 2**62  # a buffer never needs more (offsets are capped there)
+_ENTRY: Any = None  # the one-sample kernel's compiled entry point (`Program._bind`)
 
 
 def _pow2(n: int) -> int:
@@ -322,12 +323,25 @@ class Program:
         return monitor_program
 
     def _bind(self) -> None:
-        """The kernel's arguments for one-sample updates (after each re-layout)."""
-        self._step = self._kernel().step
+        """The kernel's arguments for one-sample updates (after each re-layout), and
+        its compiled entry point for exactly their types: called directly, it skips the
+        dispatcher's type resolution (a third of a one-sample update's kernel call)."""
         self._args1 = (self.nodes, self.kids, self.eops, self.eargs, self.econst,
                        self._stack1, self.x1, self._pv1)
         self._args2 = (self.buf, self.nvals, self.widx, self.wval, self.ws, self.sstate,
                        self._out1, self.ring)
+        global _ENTRY
+        if _ENTRY is None:
+            from numba import typeof
+
+            step = self._kernel().step
+            sig = tuple(typeof(a) for a in (*self._args1, 0, *self._args2))
+            try:
+                step.compile(sig)
+                _ENTRY = step.overloads[sig].entry_point
+            except Exception:  # pragma: no cover - a numba without overloads: dispatch
+                _ENTRY = step
+        self._step = _ENTRY
 
     def _error(self, X: np.ndarray, node: int, j: int, division: int) -> EvaluationError:
         sample = {c: float(X[i, j]) for i, c in enumerate(self.channels)}
