@@ -23,7 +23,17 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .windows import MAX, MIN, Monoid, State, pad_to, sliding, sliding_max, sliding_min
+from .windows import (
+    MAX,
+    MIN,
+    Monoid,
+    State,
+    pad_to,
+    sliding,
+    sliding_max,
+    sliding_min,
+    window_view,
+)
 
 __all__ = ["Semantics", "Aggregator", "AggregatorSemantics", "MinMaxSemantics",
            "PredicateContext", "position"]
@@ -182,13 +192,33 @@ class AggregatorSemantics(Semantics):
         return _until_loop(xp, self.disj, self.conj, left, right, a, b, n, -math.inf)
 
 
+# Elements of one state component's (offsets x outputs) matrix up to which until and
+# release take the offsets as an axis (`_until_offsets_axis`) instead of a Python loop
+# over them: a value at one time (the optimiser's case, n = 1, b ~ 1000) then costs
+# ~ 4 log2(b) NumPy calls instead of ~ 15 b. 2^16 elements: half a MB per component
+# (AGM's states have four, the scan's temporaries a few more), and beyond it, many
+# outputs, the loop's calls are long enough that their overhead no longer counts.
+_OFFSETS_AXIS_BUDGET = 1 << 16
+
+
 def _until_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any, right: Any,
                 a: int, b: int, n: int, left_fill: float) -> Any:
     """Until (inner AND, outer OR) or the release dual (inner OR, outer AND).
 
     O(n * b): one pass per offset j, the inner operator carried as a monoid state.
-    Offsets past the end of ``right`` are left out of the outer operator.
+    Offsets past the end of ``right`` are left out of the outer operator. Few outputs
+    take `_until_offsets_axis` (the same values, up to rounding); the loop below is
+    the definition it is tested against (`_until_offsets_loop`).
     """
+    fast = _until_offsets_axis(inner_op, outer_op, left, right, a, b, n, left_fill)
+    if fast is not None:
+        return fast
+    return _until_offsets_loop(xp, inner_op, outer_op, left, right, a, b, n, left_fill)
+
+
+def _until_offsets_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any,
+                        right: Any, a: int, b: int, n: int, left_fill: float) -> Any:
+    """`_until_loop` as one pass per offset j: O(n * b) in b + 1 Python steps."""
     left = pad_to(xp, left, n + b, left_fill)
     valid_right = right.shape[-1]
     inner: State | None = None
@@ -213,6 +243,94 @@ def _until_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any, 
         return outer_op.finish(xp, outer_op.pad(xp, outer_op.lift(
             xp, xp.zeros((*shape[:-1], 0), dtype=right.dtype)), n))
     return outer_op.finish(xp, outer)
+
+
+def _until_offsets_axis(inner_op: Aggregator, outer_op: Aggregator, left: Any, right: Any,
+                        a: int, b: int, n: int, left_fill: float) -> Any:
+    """`_until_loop` with the offsets as an axis: the same terms, combined in another order.
+
+    NumPy only, finite or infinite but not NaN values, and at most
+    `_OFFSETS_AXIS_BUDGET` elements per (offsets x outputs) matrix; else None (the
+    loop). With ``K`` the offsets that reach ``right`` for output 0 (the loop's
+    others add nothing to any output):
+
+    - the inner operator's states over ``left[i .. i + j - 1]`` for every offset j, as
+      a Hillis-Steele prefix scan along the offsets axis: ``ceil(log2 K)`` combines of
+      the states with themselves shifted by 1, 2, 4, ..., ``combine(earlier, later)``
+      so that non-commutative rounding keeps the loop's order of samples;
+    - the terms, the binary inner AND(right, inner) as in the loop (not flattened);
+    - the outer operator as a pairwise tree over the offsets axis, the offsets past
+      the end of ``right`` for an output (``i + k >= len(right)``) and the odd one out
+      of a level replaced by the identity state, which every combine leaves exactly
+      unchanged (the loop leaves those offsets out).
+
+    The loop folds left to right; the scan and the tree group the same combinations
+    otherwise, so values agree up to rounding (tests/semantics/test_until_vectorised.py:
+    relative and absolute 1e-12 against `_until_offsets_loop`).
+    """
+    if not (isinstance(left, np.ndarray) and isinstance(right, np.ndarray)) or n < 1:
+        return None
+    valid_right = right.shape[-1]
+    K = min(b - a + 1, valid_right)  # offsets a .. a + K - 1
+    batch = math.prod(np.broadcast_shapes(left.shape[:-1], right.shape[:-1]))
+    if K < 1 or batch * n * (b + 1) > _OFFSETS_AXIS_BUDGET:
+        return None
+    if np.isnan(left).any() or np.isnan(right).any():
+        return None  # the loop's NaN, which the evaluator reports
+    left = pad_to(np, left, n + b, left_fill)
+    first = max(a, 1)  # offsets first .. a + K - 1 have an inner operator over j samples
+    rows = a + K - first
+    # the offsets' terms, offsets x outputs: right[i + k] (0 past its end: masked below)
+    R = window_view(np, right, n, K, 0.0)  # ... x K x n, row k = right[k : k + n]
+    terms = []
+    if a == 0:
+        terms.append(R[..., :1, :])  # offset 0: psi alone
+    if rows:
+        # L[..., j, i] = left[i + j], j = 0 .. a + K - 2: the samples the inner states take
+        L = np.ascontiguousarray(window_view(np, left, n, a + K - 1, left_fill))
+        states = _prefix_scan(inner_op.monoid, inner_op.lift(np, L))
+        inner = inner_op.finish(np, tuple(s[..., first - 1 :, :] for s in states))
+        # binary AND(psi, AND(phi...)): not flattened (AGM is not associative)
+        terms.append(inner_op.reduce(np, (np.ascontiguousarray(R[..., K - rows :, :]), inner)))
+    term = terms[0] if len(terms) == 1 else np.concatenate(
+        [np.broadcast_to(t, (*np.broadcast_shapes(*(u.shape[:-2] for u in terms)),
+                             *t.shape[-2:])) for t in terms], axis=-2)
+    outside = (np.arange(K)[:, None] + np.arange(n)[None, :]) >= valid_right  # K x n
+    state = tuple(np.where(outside, e, s) for s, e in zip(outer_op.lift(np, term),
+                                                             outer_op.monoid.identity,
+                                                             strict=True))
+    state = _tree_reduce(outer_op.monoid, state)
+    return outer_op.finish(np, state)
+
+
+def _prefix_scan(monoid: Monoid, states: State) -> State:
+    """Inclusive prefix combinations along axis -2 (Hillis-Steele): after the step of
+    shift ``d``, row ``j`` holds rows ``max(0, j - 2d + 1) .. j`` combined, earlier
+    rows first; ``ceil(log2 m)`` steps for ``m`` rows."""
+    m = states[0].shape[-2]
+    d = 1
+    while d < m:
+        later = monoid.combine(np, tuple(s[..., :-d, :] for s in states),
+                               tuple(s[..., d:, :] for s in states))
+        states = tuple(np.concatenate([np.broadcast_to(s[..., :d, :], (*c.shape[:-2], d,
+                                                                        c.shape[-1])), c],
+                                      axis=-2)
+                       for s, c in zip(states, later, strict=True))
+        d *= 2
+    return states
+
+
+def _tree_reduce(monoid: Monoid, states: State) -> State:
+    """The combination of all rows along axis -2 (at least one), pairwise level by
+    level, an odd row out paired with the identity state; the axis is dropped."""
+    while states[0].shape[-2] > 1:
+        if states[0].shape[-2] % 2:
+            states = tuple(np.concatenate([s, np.full((*s.shape[:-2], 1, s.shape[-1]), e)],
+                                          axis=-2)
+                           for s, e in zip(states, monoid.identity, strict=True))
+        states = monoid.combine(np, tuple(s[..., 0::2, :] for s in states),
+                                tuple(s[..., 1::2, :] for s in states))
+    return tuple(s[..., 0, :] for s in states)
 
 
 def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
