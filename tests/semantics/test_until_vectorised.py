@@ -7,6 +7,10 @@ AND, outer OR, ``left`` padded with +inf) and the release dual (inner OR, outer 
 -inf). The two group the same combinations differently, so values agree up to
 rounding: relative and absolute 1e-12 (the worst seen was ~1e-14), infinities and
 their signs exactly.
+
+NEW: `new_windows._until_offsets_axis` (triangular matrix of the inner windows, one
+reduction for the terms, one for the outer OR) against `new_windows._until_offsets_loop`
+(b calls of `window_and`); release is NEW's ``!(!phi U !psi)``, through the same until.
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ from stlopt.semantics import base
 from stlopt.semantics.agm import AGM
 from stlopt.semantics.backend import namespace
 from stlopt.semantics.base import _until_offsets_axis, _until_offsets_loop
+from stlopt.semantics.kernels import new_windows
 from stlopt.semantics.lse import LSE
+from stlopt.semantics.new import NEW, _and_axis
 from stlopt.semantics.smooth import Smooth
 
 RTOL = ATOL = 1e-12
@@ -147,3 +153,64 @@ def test_semantics_hooks_and_torch(metric):
     left, right = _inputs(rng, metric, (), 1, 0, 30, 0)
     ref = _until_offsets_loop(np, inner, outer, left, right, 0, 30, 1, fill)
     _assert_close(sem.until(np, left, right, 0, 30, 1), ref, f"{metric} until hook")
+
+
+@pytest.mark.parametrize("nu", [1.0, 0.3, 5.0])
+def test_new_offsets_axis_equals_loop(nu):
+    rng = np.random.default_rng(int(nu * 10))
+    for shape in ((), (3,)):
+        for n in (1, 2, 7):
+            for b in BS:
+                for a in sorted({0, min(1, b), b // 3} | ({b} if b < 20 else set())):
+                    for short in (0, 3) if b < 20 or n == 7 else (0,):
+                        left, right = _inputs(rng, "new", shape, n, a, b, short)
+                        where = f"new {nu=} {shape=} {n=} {a=} {b=} {short=}"
+                        got = new_windows._until_offsets_axis(left, right, a, b, n, nu, _and_axis)
+                        assert got is not None, f"{where}: the offsets axis was not taken"
+                        ref = new_windows._until_offsets_loop(np, left, right, a, b, n, nu,
+                                                              _and_axis)
+                        _assert_close(got, ref, where)
+
+
+def test_new_infinite_inputs_and_zeros():
+    """+-inf (clipped windows of nested operators) and exact zeros (NEW's AND is 0 at a
+    zero minimum) in the children's values, and ``left`` shorter than the windows."""
+    rng = np.random.default_rng(11)
+    for b in (1, 6, 50):
+        for n in (1, 3):
+            for short in (0, 4):
+                left, right = _inputs(rng, "new", (), n, 0, b, short)
+                left[rng.random(left.shape) < 0.15] = math.inf
+                left[rng.random(left.shape) < 0.05] = -math.inf
+                left[rng.random(left.shape) < 0.1] = 0.0
+                right[rng.random(right.shape) < 0.15] = -math.inf
+                right[rng.random(right.shape) < 0.05] = math.inf
+                right[rng.random(right.shape) < 0.1] = 0.0
+                got = new_windows._until_offsets_axis(left, right, 0, b, n, 1.0, _and_axis)
+                ref = new_windows._until_offsets_loop(np, left, right, 0, b, n, 1.0, _and_axis)
+                _assert_close(got, ref, f"new {b=} {n=} {short=}")
+
+
+def test_new_routes_and_hooks():
+    """The budget, torch and NaN send NEW's until to the loop; `NEW.until` / `release`
+    (the evaluator's calls) give the loop's values on NumPy and on torch."""
+    sem = NEW(1.0)
+    x = np.linspace(-1.0, 1.0, 1200)
+    assert new_windows._until_offsets_axis(x, x, 0, 1000, 1, 1.0, _and_axis) is not None
+    side = math.isqrt(new_windows._UNTIL_AXIS_MAX // 2) + 1  # 2 side^2 over the budget
+    assert new_windows._until_offsets_axis(x, x, 0, side, 2, 1.0, _and_axis) is None
+    nan = x.copy()
+    nan[5] = math.nan
+    assert new_windows._until_offsets_axis(nan, x, 0, 10, 1, 1.0, _and_axis) is None
+    t = torch.tensor(x)
+    assert new_windows._until_offsets_axis(t, t, 0, 10, 1, 1.0, _and_axis) is None
+    rng = np.random.default_rng(5)
+    for a, b, n in ((0, 60, 1), (4, 90, 2), (0, 0, 1)):
+        left, right = _inputs(rng, "new", (3,), n, a, b, 0)
+        ref = new_windows._until_offsets_loop(np, left, right, a, b, n, 1.0, _and_axis)
+        _assert_close(sem.until(np, left, right, a, b, n), ref, f"NEW.until {a=} {b=} {n=}")
+        tl, tr = torch.tensor(left), torch.tensor(right)
+        _assert_close(sem.until(namespace(tl, tr), tl, tr, a, b, n).numpy(), ref,
+                      f"NEW.until torch {a=} {b=} {n=}")
+        ref_r = -new_windows._until_offsets_loop(np, -left, -right, a, b, n, 1.0, _and_axis)
+        _assert_close(sem.release(np, left, right, a, b, n), ref_r, f"NEW.release {a=} {b=}")

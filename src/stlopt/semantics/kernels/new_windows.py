@@ -98,7 +98,90 @@ def until(xp: Any, left: Any, right: Any, a: int, b: int, n: int, nu: float,
           exact: Exact) -> Any:
     """``left U[a, b] right`` as `Semantics.until` specifies it: the n-ary OR over the
     offsets j of AND(right, windowed AND of ``left`` over j samples), the OR taken as
-    ``-AND(-terms)`` (docs/semantics.md section 5.7)."""
+    ``-AND(-terms)`` (docs/semantics.md section 5.7). Few outputs take
+    `_until_offsets_axis` (the same values up to rounding), the rest the loop over
+    the offsets, `_until_offsets_loop` (the definition that one is tested against)."""
+    fast = _until_offsets_axis(left, right, a, b, n, nu, exact)
+    if fast is not None:
+        return fast
+    return _until_offsets_loop(xp, left, right, a, b, n, nu, exact)
+
+
+# Until with the offsets as an axis (`_until_offsets_axis`) up to this many elements
+# of the inner ANDs' windows, outputs x offsets x samples (n b^2 for n outputs and b
+# offsets: b = 1000 at n = 1, the optimiser's value at one time), built and reduced in
+# blocks of offsets of at most `_UNTIL_BLOCK` elements (half a MB, which the guarded
+# AND's dozen temporaries multiply to a few MB).
+_UNTIL_AXIS_MAX = 1 << 21
+_UNTIL_BLOCK = 1 << 16
+
+
+def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float,
+                        exact: Exact) -> np.ndarray | None:
+    """`until` with the offsets as an axis: the loop's terms, in the loop's order.
+
+    NumPy only, no NaN, ``nu <= _UNSHIFTED_MAX_NU``, ``n * W^2`` (``W`` the longest
+    inner window) within `_UNTIL_AXIS_MAX`; else None (the loop). With ``K`` the offsets that reach
+    ``right`` for output 0 (the loop stops at the first that does not):
+
+    - the inner ANDs over ``left[i .. i + j - 1]``, every offset j at once: the
+      triangular matrix of output i's windows, row j the first j samples and +inf
+      (which NEW's AND ignores, and the loop's windows past the end of ``left`` hold
+      too) beyond, reduced by ``exact`` along its last axis, in blocks of offsets of
+      `_UNTIL_BLOCK` elements, each block as wide as its longest window (so about the
+      triangle's half is built, not the square);
+    - the terms, the binary AND(right, inner) over all offsets in one `and_list`;
+    - the outer OR over the offsets axis as ``-AND(-terms)`` in one reduction
+      (`_and_stacked`), a term whose offset lies past the end of ``right`` for its
+      output -inf, as the loop pads it.
+
+    Rounding differs from the loop's only inside the sums of the inner ANDs (a row
+    here holds trailing +inf, weight 0; tests/semantics/test_until_vectorised.py:
+    relative and absolute 1e-12 against `_until_offsets_loop`)."""
+    if (not (isinstance(left, np.ndarray) and isinstance(right, np.ndarray)) or n < 1
+            or nu > _UNSHIFTED_MAX_NU):  # (`_and_stacked`'s range)
+        return None
+    valid_right = right.shape[-1]
+    K = min(b - a + 1, valid_right)  # offsets a .. a + K - 1
+    width = a + K - 1  # the longest inner window
+    shape = np.broadcast_shapes(left.shape[:-1], right.shape[:-1])
+    batch = math.prod(shape)
+    if K < 1 or batch * n * max(width, 1) ** 2 > _UNTIL_AXIS_MAX:
+        return None
+    if np.isnan(left).any() or np.isnan(right).any():
+        return None  # the loop's NaN, which the evaluator reports
+    first = max(a, 1)  # offsets first .. a + K - 1 have an inner AND over j samples
+    R = window_view(np, right, n, K, 0.0)  # ... x K x n, row k = right[k : k + n]
+    terms = []
+    if a == 0:
+        terms.append(np.broadcast_to(R[..., :1, :], (*shape, 1, n)))  # offset 0: psi alone
+    if first <= width:
+        V = window_view(np, left, width, n, math.inf)  # ... x n x width, +inf past the end
+        lbatch = math.prod(left.shape[:-1])
+        step = max(1, _UNTIL_BLOCK // (lbatch * n * width))
+        blocks = []
+        for j0 in range(first, width + 1, step):
+            j1 = min(width + 1, j0 + step)  # offsets j0 .. j1 - 1, windows up to j1 - 1
+            w = j1 - 1
+            keep = np.arange(w)[None, :] < np.arange(j0, j1)[:, None]  # (j1 - j0) x w
+            X = np.where(keep, V[..., :, None, :w], math.inf)  # ... x n x offsets x w
+            blocks.append(exact(np, X, nu))  # ... x n x offsets
+        inner = np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)  # ... x offsets x n
+        r = R[..., K - (width + 1 - first) :, :]
+        rb, ib = np.broadcast_arrays(r, inner)
+        terms.append(np.broadcast_to(and_list(np, [np.ascontiguousarray(rb),
+                                                   np.ascontiguousarray(ib)], nu, exact),
+                                     (*shape, *ib.shape[-2:])))
+    term = terms[0] if len(terms) == 1 else np.concatenate(terms, axis=-2)  # ... x K x n
+    outside = (np.arange(K)[:, None] + np.arange(n)[None, :]) >= valid_right
+    neg = np.where(outside, math.inf, -term)  # the loop's -inf padding, negated
+    stacked = np.moveaxis(neg, -2, 0).reshape(K, -1)  # K x (batch n)
+    return -_and_stacked(stacked, nu, exact).reshape(*shape, n)
+
+
+def _until_offsets_loop(xp: Any, left: Any, right: Any, a: int, b: int, n: int, nu: float,
+                        exact: Exact) -> Any:
+    """`until` as a loop over the offsets: O(n b^2) in b calls of `window_and`."""
     terms = []
     valid_right = right.shape[-1]
     for j in range(a, b + 1):
@@ -233,17 +316,22 @@ def _and_list_numpy(xs: Sequence[Any], nu: float, exact: Exact) -> np.ndarray | 
         return None
 
     def conj(*cols: np.ndarray) -> np.ndarray:
-        X = np.stack(cols)
-        r = X.min(axis=0, keepdims=True)
-        if np.isfinite(X).all():
-            return _and_finite(X, r, nu, 0, exact)
-        # an infinite minimum is the value; a +inf among finite values has no weight,
-        # which a huge finite stand-in also gets (exp underflows to exactly 0)
-        bad = ~np.isfinite(r[0])
-        Xf = np.where(np.isposinf(X), 1e300, X)
-        Xf[:, bad], rf = 1.0, np.where(bad, 1.0, r)
-        value = _and_finite(Xf, rf, nu, 0, exact)
-        value[bad] = r[0, bad]
-        return value
+        return _and_stacked(np.stack(cols), nu, exact)
 
     return chunked(conj, [np.ascontiguousarray(p) for p in np.broadcast_arrays(*xs)])
+
+
+def _and_stacked(X: np.ndarray, nu: float, exact: Exact) -> np.ndarray:
+    """NEW's AND along the first axis of an ``m x N`` NumPy array (``nu <=
+    _UNSHIFTED_MAX_NU``), infinities included."""
+    r = X.min(axis=0, keepdims=True)
+    if np.isfinite(X).all():
+        return _and_finite(X, r, nu, 0, exact)
+    # an infinite minimum is the value; a +inf among finite values has no weight,
+    # which a huge finite stand-in also gets (exp underflows to exactly 0)
+    bad = ~np.isfinite(r[0])
+    Xf = np.where(np.isposinf(X), 1e300, X)
+    Xf[:, bad], rf = 1.0, np.where(bad, 1.0, r)
+    value = _and_finite(Xf, rf, nu, 0, exact)
+    value[bad] = r[0, bad]
+    return value
