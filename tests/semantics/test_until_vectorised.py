@@ -8,8 +8,9 @@ AND, outer OR, ``left`` padded with +inf) and the release dual (inner OR, outer 
 rounding: relative and absolute 1e-12 (the worst seen was ~1e-14), infinities and
 their signs exactly.
 
-NEW: `new_windows._until_offsets_axis` (triangular matrix of the inner windows, one
-reduction for the terms, one for the outer OR) against `new_windows._until_offsets_loop`
+NEW: `new_windows._until_offsets_axis` (triangular matrix of the inner windows, by
+the unguarded form where ``left`` is finite, else the guarded one; one reduction for
+the terms, one for the outer OR) against `new_windows._until_offsets_loop`
 (b calls of `window_and`); release is NEW's ``!(!phi U !psi)``, through the same until.
 """
 
@@ -189,6 +190,17 @@ def test_new_infinite_inputs_and_zeros():
                 got = new_windows._until_offsets_axis(left, right, 0, b, n, 1.0, _and_axis)
                 ref = new_windows._until_offsets_loop(np, left, right, 0, b, n, 1.0, _and_axis)
                 _assert_close(got, ref, f"new {b=} {n=} {short=}")
+
+
+def test_new_subnormal_minimum():
+    """A window minimum so small that nu / r overflows: the unguarded form of finite
+    windows hands those rows to the guarded one (with +inf's finite stand-in)."""
+    left = np.array([3e-310, 0.5, 2.0, 1e-320, 0.25, 1.5, 0.75, 1.0])
+    right = np.array([0.1, -0.2, 0.3, 0.05, -0.4, 0.6, 0.2, 0.9])
+    for a, b, n in ((0, 6, 2), (1, 7, 1), (0, 3, 5)):
+        got = new_windows._until_offsets_axis(left, right[a:], a, b, n, 1.0, _and_axis)
+        ref = new_windows._until_offsets_loop(np, left, right[a:], a, b, n, 1.0, _and_axis)
+        _assert_close(got, ref, f"new subnormal {a=} {b=} {n=}")
 
 
 def test_new_routes_and_hooks():

@@ -18,7 +18,8 @@ Either way the window minimum comes from the O(T) sliding minimum and memory is
 bounded by chunks, whatever T. The tuning constants below pick between the routes
 and size the chunks; they change costs, never values beyond rounding.
 
-Until is O(T b^2): each inner conjunction over [k, k+j) is its own windowed AND. It
+Until is O(T b^2): each inner conjunction over [k, k+j) is its own windowed AND
+(for few outputs, a value at one time, all of them at once: `_until_offsets_axis`). It
 cannot take the shared loop (`base._until_loop`, which carries the inner AND as a
 monoid state from one offset to the next and folds the outer OR pairwise): NEW's AND
 over a window is not a combination of the AND of a shorter window and one sample,
@@ -127,17 +128,22 @@ def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float
     - the inner ANDs over ``left[i .. i + j - 1]``, every offset j at once: the
       triangular matrix of output i's windows, row j the first j samples and +inf
       (which NEW's AND ignores, and the loop's windows past the end of ``left`` hold
-      too) beyond, reduced by ``exact`` along its last axis, in blocks of offsets of
-      `_UNTIL_BLOCK` elements, each block as wide as its longest window (so about the
-      triangle's half is built, not the square);
+      too) beyond, reduced along its last axis in blocks of offsets of `_UNTIL_BLOCK`
+      elements, each block as wide as its longest window (so about the triangle's
+      half is built, not the square). Where ``left`` is finite, each row's minimum
+      is a prefix minimum (one ``minimum.accumulate``) and the unguarded form
+      `_and_finite` reduces the rows, +inf as the stand-in 1e300 whose weight is
+      exactly 0 (as in `_and_stacked`): 2.5 times faster than ``exact``, the guarded
+      form, which takes the rows otherwise (infinite values in ``left``);
     - the terms, the binary AND(right, inner) over all offsets in one `and_list`;
     - the outer OR over the offsets axis as ``-AND(-terms)`` in one reduction
       (`_and_stacked`), a term whose offset lies past the end of ``right`` for its
       output -inf, as the loop pads it.
 
-    Rounding differs from the loop's only inside the sums of the inner ANDs (a row
-    here holds trailing +inf, weight 0; tests/semantics/test_until_vectorised.py:
-    relative and absolute 1e-12 against `_until_offsets_loop`)."""
+    Rounding differs from the loop's only in the inner ANDs (a row here holds
+    trailing +inf, weight 0, and may take the unguarded form where the loop's few
+    windows take the guarded one; tests/semantics/test_until_vectorised.py: relative
+    and absolute 1e-12 against `_until_offsets_loop`, ~1e-15 seen)."""
     if (not (isinstance(left, np.ndarray) and isinstance(right, np.ndarray)) or n < 1
             or nu > _UNSHIFTED_MAX_NU):  # (`_and_stacked`'s range)
         return None
@@ -159,13 +165,31 @@ def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float
         V = window_view(np, left, width, n, math.inf)  # ... x n x width, +inf past the end
         lbatch = math.prod(left.shape[:-1])
         step = max(1, _UNTIL_BLOCK // (lbatch * n * width))
+        # finite ``left``: the minimum of each window is a prefix minimum, and the
+        # unguarded form (`_and_finite`, one exponential per element) serves the rows,
+        # +inf as a huge finite stand-in of weight exactly 0 (as `_and_stacked`)
+        finite = bool(np.isfinite(left).all())
+        if finite:
+            prefix_min = np.minimum.accumulate(V, axis=-1)  # +inf: no sample of left
+            V = np.where(np.isposinf(V), 1e300, V)
         blocks = []
         for j0 in range(first, width + 1, step):
             j1 = min(width + 1, j0 + step)  # offsets j0 .. j1 - 1, windows up to j1 - 1
             w = j1 - 1
             keep = np.arange(w)[None, :] < np.arange(j0, j1)[:, None]  # (j1 - j0) x w
-            X = np.where(keep, V[..., :, None, :w], math.inf)  # ... x n x offsets x w
-            blocks.append(exact(np, X, nu))  # ... x n x offsets
+            if not finite:
+                X = np.where(keep, V[..., :, None, :w], math.inf)  # ... x n x offsets x w
+                blocks.append(exact(np, X, nu))  # ... x n x offsets
+                continue
+            X = np.where(keep, V[..., :, None, :w], 1e300).reshape(-1, w)
+            r = prefix_min[..., j0 - 1 : j1 - 1]  # ... x n x offsets
+            empty = np.isposinf(r).reshape(-1)
+            rf = np.where(empty, 1.0, r.reshape(-1))[:, None]
+            X[empty] = 1.0
+            with np.errstate(over="ignore", under="ignore"):
+                value = _and_finite(X, rf, nu, 1, exact)
+            value[empty] = math.inf
+            blocks.append(value.reshape(r.shape))
         inner = np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)  # ... x offsets x n
         r = R[..., K - (width + 1 - first) :, :]
         rb, ib = np.broadcast_arrays(r, inner)
