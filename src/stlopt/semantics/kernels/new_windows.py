@@ -157,45 +157,46 @@ def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float
     if np.isnan(left).any() or np.isnan(right).any():
         return None  # the loop's NaN, which the evaluator reports
     first = max(a, 1)  # offsets first .. a + K - 1 have an inner AND over j samples
+    if first > width:  # offset 0 alone (a = 0, K = 1): psi itself, as the loop gives it
+        return pad_to(np, right, n, -math.inf).copy()
     R = window_view(np, right, n, K, 0.0)  # ... x K x n, row k = right[k : k + n]
     terms = []
     if a == 0:
         terms.append(np.broadcast_to(R[..., :1, :], (*shape, 1, n)))  # offset 0: psi alone
-    if first <= width:
-        V = window_view(np, left, width, n, math.inf)  # ... x n x width, +inf past the end
-        lbatch = math.prod(left.shape[:-1])
-        step = max(1, _UNTIL_BLOCK // (lbatch * n * width))
-        # finite ``left``: the minimum of each window is a prefix minimum, and the
-        # unguarded form (`_and_finite`, one exponential per element) serves the rows,
-        # +inf as a huge finite stand-in of weight exactly 0 (as `_and_stacked`)
-        finite = bool(np.isfinite(left).all())
-        if finite:
-            prefix_min = np.minimum.accumulate(V, axis=-1)  # +inf: no sample of left
-            V = np.where(np.isposinf(V), 1e300, V)
-        blocks = []
-        for j0 in range(first, width + 1, step):
-            j1 = min(width + 1, j0 + step)  # offsets j0 .. j1 - 1, windows up to j1 - 1
-            w = j1 - 1
-            keep = np.arange(w)[None, :] < np.arange(j0, j1)[:, None]  # (j1 - j0) x w
-            if not finite:
-                X = np.where(keep, V[..., :, None, :w], math.inf)  # ... x n x offsets x w
-                blocks.append(exact(np, X, nu))  # ... x n x offsets
-                continue
-            X = np.where(keep, V[..., :, None, :w], 1e300).reshape(-1, w)
-            r = prefix_min[..., j0 - 1 : j1 - 1]  # ... x n x offsets
-            empty = np.isposinf(r).reshape(-1)
-            rf = np.where(empty, 1.0, r.reshape(-1))[:, None]
-            X[empty] = 1.0
-            with np.errstate(over="ignore", under="ignore"):
-                value = _and_finite(X, rf, nu, 1, exact)
-            value[empty] = math.inf
-            blocks.append(value.reshape(r.shape))
-        inner = np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)  # ... x offsets x n
-        r = R[..., K - (width + 1 - first) :, :]
-        rb, ib = np.broadcast_arrays(r, inner)
-        terms.append(np.broadcast_to(and_list(np, [np.ascontiguousarray(rb),
-                                                   np.ascontiguousarray(ib)], nu, exact),
-                                     (*shape, *ib.shape[-2:])))
+    V = window_view(np, left, width, n, math.inf)  # ... x n x width, +inf past the end
+    lbatch = math.prod(left.shape[:-1])
+    step = max(1, _UNTIL_BLOCK // (lbatch * n * width))
+    # finite ``left``: the minimum of each window is a prefix minimum, and the
+    # unguarded form (`_and_finite`, one exponential per element) serves the rows,
+    # +inf as a huge finite stand-in of weight exactly 0 (as `_and_stacked`)
+    finite = bool(np.isfinite(left).all())
+    if finite:
+        prefix_min = np.minimum.accumulate(V, axis=-1)  # +inf: no sample of left
+        V = np.where(np.isposinf(V), 1e300, V)
+    blocks = []
+    for j0 in range(first, width + 1, step):
+        j1 = min(width + 1, j0 + step)  # offsets j0 .. j1 - 1, windows up to j1 - 1
+        w = j1 - 1
+        keep = np.arange(w)[None, :] < np.arange(j0, j1)[:, None]  # (j1 - j0) x w
+        if not finite:
+            X = np.where(keep, V[..., :, None, :w], math.inf)  # ... x n x offsets x w
+            blocks.append(exact(np, X, nu))  # ... x n x offsets
+            continue
+        X = np.where(keep, V[..., :, None, :w], 1e300).reshape(-1, w)
+        r = prefix_min[..., j0 - 1 : j1 - 1]  # ... x n x offsets
+        empty = np.isposinf(r).reshape(-1)
+        rf = np.where(empty, 1.0, r.reshape(-1))[:, None]
+        X[empty] = 1.0
+        with np.errstate(over="ignore", under="ignore"):
+            value = _and_finite(X, rf, nu, 1, exact)
+        value[empty] = math.inf
+        blocks.append(value.reshape(r.shape))
+    inner = np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)  # ... x offsets x n
+    r = R[..., K - (width + 1 - first) :, :]
+    rb, ib = np.broadcast_arrays(r, inner)
+    terms.append(np.broadcast_to(and_list(np, [np.ascontiguousarray(rb),
+                                               np.ascontiguousarray(ib)], nu, exact),
+                                 (*shape, *ib.shape[-2:])))
     term = terms[0] if len(terms) == 1 else np.concatenate(terms, axis=-2)  # ... x K x n
     outside = (np.arange(K)[:, None] + np.arange(n)[None, :]) >= valid_right
     neg = np.where(outside, math.inf, -term)  # the loop's -inf padding, negated
