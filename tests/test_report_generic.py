@@ -259,6 +259,15 @@ def test_parameter_pairs_come_from_the_parameterisation_not_the_names(tmp_path):
                  environment="planar", parameterization={"kind": "waypoints", "segments": 3,
                                                          "fixed": {"y2": 0.1}})
     assert [p.title for p in planes(fixed)] == ["waypoint 1", "waypoint 3"]
+    # waypoints along one axis: no plane of a waypoint, so consecutive parameters
+    from types import SimpleNamespace
+
+    from stlopt.tasks.parameterization import Waypoints
+
+    line = SimpleNamespace(param_names=("x1", "x2", "x3"), parameterization=Waypoints(
+        segments=3, axes=("x",), durations=(5.0, 5.0, 5.0)))  # no built-in env takes one
+    assert [(p.a, p.b, p.channels) for p in planes(line)] == [("x1", "x2", None),
+                                                              ("x2", "x3", None)]
 
 
 @pytest.mark.parametrize("name", packaged_tasks())

@@ -64,9 +64,9 @@ class Plane:
 def planes(task: Task, pair: tuple[str, str] | None = None) -> list[Plane]:
     """The pairs of parameters Figs. 2 and 3 show, read off the task's
     parameterisation: for waypoints, each waypoint whose two coordinates along the
-    drawn plane ``pair`` (else its first two axes) are both parameters; for any other,
-    consecutive parameters (the last with the one before for an odd count). At most
-    six; none for a task of one parameter."""
+    drawn plane ``pair`` (else its first two axes) are both parameters; for any other
+    (and waypoints along one axis), consecutive parameters (the last with the one
+    before for an odd count). At most six; none for a task of one parameter."""
     names = list(task.param_names)
     p = task.parameterization
     if isinstance(p, Waypoints) and len(p.axes) >= 2:
@@ -74,7 +74,7 @@ def planes(task: Task, pair: tuple[str, str] | None = None) -> list[Plane]:
         out = [Plane(f"waypoint {k}", f"{axes[0]}{k}", f"{axes[1]}{k}", (axes[0], axes[1]))
                for k in range(1, p.segments + 1)]
         return [w for w in out if w.a in names and w.b in names][:_MAX_PLANES]
-    if isinstance(p, Waypoints) or len(names) < 2:
+    if len(names) < 2:  # (waypoints along one axis get consecutive parameters too)
         return []
     firsts = list(range(0, len(names) - 1, 2))
     if len(names) % 2:
