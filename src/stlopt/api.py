@@ -20,7 +20,7 @@ __all__ = ["optimize", "run_stored"]
 def optimize(
     task: Task,
     *,
-    metric: str = "smooth",
+    metric: str = "space",
     optimizer: str = "auto",
     budget: int = 60,
     seed: int = 0,
@@ -32,7 +32,8 @@ def optimize(
     on_evaluation: Callable[[Evaluation], None] | None = None,
     threads: int = 1,
 ) -> RunResult:
-    """Maximise ``metric`` over ``task``'s parameters with ``optimizer``.
+    """Maximise ``metric`` (space robustness by default, as on the command line) over
+    ``task``'s parameters with ``optimizer``.
 
     ``optimizer="auto"`` (the default) chooses the algorithm from the task's number of
     parameters, the budget and the metric (`stlopt.optim.auto.choose`); the choice and
