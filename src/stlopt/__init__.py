@@ -29,6 +29,8 @@ _LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost o
     "Identity": ("stlopt.tasks.parameterization", "Identity"),
     "Monitor": ("stlopt.monitor", "Monitor"),
     "STLReward": ("stlopt.gym_reward", "STLReward"),
+    "from_stlpy": ("stlopt.interop.stlpy", "from_stlpy"),
+    "to_stlpy": ("stlopt.interop.stlpy", "to_stlpy"),
 }
 
 
@@ -47,5 +49,5 @@ __all__ = [
     "Formula", "horizon", "nnf", "parse", "to_text",
     "Trace", "resample",
     "Task", "Parameter", "load_task", "optimize", "Waypoints", "Identity", "Monitor",
-    "STLReward",
+    "STLReward", "from_stlpy", "to_stlpy",
 ]

@@ -1,0 +1,1 @@
+"""Bridges to other STL libraries' formula objects (stlpy: `stlopt.interop.stlpy`)."""
