@@ -70,3 +70,50 @@ ENVIRONMENTS.register(EnvInfo(
     "any Gymnasium environment id under an open-loop or linear-feedback policy",
     channels=(), inputs="parameters", settings=_gym.SETTINGS, check=_gym.check_settings,
     channels_for=_gym.channels_for, param_names_for=_gym.param_names_for))
+
+# stlpy's systems (issue 22): the double integrator and the unicycle, one control per input
+# per step, or tracking a waypoint plan (the black-box optimisers' few parameters)
+_STEPS = number("steps", 10, lambda v: v >= 1 and v == int(v) and v <= 100_000,
+                "a whole number of steps >= 1", "horizon T: the trace has T + 1 samples")
+
+
+def _control_names(inputs: tuple[str, str]) -> Any:
+    def names(s: dict[str, Any]) -> tuple[str, ...]:
+        from .double_integrator import control_names
+
+        return control_names(int(s["steps"]), inputs)
+    return names
+
+
+ENVIRONMENTS.register(EnvInfo(
+    "double-integrator", "stlopt.envs.double_integrator:DoubleIntegratorEnv",
+    "stlpy's 2-D double integrator (unit step) under one acceleration per axis per step",
+    channels=("x", "y", "vx", "vy", "ux", "uy"),
+    settings=(point("start", (0.0, 0.0), "start position (x, y), at rest"), _STEPS),
+    batched=True, differentiable=True, param_names_for=_control_names(("ux", "uy"))))
+ENVIRONMENTS.register(EnvInfo(
+    "double-integrator-waypoints", "stlopt.envs.double_integrator:DoubleIntegratorWaypointsEnv",
+    "stlpy's 2-D double integrator tracking a minimum-jerk waypoint plan, |u| <= u_max",
+    channels=("x", "y", "vx", "vy", "ux", "uy"), inputs="waypoints", axes=("x", "y"),
+    settings=(point("start", (0.0, 0.0), "start position (x, y), at rest"), _STEPS,
+              number("u_max", 0.5, _positive, "a finite number > 0",
+                     "bound on each acceleration")),
+    batched=True, differentiable=True))
+_UNICYCLE = (point("start", (0.0, 0.0, 0.0), "start pose (x, y, theta)"),
+             number("steps", 15, lambda v: v >= 1 and v == int(v) and v <= 100_000,
+                    "a whole number of steps >= 1", "horizon T: the trace has T + 1 samples"),
+             number("dt", 0.1, _positive, "a finite number of seconds > 0",
+                    "the Euler step (the trace's sample step)"))
+ENVIRONMENTS.register(EnvInfo(
+    "unicycle", "stlopt.envs.unicycle:UnicycleEnv",
+    "stlpy's unicycle (forward Euler) under one (v, omega) per step",
+    channels=("x", "y", "theta"), settings=_UNICYCLE, batched=True, differentiable=True,
+    param_names_for=_control_names(("v", "omega"))))
+ENVIRONMENTS.register(EnvInfo(
+    "unicycle-waypoints", "stlopt.envs.unicycle:UnicycleWaypointsEnv",
+    "stlpy's unicycle steering along a minimum-jerk waypoint plan, v and omega saturated",
+    channels=("x", "y", "theta"), inputs="waypoints", axes=("x", "y"),
+    settings=(*_UNICYCLE,
+              number("v_max", 10.0, _positive, "a finite number > 0", "forward speed bound"),
+              number("omega_max", 5.0, _positive, "a finite number > 0", "turn rate bound")),
+    batched=True, differentiable=True))
