@@ -116,6 +116,12 @@ class DoubleIntegratorWaypointsEnv(DoubleIntegratorEnv):
         self.u_max = float(u_max)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+        return self.rollout(*self.controls_batch(params))
+
+    def controls_batch(self, params: Any) -> tuple[Any, Any]:
+        """The accelerations ``(ux, uy)`` (each ``N x (T+1)``) the tracking law applies to
+        a batch of plans: what the controls environment takes to give the same traces
+        (a known plan of the waypoint task is a known control sequence of the other)."""
         durations, points = plan_arrays(params, ("x", "y"), batched=True)
         xp = array_api_compat.array_namespace(points)
         t = xp.asarray(np.arange(self.steps + 2, dtype=float), dtype=points.dtype)
@@ -131,4 +137,4 @@ class DoubleIntegratorWaypointsEnv(DoubleIntegratorEnv):
             us.append(u)
             p, v = p + v, v + u
         u = xp.stack(us, axis=-1)  # N x 2 x (T + 1)
-        return self.rollout(u[:, 0], u[:, 1])
+        return u[:, 0], u[:, 1]

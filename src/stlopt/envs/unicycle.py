@@ -80,6 +80,11 @@ class UnicycleWaypointsEnv(UnicycleEnv):
         self.v_max, self.omega_max = float(v_max), float(omega_max)
 
     def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+        return self.rollout(*self.controls_batch(params))
+
+    def controls_batch(self, params: Any) -> tuple[Any, Any]:
+        """The controls ``(v, omega)`` (each ``N x (T+1)``) the steering law applies to a
+        batch of plans: what the controls environment takes to give the same traces."""
         durations, points = plan_arrays(params, ("x", "y"), batched=True)
         xp = array_api_compat.array_namespace(points)
         t = xp.asarray(np.arange(self.steps + 2, dtype=float) * self.dt, dtype=points.dtype)
@@ -102,5 +107,5 @@ class UnicycleWaypointsEnv(UnicycleEnv):
             ws.append(w)
             x, y = x + self.dt * v * xp.cos(th), y + self.dt * v * xp.sin(th)
             th = th + self.dt * w
-        return self.rollout(xp.stack(vs, axis=-1), xp.stack(ws, axis=-1))
+        return xp.stack(vs, axis=-1), xp.stack(ws, axis=-1)
 
