@@ -56,7 +56,7 @@ import numpy as np
 
 import stlopt
 from stlopt.optim import OPTIMIZERS
-from stlopt.tasks import packaged_task
+from stlopt.tasks import packaged_task, packaged_tasks
 from stlopt.tasks.stlpy import SCENARIOS
 
 DEFAULT_METRICS = ("space", "lse", "smooth", "agm", "new")
@@ -335,7 +335,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{', '.join(f'{v:.2f}' for v in out['load_before'])}; {os.cpu_count()} cores")
     for name in names:
         ctl = packaged_task(f"stlpy-{name}")
-        wp = packaged_task(f"stlpy-{name}-waypoints")
+        # stepping stones and the door puzzle have no waypoint task (no plan of a few
+        # waypoints was found that satisfies them): their black-box rows say so
+        wp = (packaged_task(f"stlpy-{name}-waypoints")
+              if f"stlpy-{name}-waypoints" in packaged_tasks() else None)
         rows: list[Row] = []
         for metric in (args.batched.split(",") if args.batched else []):
             row = Row(f"batched adam/{metric}")
@@ -351,6 +354,10 @@ def main(argv: list[str] | None = None) -> int:
             for metric in (args.metrics.split(",") if grad else [args.bb_metric]):
                 row = Row(f"{opt}/{metric}" + ("" if grad else " (waypoints)"))
                 task = ctl if grad else wp
+                if task is None:
+                    row.note = SCENARIOS[name].note
+                    rows.append(row)
+                    continue
                 for i in range(args.starts):
                     opts = {"lr": args.lr} if opt == "gradient" else {}
                     row.add(*run_stlopt(task, opt, metric,

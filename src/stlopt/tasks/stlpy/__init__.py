@@ -246,6 +246,17 @@ KNOWN: dict[str, dict[str, object]] = {
                     "scipy.optimize.milp (HiGHS), 120 s limit (0.15)",
         "note": "no waypoint task: cma found no satisfying plan of 3 waypoints "
                 "(best -0.20 in 3 x 400 evaluations)"},
+    "door-puzzle": {
+        "known_u": (-0.05, -0.5, -0.5, -0.32, -0.5, 0.5, -0.3667, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5,
+                    -0.33, 0.5, 0.5, 0.05, 0.5, -0.5, -0.3571, -0.5, -0.5, -0.5, -0.5, 0.5,
+                    -0.5, 0.5, -0.5, 0.5, -0.5, 0.0667, -0.5, -0.5, 0.3071, 0.5, 0.5, 0.5, 0.5,
+                    0.5, 0.5, 0.5, 0.5, 0.35, -0.5, 0.5, 0.5, -0.5, 0.1, -0.5, -0.5, -0.5,
+                    -0.5),
+        "u_source": "a mixed-integer program (big-M: each wall's four sides, each key's step, "
+                    "the doors closed until then, the goal's step) maximising the margin, "
+                    "scipy.optimize.milp (HiGHS), solved to optimality in 300 s (0.40)",
+        "note": "no waypoint task: cma found no satisfying plan of 5 waypoints (best -1.19 "
+                "in 400 evaluations)"},
     "nonlinear-reach-avoid": {"known_plan": (0.315, 0.929, 9.606, 5.211, 7.191, 9.214),
                               "plan_source": "cma on space robustness, 300 evaluations "
                                              "(0.56)"},
