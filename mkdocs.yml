@@ -35,6 +35,7 @@ nav:
       - Optimisers: optimizers.md
       - Studies, the store and the report: studies.md
       - Online monitoring: monitoring.md
+      - stlpy's scenarios: stlpy.md
   - Reference:
       - Semantics of the metrics: semantics.md
       - Command line: cli.md
