@@ -323,5 +323,7 @@ def test_a_missing_factory_is_named(tmp_path):
 
 def test_the_gradient_optimizer_names_a_function_task_as_not_differentiable():
     with pytest.raises(stlopt.Error, match=r"optimizer 'gradient' needs a differentiable "
-                       r"environment \(planar\); 'python:test_own_task:wave' has no gradients"):
+                       r"environment \(planar, double-integrator, double-integrator-waypoints, "
+                       r"unicycle, unicycle-waypoints\); 'python:test_own_task:wave' has no "
+                       r"gradients"):
         stlopt.optimize(wave_task(), metric="space", optimizer="gradient", budget=2)
