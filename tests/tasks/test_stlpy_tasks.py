@@ -70,9 +70,14 @@ def test_the_waypoint_task_is_the_same_problem(name):
     assert wp.formula == ctl.formula
     a = wp.make_env().run(wp.params_from(wp.satisfying))
     b = ctl.make_env().run(ctl.params_from(ctl.satisfying))
-    # the controls are rounded to 1e-4: positions drift by at most T^2 / 2 * 5e-5
-    tol = s.steps**2 * 5e-5 * (s.dt if s.system == "unicycle" else 1.0) + 1e-9
-    np.testing.assert_allclose(a["x"], b["x"], atol=tol * (10 if s.system == "unicycle" else 1))
+    # the controls are rounded to 1e-4 (errors e <= 5e-5). Double integrator: x[k] moves
+    # by sum_j (k - 1 - j) e <= e T^2 / 2. Unicycle: the heading by dt T e, so each step
+    # by dt (e + v_max dt T e), x[T] by T times that.
+    e, T, dt = 5e-5, s.steps, s.dt
+    unicycle = T * dt * (e + s.u_bounds[0][1] * dt * T * e)
+    tol = unicycle if s.system == "unicycle" else e * T * T / 2
+    for c in ("x", "y"):
+        np.testing.assert_allclose(a[c], b[c], atol=tol + 1e-12)
     u = known_controls(s)
     assert np.all(u >= ctl.lower.reshape(-1, 2)) and np.all(u <= ctl.upper.reshape(-1, 2))
 
