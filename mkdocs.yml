@@ -41,6 +41,7 @@ nav:
       - Studies, the store and the report: studies.md
       - Online monitoring: monitoring.md
       - Robot logs: logs.md
+      - stlpy's scenarios: stlpy.md
   - Reference:
       - Semantics of the metrics: semantics.md
       - Semantics conventions and costs: conventions.md
