@@ -289,7 +289,11 @@ def one_thread() -> Iterator[None]:
     """One BLAS and torch thread for the run: a GP fit's floating-point sums depend on
     how BLAS splits them, so a seeded run gives the same evaluations from Python, the
     command line and a study worker only on one thread (and multi-threaded BLAS on
-    60 x 60 matrices is slower anyway). The caller's settings are restored after."""
+    60 x 60 matrices is slower anyway: two spinning OpenBLAS threads made a 30 x 30
+    Cholesky solve 100 times slower on a loaded 2-core machine). threadpoolctl limits
+    only the libraries already loaded, so SciPy's BLAS is loaded first. The caller's
+    settings are restored after."""
+    import scipy.linalg  # noqa: F401 - its own OpenBLAS: loaded now, or the limit misses it
     from threadpoolctl import threadpool_limits
 
     torch = sys.modules.get("torch")
