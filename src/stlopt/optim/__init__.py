@@ -78,3 +78,4 @@ OPTIMIZERS.register(OptimizerInfo(
     (positive("lr", 0.02, "learning rate, in unit-box units"),), needs_gradient=True))
 
 __all__ = ["OPTIMIZERS", "Optimizer", "OptimizerInfo", "make_optimizer"]
+from . import peers as _peers  # noqa: E402, F401  # registers ngopt, hebo, smac, ax
