@@ -1,21 +1,32 @@
-"""stlopt's optimisers beside their peers on the paper task (planar), in one run.
+"""stlopt's default optimiser beside the strongest peers, every packaged task, one run.
 
-    python bench/peers.py [--seeds 20] [--budget 60] [--jobs 2]
+    python bench/peers.py [--tasks paper,obstacle] [--optimizers auto,cbo,ngopt]
+                          [--seeds 20 | 7000-7019 | 1,5,9] [--budget 60]
+                          [--metric space] [--jobs 2]
 
-Every row: 60 evaluations per run, seeds 0..N-1, the planar paper task, success =
-the specification satisfied (Boolean semantics) by an evaluation's trace.
+Every (task, optimiser, seed) is one run of ``--budget`` evaluations; success = the
+task's specification satisfied (Boolean semantics) by an evaluation's trace. Per
+task, one table: SR (mean over runs of the % of satisfying evaluations), median TS
+(the first satisfying evaluation, a run without one counted as budget + 1; "none"
+when that median is past the budget), runs that never succeed, seconds per run (wall,
+mean); then a summary of SR, optimiser x task.
 
-- stlopt's optimisers and Optuna's samplers (``optuna-tpe``, ``optuna-gp``) run
-  through stlopt's own run loop, maximising space robustness (as the peers do);
-- PSY-TaLiRo (``psy-taliro``, the ``peers`` extra) runs as its users run it:
-  `staliro.staliro` with a `model` that simulates the planar environment for the
-  sampled parameters and its RTAMT discrete-time specification of the NEGATED
-  formula, so that minimising its robustness (falsifying ``not phi``) maximises the
-  robustness of ``phi``; with its two optimisers, uniform random and dual annealing
-  (SciPy's, no local search), each with budget and seed set. PSY-TaLiRo samples
-  the box from its own start (not the task's nominal parameters), and dual
-  annealing may ask a few more than ``budget`` points: only the first ``budget``
-  count.
+- stlopt's optimisers and the registered peers run through stlopt's own run loop
+  (same budget, seeds, nominal start where the peer allows one, the metric
+  maximised): ``auto`` (the default, tbo here), ``cbo``, ``bo``, ``cma-tuned``
+  (sigma0 0.05, popsize 4), Optuna's TPE and GP (``optuna-tpe``, ``optuna-gp``),
+  Nevergrad's NGOpt (``ngopt``), HEBO (``hebo``), SMAC3's BlackBoxFacade
+  (``smac``) and Ax (``ax``); ``tbo``, ``random`` and plain ``cma`` on request. NGOpt
+  and SMAC are told the budget. A peer that is not installed is left out, with a note.
+- PSY-TaLiRo (``taliro-da``: dual annealing; ``taliro-ur``: uniform random) runs as
+  its users run it, on the paper task only (its RTAMT specification is written by
+  hand below; the suite's formulas are not translated): `staliro.staliro` with a
+  `model` that simulates the planar environment for the sampled parameters and the
+  RTAMT discrete-time specification of the NEGATED formula, so that minimising its
+  robustness (falsifying ``not phi``) maximises the robustness of ``phi``, budget and
+  seed set. It samples the box from its own start (not the nominal parameters), and
+  dual annealing may ask a few more than ``budget`` points: only the first ``budget``
+  count. It optimises RTAMT's space robustness whatever ``--metric`` says.
 """
 
 from __future__ import annotations
@@ -23,6 +34,8 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -31,12 +44,27 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 import stlopt
+from stlopt.optim.peers import MODULES, installed
 from stlopt.study import RunConfig, run_optimization
-from stlopt.tasks import paper_task
+from stlopt.tasks import packaged_task, packaged_tasks, paper_task
 
-OURS = [("random", {}), ("cma", {}), ("cma", {"sigma0": 0.05, "popsize": 4}), ("bo", {}),
-        ("cbo", {}), ("optuna-tpe", {}), ("optuna-gp", {})]
-TALIRO = ["uniform-random", "dual-annealing"]
+# label -> (registered optimiser, options); the budget is added for those that take it
+OURS: dict[str, tuple[str, dict]] = {
+    "auto": ("auto", {}), "cbo": ("cbo", {}), "tbo": ("tbo", {}), "bo": ("bo", {}),
+    "random": ("random", {}), "cma": ("cma", {}),
+    "cma-tuned": ("cma", {"sigma0": 0.05, "popsize": 4}),
+    "optuna-tpe": ("optuna-tpe", {}), "optuna-gp": ("optuna-gp", {}),
+    "ngopt": ("ngopt", {}), "hebo": ("hebo", {}), "smac": ("smac", {}), "ax": ("ax", {}),
+}
+TAKES_BUDGET = {"ngopt", "smac"}
+TALIRO = {"taliro-da": "dual-annealing", "taliro-ur": "uniform-random"}
+DEFAULT = ["auto", "cbo", "bo", "cma-tuned", "optuna-tpe", "optuna-gp", "ngopt", "hebo",
+           "smac", "ax", "taliro-da", "taliro-ur"]
+LABELS = {"auto": "auto (stlopt default)", "cma-tuned": "cma sigma0=0.05 popsize=4",
+          "optuna-tpe": "peer: Optuna TPE", "optuna-gp": "peer: Optuna GP",
+          "ngopt": "peer: Nevergrad NGOpt", "hebo": "peer: HEBO", "smac": "peer: SMAC3 BB",
+          "ax": "peer: Ax", "taliro-da": "peer: PSY-TaLiRo dual ann.",
+          "taliro-ur": "peer: PSY-TaLiRo uniform"}
 
 
 def rtamt_negated() -> str:
@@ -89,40 +117,125 @@ def _taliro(job: tuple[str, int, int]) -> list[bool]:
     return satisfied[:budget]
 
 
-def _row(label: str, runs: list[list[bool]], budget: int) -> str:
-    srs = [sum(r) / budget for r in runs]
-    tss = [next((i + 1 for i, s in enumerate(r) if s), None) for r in runs]
-    never = sum(t is None for t in tss)
+
+def _ours(job: tuple[str, str, str, int, int]) -> tuple[list[bool], float]:
+    task_name, label, metric, seed, budget = job
+    name, options = OURS[label]
+    if name in TAKES_BUDGET:
+        options = {**options, "budget": budget}
+    t0 = time.perf_counter()
+    r = run_optimization(RunConfig(packaged_task(task_name), metric, name, seed=seed,
+                                   budget=budget, options=options))
+    return [e.satisfied for e in r.evaluations], time.perf_counter() - t0
+
+
+def _job(job: tuple[str, str, str, int, int]) -> tuple[list[bool], float]:
+    _task, label, _metric, seed, budget = job
+    if label in TALIRO:
+        t0 = time.perf_counter()
+        sat = _taliro((TALIRO[label], seed, budget))
+        return sat, time.perf_counter() - t0
+    return _ours(job)
+
+
+def _seeds(text: str) -> list[int]:
+    """``20`` (seeds 0-19), ``7000-7019`` or ``1,5,9``."""
+    if "," in text:
+        return [int(s) for s in text.split(",")]
+    if "-" in text:
+        lo, hi = (int(s) for s in text.split("-"))
+        return list(range(lo, hi + 1))
+    return list(range(int(text)))
+
+
+def _stats(runs: list[tuple[list[bool], float]], budget: int) -> dict[str, float | int]:
+    tss = [next((i + 1 for i, s in enumerate(r) if s), None) for r, _ in runs]
     med = statistics.median(t if t is not None else budget + 1 for t in tss)
-    ts = f"{med:g}" if med <= budget else "none"
-    return (f"{label:<44}{100 * np.mean(srs):>8.1f}%{ts:>11}{never:>12}"
-            f"{len(runs):>7}")
+    return {"sr": 100 * float(np.mean([sum(r) / budget for r, _ in runs])), "ts": med,
+            "never": sum(t is None for t in tss), "runs": len(runs),
+            "secs": float(np.mean([s for _, s in runs]))}
 
 
-def main() -> None:
+def _table(task: str, rows: dict[str, dict], budget: int) -> str:
+    out = [f"| {task}: optimiser | SR % | median TS | runs never succeeding | s / run |",
+           "|---|---:|---:|---:|---:|"]
+    for label, st in rows.items():
+        ts = f"{st['ts']:g}" if st["ts"] <= budget else "none"
+        out.append(f"| {LABELS.get(label, label)} | {st['sr']:.1f} | {ts} | "
+                   f"{st['never']} of {st['runs']} | {st['secs']:.1f} |")
+    return "\n".join(out)
+
+
+def _summary(table: dict[str, dict[str, dict]], labels: list[str]) -> str:
+    tasks = list(table)
+    out = ["| SR % | " + " | ".join(tasks) + " |", "|---|" + "---:|" * len(tasks)]
+    for label in labels:
+        cells = [f"{table[t][label]['sr']:.1f}" if label in table[t] else "-" for t in tasks]
+        out.append(f"| {LABELS.get(label, label)} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--tasks", default=",".join(packaged_tasks()),
+                    help="comma-separated packaged tasks (default: all)")
+    ap.add_argument("--optimizers", default=",".join(DEFAULT),
+                    help=f"comma-separated, of {', '.join([*OURS, *TALIRO])}")
+    ap.add_argument("--seeds", default="20", help="N (0..N-1), LO-HI or a,b,c")
     ap.add_argument("--budget", type=int, default=60)
+    ap.add_argument("--metric", default="space")
     ap.add_argument("--jobs", type=int, default=2)
-    args = ap.parse_args()
-    seeds = range(args.seeds)
-    with ProcessPoolExecutor(args.jobs) as ex:
-        ours = list(ex.map(_ours, [(n, o, s, args.budget) for n, o in OURS for s in seeds]))
-        theirs = list(ex.map(_taliro, [(w, s, args.budget) for w in TALIRO for s in seeds]))
-    print(f"planar paper task, {args.budget} evaluations per run, seeds 0-{args.seeds - 1}, "
-          "space robustness")
-    print(f"{'optimizer':<44}{'SR mean':>9}{'TS median':>11}{'no success':>12}{'runs':>7}")
-    k = len(seeds)
-    for i, (name, options) in enumerate(OURS):
-        label = name + ("" if not options else " " + ", ".join(f"{a}={b}" for a, b in
-                                                                 options.items()))
-        if name.startswith("optuna"):
-            label = f"peer: Optuna {name[7:].upper()} (stlopt loop)"
-        print(_row(label, ours[i * k:(i + 1) * k], args.budget))
-    for i, which in enumerate(TALIRO):
-        print(_row(f"peer: PSY-TaLiRo {which} (not phi)", theirs[i * k:(i + 1) * k],
-                   args.budget))
+    args = ap.parse_args(argv)
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    for t in tasks:
+        packaged_task(t)  # an unknown task fails here, naming the packaged ones
+    labels = [o.strip() for o in args.optimizers.split(",") if o.strip()]
+    unknown = [o for o in labels if o not in OURS and o not in TALIRO]
+    if unknown:
+        ap.error(f"unknown optimizers {', '.join(unknown)}; choose from "
+                 f"{', '.join([*OURS, *TALIRO])}")
+    missing = [o for o in labels if OURS.get(o, ("",))[0] in MODULES
+               and not installed(OURS[o][0])]
+    for o in missing:
+        print(f"note: {o} left out: {MODULES[OURS[o][0]]} is not installed", file=sys.stderr)
+    if any(o in TALIRO for o in labels) and not _has("staliro"):
+        missing += [o for o in labels if o in TALIRO]
+        print("note: PSY-TaLiRo left out: staliro is not installed", file=sys.stderr)
+    labels = [o for o in labels if o not in missing]
+    seeds = _seeds(args.seeds)
+    jobs = [(t, o, args.metric, s, args.budget) for t in tasks for o in labels
+            if o not in TALIRO or t == "paper" for s in seeds]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.jobs, initializer=_warm, initargs=(tasks, args.metric)) as ex:
+        results = list(ex.map(_job, jobs))
+    wall = time.perf_counter() - t0
+    grouped: dict[str, dict[str, list]] = {}
+    for (t, o, *_), res in zip(jobs, results, strict=True):
+        grouped.setdefault(t, {}).setdefault(o, []).append(res)
+    stats = {t: {o: _stats(runs, args.budget) for o, runs in by.items()}
+             for t, by in grouped.items()}
+    print(f"{args.budget} evaluations per run, seeds {args.seeds} ({len(seeds)} per cell), "
+          f"{args.metric} robustness, {args.jobs} jobs, {wall:.0f} s wall; load average "
+          f"before / after: {_load0} / {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
+    for t in tasks:
+        print(_table(t, stats[t], args.budget) + "\n")
+    print(_summary(stats, labels))
 
+
+def _warm(tasks: list[str], metric: str) -> None:
+    """One evaluation per task in each worker first, so that no run's seconds include
+    the numba compilation and imports a worker pays once."""
+    for t in tasks:
+        run_optimization(RunConfig(packaged_task(t), metric, "random", seed=0, budget=1))
+
+
+def _has(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+_load0 = " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 if __name__ == "__main__":
     main()
