@@ -5,6 +5,7 @@ import pytest
 
 import stlopt
 from stlopt.optim import OPTIMIZERS, make_optimizer
+from stlopt.optim.peers import MODULES, installed
 from stlopt.optim.trace_objective import TraceObjective
 from stlopt.stl import parse
 from stlopt.study import RunConfig, run_optimization
@@ -13,10 +14,16 @@ from stlopt.tasks import paper_task
 from stlopt.trace import Trace
 
 BLACK_BOX = ["random", "cma", "bo"]
-ALGORITHMS = [n for n in OPTIMIZERS if not OPTIMIZERS[n].chooses]  # "auto" picks one of them
+ALGORITHMS = [  # "auto" picks one of them; a peer that is not installed is skipped
+    pytest.param(n, marks=pytest.mark.skipif(n in MODULES and not installed(n),
+                                             reason=f"peer {n} is not installed"))
+    for n in OPTIMIZERS if not OPTIMIZERS[n].chooses]
 FAST = {"bo-botorch": {"num_restarts": 2, "raw_samples": 64},
-        "cbo": {"mc_samples": 32}}
-SLOW = ("bo-botorch", "optuna-gp")  # a GP per suggestion: a shorter budget
+        "cbo": {"mc_samples": 32}, "hebo": {"acq_iters": 10}, "smac": {"challengers": 50}}
+# a GP per suggestion: a shorter budget
+SLOW = ("bo-botorch", "optuna-gp", "hebo", "smac", "ax")
+# deterministic from the start point: Adam, and NGOpt, which picks Cobyla for 4 parameters
+DETERMINISTIC = ("gradient", "ngopt")
 
 
 def value_trace(y):
@@ -69,7 +76,7 @@ def test_seeded_reproducibility(name):
     a, _ = drive(name, sphere, budget, seed=5)
     b, _ = drive(name, sphere, budget, seed=5)
     np.testing.assert_array_equal(a, b)
-    if name != "gradient":  # deterministic from the start point
+    if name not in DETERMINISTIC:
         c, _ = drive(name, sphere, budget, seed=6)
         assert not np.array_equal(a, c)
 
@@ -85,7 +92,7 @@ def test_bad_options_name_themselves():
         make_optimizer("bo-botorch", 3, seed=0, acquisition="ucb")
     with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
                        r"'cma'\?\); available optimizers: auto, random, cma, bo, cbo, tbo, "
-                       r"bo-botorch, optuna-tpe, optuna-gp, gradient"):
+                       r"bo-botorch, optuna-tpe, optuna-gp, gradient, ngopt, hebo, smac, ax"):
         make_optimizer("cmaes", 3, seed=0)
 
 
