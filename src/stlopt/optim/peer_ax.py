@@ -31,8 +31,9 @@ class AxPeer(OptimizerBase):
         client_mod = require("ax.api.client", "ax")
         configs = require("ax.api.configs", "ax")
         super().__init__(dim, seed=seed, x0=x0)
-        for name in ("ax", "pyro"):  # one INFO line per trial otherwise
-            logging.getLogger(name).setLevel(logging.WARNING)
+        for name in list(logging.root.manager.loggerDict):  # INFO lines per trial otherwise
+            if name.split(".")[0] == "ax":  # each of Ax's loggers has its own level
+                logging.getLogger(name).setLevel(logging.WARNING)
         self.names = [f"u{i}" for i in range(self.dim)]
         self.client = client_mod.Client(random_seed=self.seed)
         self.client.configure_experiment(

@@ -7,7 +7,8 @@ spaces, so it is not the peer here. Ask / tell map onto SMAC's own ``ask()`` /
 ``tell(TrialInfo, TrialValue)``: ``ask`` returns the trial's configuration of the
 unit-box floats ``u0 ..``, ``tell`` reports the NEGATED value as its cost (SMAC
 minimises). The nominal parameters are the initial design's ``additional_configs``,
-so they are the first point asked. Seeding: the Scenario's seed (SMAC seeds its
+moved to the front (SMAC appends them after its Sobol points), so they are the first
+point asked. Seeding: the Scenario's seed (SMAC seeds its
 generators from it). ``budget`` is the Scenario's ``n_trials``, which sizes the
 initial design (at most a quarter of it); ``challengers`` (1000 in SMAC) exists only to
 shorten tests: SMAC's pure-Python local search of EI costs seconds per point. SMAC
@@ -55,6 +56,12 @@ class SMACPeer(OptimizerBase):
         extra = [] if self.x0 is None else [cs_mod.Configuration(
             cs, values=dict(zip(self.names, map(float, self.x0), strict=True)))]
         design = smac.BlackBoxFacade.get_initial_design(scenario, additional_configs=extra)
+        sobol = design.select_configurations
+
+        def nominal_first() -> list[Any]:  # SMAC appends additional configs after its own
+            return extra + [c for c in sobol() if c not in extra]
+
+        design.select_configurations = nominal_first  # type: ignore[method-assign]
         maximizer = smac.BlackBoxFacade.get_acquisition_maximizer(scenario,
                                                                   challengers=challengers)
         self.smac = smac.BlackBoxFacade(scenario, _never, initial_design=design,
