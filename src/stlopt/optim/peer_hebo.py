@@ -11,7 +11,8 @@ with the MACE acquisition (a Pareto front of EI, PI and UCB searched by NSGA-II)
 Seeding: ``scramble_seed`` for the Sobol design; the GP fit (torch), NSGA-II and the
 pick from the Pareto front draw from the global NumPy and torch generators, which
 are seeded from (seed, number of observations) for each suggestion and restored
-after, so a run is reproducible and a resumed run replays the same points.
+after, and NSGA-II (pymoo) is given that seed, so a run is reproducible and a resumed
+run replays the same points.
 ``acq_iters`` (NSGA-II generations, 100 in HEBO) exists only to shorten tests.
 """
 
@@ -35,6 +36,7 @@ class HEBOPeer(OptimizerBase):
     def __init__(self, dim: int, *, seed: int, x0: np.ndarray | None = None,
                  acq_iters: int = 100) -> None:
         hebo_mod = require("hebo.optimizers.hebo", "hebo")
+        self._evolution = require("hebo.acq_optimizers.evolution_optimizer", "hebo")
         space_mod = require("hebo.design_space.design_space", "hebo")
         super().__init__(dim, seed=seed, x0=x0)
         self._module = hebo_mod
@@ -50,7 +52,7 @@ class HEBOPeer(OptimizerBase):
         if self.x0 is not None and self.told == 0 and not self._open:
             x = self.x0.copy()
         else:
-            with self._seeded(), self._acq_iters():
+            with self._seeded() as s, self._acq_search(s):
                 rec = self.opt.suggest(n_suggestions=1)
             x = np.clip(rec[self.names].to_numpy(dtype=float)[0], 0.0, 1.0)
         self._open.append(x)
@@ -69,7 +71,7 @@ class HEBOPeer(OptimizerBase):
         raise ValueError("hebo: told a point that was not asked")
 
     @contextlib.contextmanager
-    def _seeded(self) -> Iterator[None]:
+    def _seeded(self) -> Iterator[int]:
         import torch
 
         state = np.random.get_state()
@@ -78,23 +80,29 @@ class HEBOPeer(OptimizerBase):
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(s)
                 np.random.seed(s)
-                yield
+                yield s
         finally:
             np.random.set_state(state)
 
     @contextlib.contextmanager
-    def _acq_iters(self) -> Iterator[None]:
-        """HEBO.suggest builds EvolutionOpt(..., iters=100): swap the count in."""
-        original = self._module.EvolutionOpt
-        if self.acq_iters == 100:
-            yield
-            return
+    def _acq_search(self, seed: int) -> Iterator[None]:
+        """HEBO's NSGA-II search of MACE: pymoo >= 0.6.1 draws from a fresh
+        ``default_rng(None)`` unless ``minimize`` is given a seed, which HEBO does not
+        give; and ``HEBO.suggest`` builds ``EvolutionOpt(..., iters=100)``. Both are
+        swapped in for the one suggestion."""
+        evolution_opt, minimize = self._module.EvolutionOpt, self._evolution.minimize
+        iters = self.acq_iters
+
+        def seeded_minimize(*args: Any, **kwargs: Any) -> Any:
+            return minimize(*args, **{**kwargs, "seed": seed})
 
         def evolution(*args: Any, **kwargs: Any) -> Any:
-            return original(*args, **{**kwargs, "iters": self.acq_iters})
+            return evolution_opt(*args, **{**kwargs, "iters": iters})
 
+        self._evolution.minimize = seeded_minimize
         self._module.EvolutionOpt = evolution
         try:
             yield
         finally:
-            self._module.EvolutionOpt = original
+            self._evolution.minimize = minimize
+            self._module.EvolutionOpt = evolution_opt
