@@ -1056,7 +1056,7 @@ def _monitor_rows(rows: Any, args: argparse.Namespace, formula: Any, params: dic
                 else ""
             raise UsageError(f"{where}: line {line}: {exc}{shift}") from None
         for v in verdicts:
-            print(f"{time_text(rows.origin + v.t, step)},{v.value!r}", flush=True)
+            print(f"{time_text(rows.origin + v.t, step)},{v.value:.10g}", flush=True)  # as eval
             emitted += 1
 
     mon: Monitor | None = None if args.dt is None else start(args.dt)
