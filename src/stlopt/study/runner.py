@@ -67,12 +67,9 @@ def single_thread() -> None:
         threadpool_limits(1)
     except ImportError:  # pragma: no cover - a core dependency
         pass
-    try:
-        import torch
-
+    torch = sys.modules.get("torch")  # imported later, it reads OMP_NUM_THREADS (set above);
+    if torch is not None:  # importing it here cost every command line run ~5 s of start-up
         torch.set_num_threads(1)
-    except ImportError:  # torch is optional for studies without BO or gradients
-        pass
 
 
 def _die_with_parent(parent: int) -> None:
