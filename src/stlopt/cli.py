@@ -679,7 +679,7 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
-    from .study.run import RunConfig, check_seed, run_optimization
+    from .study.run import RunConfig, check_config, check_seed, run_optimization
     from .study.runner import single_thread
     from .tasks import task_from_ref
 
@@ -696,6 +696,7 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     if args.threads < 1:
         raise UsageError(f"--threads must be at least 1, got {args.threads}")
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
+    check_config(spec)  # bad options, metric parameters: one line, before the progress bar
     bars: list[Any] = []
     state = {"best": -math.inf, "sat": False}
 

@@ -32,7 +32,7 @@ from .outcome import first_success, success_rate
 
 __all__ = ["RunConfig", "RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
            "decode_trace", "success_rate", "first_success", "RunError", "check_seed",
-           "resolve_optimizer"]
+           "resolve_optimizer", "check_config"]
 
 
 class RunError(Error, ValueError):
@@ -154,7 +154,8 @@ def resolve_optimizer(spec: RunConfig) -> tuple[str, dict[str, Any], Choice | No
     return c.optimizer, dict(c.options), c
 
 
-def _check(spec: RunConfig) -> None:
+def check_config(spec: RunConfig) -> None:
+    """What a run would refuse, refused before any work (the CLI checks before its bar)."""
     check_seed(spec.seed)
     METRICS[spec.metric].resolve_params(spec.params_for(spec.metric))
     if not isinstance(spec.budget, int) or isinstance(spec.budget, bool):
@@ -201,7 +202,7 @@ def run_optimization(
     ``ask_batch`` concurrently (it pays for a simulator whose time is spent outside
     Python's GIL); each evaluation keeps its own noise seed, so the results do not
     depend on it."""
-    _check(spec)
+    check_config(spec)
     with one_thread():
         return _run(spec, on_evaluation, list(done or []), threads)
 
