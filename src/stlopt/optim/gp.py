@@ -115,13 +115,19 @@ class _Objective:
             Kf, L, alpha, c = self.factor(theta)
         except np.linalg.LinAlgError:
             return 1e10, np.zeros_like(theta)
-        ls2 = np.exp(2.0 * theta[:-1])
-        noise = math.exp(theta[-1])
         r = self.y - c
         loglik = (-0.5 * r @ alpha - np.log(np.diag(L)).sum()
                   - 0.5 * self.n * math.log(2.0 * math.pi))
         Kinv = cho_solve((L, True), np.eye(self.n), check_finite=False)
-        W = np.outer(alpha, alpha) - Kinv
+        return self._posterior(theta, loglik, np.outer(alpha, alpha) - Kinv, Kf)
+
+    def _posterior(self, theta: np.ndarray, loglik: float, W: np.ndarray, Kf: np.ndarray
+                   ) -> tuple[float, np.ndarray]:
+        """The negative log posterior and its gradient from the likelihood and ``W`` =
+        alpha alpha^T - K^-1 (the likelihood's gradient kernel): the priors and the
+        per-observation scale, shared by the single and the shared-kernel fits."""
+        ls2 = np.exp(2.0 * theta[:-1])
+        noise = math.exp(theta[-1])
         grad = np.empty_like(theta)
         grad[:-1] = 0.5 * np.einsum("ij,ijk->k", W * Kf, self.D2) / ls2
         grad[-1] = 0.5 * noise * np.trace(W)
@@ -216,26 +222,12 @@ class _SharedObjective(_Objective):
             Kf, L, alpha, beta = self.factor(theta)
         except np.linalg.LinAlgError:
             return 1e10, np.zeros_like(theta)
-        ls2 = np.exp(2.0 * theta[:-1])
-        noise = math.exp(theta[-1])
         R = self.y - self.H @ beta
         loglik = (-0.5 * float((R * alpha).sum()) - self.m * np.log(np.diag(L)).sum()
                   - 0.5 * self.n * self.m * math.log(2.0 * math.pi)
                   - 0.5 * float((self.ridge[:, None] * beta * beta).sum())) / self.m
         Kinv = cho_solve((L, True), np.eye(self.n), check_finite=False)
-        W = (alpha @ alpha.T) / self.m - Kinv
-        grad = np.empty_like(theta)
-        grad[:-1] = 0.5 * np.einsum("ij,ijk->k", W * Kf, self.D2) / ls2
-        grad[-1] = 0.5 * noise * np.trace(W)
-        mu, s = self.ls_prior
-        u = theta[:-1]
-        logprior = float((-u - (u - mu) ** 2 / (2 * s * s)).sum())
-        grad[:-1] += -1.0 - (u - mu) / (s * s)
-        nmu, ns = _NOISE_PRIOR
-        v = theta[-1]
-        logprior += -v - (v - nmu) ** 2 / (2 * ns * ns)
-        grad[-1] += -1.0 - (v - nmu) / (ns * ns)
-        return -(loglik + logprior) / self.n, -grad / self.n
+        return self._posterior(theta, loglik, (alpha @ alpha.T) / self.m - Kinv, Kf)
 
 
 @dataclass
