@@ -15,72 +15,10 @@ import numpy as np
 import pytest
 
 import stlopt
-from stlopt.properties.generate import CHANNELS, random_formula, random_trace_arrays
-from stlopt.stl.ast import (
-    Abs,
-    Always,
-    And,
-    BinOp,
-    Const,
-    Eventually,
-    Neg,
-    Not,
-    Or,
-    Predicate,
-    Release,
-    Until,
-    Var,
-)
+from rtamt_driver import rtamt_signal
+from stlopt.properties.generate import random_formula, random_trace_arrays
 
 rtamt = pytest.importorskip("rtamt")
-
-
-def _expr(e, dt):
-    if isinstance(e, Var):
-        return e.name
-    if isinstance(e, Const):
-        return f"({e.value!r})" if e.value >= 0 else f"(0 - {-e.value!r})"
-    if isinstance(e, Neg):
-        return f"(0 - {_expr(e.operand, dt)})"
-    if isinstance(e, Abs):
-        return f"abs({_expr(e.operand, dt)})"
-    assert isinstance(e, BinOp)
-    return f"({_expr(e.left, dt)} {e.op} {_expr(e.right, dt)})"
-
-
-def to_rtamt(f, dt: float) -> str:
-    """stlopt formula -> RTAMT text, intervals in samples (RTAMT runs at period 1)."""
-    def iv(i):
-        return f"[{round(i.a / dt)}:{round(i.b / dt)}]"
-
-    r = lambda g: to_rtamt(g, dt)  # noqa: E731
-    if isinstance(f, Predicate):
-        return f"({_expr(f.lhs, dt)} {f.op} {_expr(f.rhs, dt)})"
-    if isinstance(f, Not):
-        return f"(not {r(f.child)})"
-    if isinstance(f, And):
-        return "(" + " and ".join(r(c) for c in f.children) + ")"
-    if isinstance(f, Or):
-        return "(" + " or ".join(r(c) for c in f.children) + ")"
-    if isinstance(f, Always):
-        return f"(always{iv(f.interval)} {r(f.child)})"
-    if isinstance(f, Eventually):
-        return f"(eventually{iv(f.interval)} {r(f.child)})"
-    if isinstance(f, Until):
-        return f"({r(f.left)} until{iv(f.interval)} {r(f.right)})"
-    assert isinstance(f, Release)
-    return f"(not ((not {r(f.left)}) until{iv(f.interval)} (not {r(f.right)})))"
-
-
-def rtamt_signal(f, data: dict, dt: float) -> np.ndarray:
-    spec = rtamt.StlDiscreteTimeOfflineSpecification()
-    for c in CHANNELS:
-        spec.declare_var(c, "float")
-    spec.spec = to_rtamt(f, dt)
-    spec.parse()
-    T = len(next(iter(data.values())))
-    result = spec.evaluate({"time": list(range(T)), **{c: list(v) for c, v in data.items()}})
-    return np.array([v for _, v in result], dtype=float)
 
 
 @pytest.mark.parametrize("chunk", range(5))

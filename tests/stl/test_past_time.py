@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import stlopt
+from rtamt_driver import rtamt_signal
 from stlopt.errors import EvaluationError, SpecError
 from stlopt.properties.generate import (
-    CHANNELS,
     random_interval,
     random_predicate,
     random_trace_arrays,
@@ -29,7 +29,6 @@ from stlopt.stl.ast import (
     Eventually,
     Formula,
     Historically,
-    Interval,
     Not,
     Once,
     Or,
@@ -206,46 +205,6 @@ def random_mixed_formula(rng: random.Random, depth: int, dt: float) -> Formula:
     if kind in ("O", "H", "F", "G"):
         return {"O": Once, "H": Historically, "F": Eventually, "G": Always}[kind](iv, sub())
     return (Since if kind == "S" else Until)(iv, sub(), sub())
-
-
-def _rtamt_expr(e) -> str:
-    from tests.semantics.test_rtamt import _expr
-
-    return _expr(e, 1.0)
-
-
-def to_rtamt(f: Formula, dt: float) -> str:
-    def iv(i: Interval) -> str:
-        return f"[{round(i.a / dt)}:{round(i.b / dt)}]"
-
-    r = lambda g: to_rtamt(g, dt)  # noqa: E731
-    if isinstance(f, Predicate):
-        return f"({_rtamt_expr(f.lhs)} {f.op} {_rtamt_expr(f.rhs)})"
-    if isinstance(f, Not):
-        return f"(not {r(f.child)})"
-    if isinstance(f, (And, Or)):
-        sep = " and " if isinstance(f, And) else " or "
-        return "(" + sep.join(r(c) for c in f.children) + ")"
-    if isinstance(f, Prev):
-        return f"(prev {r(f.child)})" if f.weak else f"(not (prev (not {r(f.child)})))"
-    words = {Once: "once", Historically: "historically", Eventually: "eventually",
-             Always: "always"}
-    if type(f) in words:
-        return f"({words[type(f)]}{iv(f.interval)} {r(f.child)})"
-    assert isinstance(f, (Since, Until))
-    word = "since" if isinstance(f, Since) else "until"
-    return f"({r(f.left)} {word}{iv(f.interval)} {r(f.right)})"
-
-
-def rtamt_signal(f: Formula, data: dict, dt: float) -> np.ndarray:
-    spec = rtamt.StlDiscreteTimeOfflineSpecification()
-    for c in CHANNELS:
-        spec.declare_var(c, "float")
-    spec.spec = to_rtamt(f, dt)
-    spec.parse()
-    T = len(next(iter(data.values())))
-    result = spec.evaluate({"time": list(range(T)), **{c: list(v) for c, v in data.items()}})
-    return np.array([v for _, v in result], dtype=float)
 
 
 def _nodes(f: Formula):

@@ -56,7 +56,7 @@ ENVIRONMENTS.register(EnvInfo(
               number("height", 0.40, _positive, "a finite number of metres > 0",
                      "gripper height of the task plane"), *_TIMING,
               number("control_rate", 500.0, _positive, "500 (Hz)", "control rate")),
-    renders=True, check=_panda_check))
+    batched=True, renders=True, check=_panda_check))
 
 __all__ = ["Environment", "split_params", "min_jerk", "waypoint_profile", "ENVIRONMENTS",
            "EnvInfo"]
@@ -69,7 +69,7 @@ ENVIRONMENTS.register(EnvInfo(
     "gymnasium", "stlopt.envs.gym:GymEnv",
     "any Gymnasium environment id under an open-loop or linear-feedback policy",
     channels=(), inputs="parameters", settings=_gym.SETTINGS, check=_gym.check_settings,
-    channels_for=_gym.channels_for, param_names_for=_gym.param_names_for))
+    channels_for=_gym.channels_for, param_names_for=_gym.param_names_for, batched=True))
 
 # stlpy's systems (issue 22): the double integrator and the unicycle, one control per input
 # per step, or tracking a waypoint plan (the black-box optimisers' few parameters)

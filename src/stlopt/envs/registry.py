@@ -23,11 +23,14 @@ import inspect
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..errors import Error
 from ..options import Param, resolve
-from ..registry import Registry, load
+from ..registry import Registry, load, where
+
+if TYPE_CHECKING:
+    from .base import Environment
 
 __all__ = ["EnvInfo", "ENVIRONMENTS", "EnvSettingsError", "point", "number", "MAX_SAMPLES",
            "info_from", "ENTRY_POINT_GROUP"]
@@ -45,7 +48,7 @@ class EnvSettingsError(Error, ValueError):
 def number(name: str, default: float, check: Callable[[float], bool], requirement: str,
            doc: str = "") -> Param:
     """A finite number meeting ``check`` (booleans and text refused)."""
-    def cast(v: Any) -> float:
+    def cast(v: object) -> float:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise TypeError(v)
         return float(v)
@@ -57,7 +60,7 @@ def point(name: str, default: tuple[float, ...], doc: str = "") -> Param:
     """A point of ``len(default)`` finite coordinates, given as a list."""
     n = len(default)
 
-    def cast(v: Any) -> tuple[float, ...]:
+    def cast(v: object) -> tuple[float, ...]:
         if not isinstance(v, list | tuple) or len(v) != n:
             raise TypeError(v)
         if any(isinstance(c, bool) or not isinstance(c, int | float) for c in v):
@@ -71,7 +74,8 @@ def point(name: str, default: tuple[float, ...], doc: str = "") -> Param:
 @dataclass(frozen=True)
 class EnvInfo:
     name: str
-    target: Any  # "module:Class", or the class / factory itself (registered from code)
+    # "module:Class", or the class / factory itself (registered from code)
+    target: str | Callable[..., Environment]
     summary: str
     channels: tuple[str, ...]
     n_params: int | None = None  # parameters it takes ("parameters" input; None: any)
@@ -79,13 +83,13 @@ class EnvInfo:
     batched: bool = False
     differentiable: bool = False
     renders: bool = False
-    check: Callable[[Mapping[str, Any]], None] | None = None  # settings taken together
+    check: Callable[[Mapping[str, object]], None] | None = None  # settings taken together
     inputs: str = "parameters"  # or "waypoints": a WaypointPlan along `axes`
     axes: tuple[str, ...] = ()  # waypoint coordinates it follows (the first two at least)
-    channels_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None  # by settings
+    channels_for: Callable[[Mapping[str, object]], tuple[str, ...]] | None = None  # by settings
     takes_bounds: bool = True  # its factory takes ``bounds=`` (channel bounds of traces)
     # the parameter names it takes with these settings (None: any), checked at load
-    param_names_for: Callable[[Mapping[str, Any]], tuple[str, ...]] | None = None
+    param_names_for: Callable[[Mapping[str, object]], tuple[str, ...]] | None = None
     # its factory takes ``**settings``: settings it does not declare pass unchecked
     open_settings: bool = False
 
@@ -94,13 +98,13 @@ class EnvInfo:
             raise ValueError(f"environment {self.name!r}: inputs must be one of "
                              f"{', '.join(INPUTS)}, got {self.inputs!r}")
 
-    def channels_with(self, settings: Mapping[str, Any]) -> tuple[str, ...]:
+    def channels_with(self, settings: Mapping[str, object]) -> tuple[str, ...]:
         """The channels it produces with these (resolved) settings."""
         if self.channels_for is None:
             return self.channels
         return tuple(self.channels_for(self.resolve_settings(settings)))
 
-    def resolve_settings(self, given: Mapping[str, Any]) -> dict[str, Any]:
+    def resolve_settings(self, given: Mapping[str, object]) -> dict[str, object]:
         """Defaults overlaid with ``given``, each checked, then checked together."""
         declared = {p.name for p in self.settings}
         extra = {k: v for k, v in given.items() if self.open_settings and k not in declared}
@@ -113,7 +117,8 @@ class EnvInfo:
                 raise EnvSettingsError(f"environment {self.name!r}: {exc}") from None
         return out
 
-    def make(self, settings: Mapping[str, Any], *, bounds: Mapping[str, Any]) -> Any:
+    def make(self, settings: Mapping[str, object], *,
+             bounds: Mapping[str, tuple[float, float]]) -> Environment:
         resolved = self.resolve_settings(settings)
         cls = load(self.target)
         # bounds of channels this environment does not produce (a task's z on the
@@ -133,74 +138,37 @@ class EnvInfo:
 
 
 class EnvRegistry(Registry[EnvInfo]):
-    """Built-ins, then installed plug-ins (entry points, loaded when a name is missing),
+    """Built-ins, then installed plug-ins (the ``stlopt.environments`` entry points,
+    loaded by the registries' one loader, `Registry.discover`, when a name is missing),
     then ``"module:factory"`` targets named in task files."""
 
     kind = "environment"
+    group = ENTRY_POINT_GROUP
+    error = EnvSettingsError
 
-    def __init__(self) -> None:
-        super().__init__()
-        self._discovered = False
-        self.broken: dict[str, str] = {}  # plug-ins that failed to load: name -> why
+    def entry_from(self, name: str, obj: object) -> EnvInfo:
+        """An `EnvInfo`, or one derived from a class / factory (`info_from`)."""
+        return info_from(name, obj)
 
-    def _discover(self) -> None:
-        """Register every installed plug-in that loads. One that fails (raises at
-        import, has a SyntaxError, declares no channels) fails alone: it is kept in
-        `broken` with its error, which a lookup of its name raises; every other
-        environment, built-in or plug-in, stays usable (one broken entry point of any
-        installed package disabled every task, the built-in planar one too)."""
-        if self._discovered:
-            return
-        self._discovered = True
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name in self._entries or ep.name in self.broken:
-                continue
-            try:
-                self.register(info_from(ep.name, ep.load()))
-            except Exception as exc:  # a broken plug-in must not break stlopt
-                why = str(exc) if isinstance(exc, EnvSettingsError) else \
-                    f"{type(exc).__name__}: {exc}{_where(exc)}"
-                self.broken[ep.name] = (f"environment plug-in {ep.name!r} ({ep.value}, entry "
-                                        f"point group {ENTRY_POINT_GROUP}) failed to load: "
-                                        f"{why}")
-
-    def __getitem__(self, name: str) -> Any:
-        if name not in self._entries:
-            if ":" in name:
-                self.register(info_from(name, _load_target(name)))
-            else:
-                self._discover()
-                if name in self.broken:
-                    raise EnvSettingsError(self.broken[name])
+    def __getitem__(self, name: str) -> EnvInfo:
+        if name not in self._entries and ":" in name:
+            self.register(info_from(name, _load_target(name)))
         return super().__getitem__(name)
 
     def __contains__(self, name: object) -> bool:
-        if isinstance(name, str) and name not in self._entries:
-            if ":" in name:
-                try:
-                    self[name]
-                except Error:
-                    return False
-                return True
-            self._discover()
-        # a broken plug-in is known (its lookup raises its own error, not "unknown")
-        return name in self._entries or name in self.broken
-
-    def __iter__(self) -> Any:
-        self._discover()
-        return super().__iter__()
-
-    def __len__(self) -> int:
-        self._discover()
-        return super().__len__()
+        if isinstance(name, str) and name not in self._entries and ":" in name:
+            try:
+                self[name]
+            except Error:
+                return False
+            return True
+        return super().__contains__(name)
 
 
 ENVIRONMENTS = EnvRegistry()
 
 
-def _setting(name: str, default: Any) -> Param:
+def _setting(name: str, default: object) -> Param:
     """A plug-in's setting, typed by its default (a number stays a number, and so on)."""
     if isinstance(default, bool):
         return Param(name, default, lambda v: True, "true or false", cast=_typed(bool))
@@ -215,15 +183,15 @@ def _setting(name: str, default: Any) -> Param:
     return Param(name, default, lambda v: True, "any value", cast=lambda v: v)
 
 
-def _typed(*types: type) -> Callable[[Any], Any]:
-    def cast(v: Any) -> Any:
+def _typed(*types: type) -> Callable[[object], object]:
+    def cast(v: object) -> object:
         if not isinstance(v, types) or (bool not in types and isinstance(v, bool)):
             raise TypeError(v)
         return v
     return cast
 
 
-def _load_target(name: str) -> Any:
+def _load_target(name: str) -> object:
     """``"package.module:factory"`` imported, or an error that says what is missing."""
     import importlib
 
@@ -237,7 +205,7 @@ def _load_target(name: str) -> Any:
                                f"({exc}); is its package installed, or on PYTHONPATH?") from None
     except Exception as exc:  # the module itself fails: a SyntaxError, a raise at import
         raise EnvSettingsError(f"environment {name!r}: importing module {module!r} failed: "
-                               f"{type(exc).__name__}: {exc}{_where(exc)}") from None
+                               f"{type(exc).__name__}: {exc}{where(exc)}") from None
     obj = mod
     for part in attr.split("."):
         try:
@@ -248,18 +216,7 @@ def _load_target(name: str) -> Any:
     return obj
 
 
-def _where(exc: BaseException) -> str:
-    """`` (at file:line)`` of the innermost frame that raised, or of a SyntaxError."""
-    import traceback
-    from pathlib import Path
-
-    if isinstance(exc, SyntaxError) and exc.filename:
-        return ""  # its message names the file and line already
-    frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ else []
-    return f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
-
-
-def info_from(name: str, target: Any) -> EnvInfo:
+def info_from(name: str, target: object) -> EnvInfo:
     """The registry entry of a plug-in: an `EnvInfo` as it is, or one derived from a
     class / factory's declared attributes and keyword arguments."""
     if isinstance(target, EnvInfo):
@@ -305,7 +262,8 @@ def info_from(name: str, target: Any) -> EnvInfo:
                    open_settings=open_settings)
 
 
-def _built_channels(name: str, factory: Any, defaults: Mapping[str, Any]) -> Any:
+def _built_channels(name: str, factory: Callable[..., object], defaults: Mapping[str, object]
+                    ) -> object:
     """The ``channels`` of the environment a factory builds with its defaults (a
     factory function rarely carries the attribute itself; what it returns does)."""
     try:
@@ -318,7 +276,7 @@ def _built_channels(name: str, factory: Any, defaults: Mapping[str, Any]) -> Any
     return getattr(env, "channels", None)
 
 
-def sample_limits(settings: Mapping[str, Any], inner: str) -> None:
+def sample_limits(settings: Mapping[str, object], inner: str) -> None:
     """``rate`` divides the inner (simulation / control) rate; the episode fits."""
     rate, inner_rate = settings["rate"], settings[inner]
     ratio = inner_rate / rate

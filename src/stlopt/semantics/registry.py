@@ -13,9 +13,9 @@ current name; giving an alias and its name together is an error.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..options import (
     Param,
@@ -30,9 +30,24 @@ from ..options import (
 from ..registry import load
 from .base import Semantics
 
+if TYPE_CHECKING:
+    from ..stl.ast import Formula
+    from .reference import Reference
+
 __all__ = ["Param", "MetricInfo", "MetricRegistry", "METRICS", "ParameterError"]
 
 CLAIM_NAMES = ("weakly_smooth", "sound", "converges", "shadow_lifting", "scale_invariant")
+
+
+LAWS = {
+    "negation": "rho(!phi) = -rho(phi)",
+    "double_negation": "rho(!!phi) = rho(phi)",
+    "nnf": "rho(nnf(phi)) = rho(phi): the negation normal form changes no value",
+    "g_dual": "rho(G[a,b] phi) = rho(!F[a,b] !phi)",
+    "de_morgan": "rho(!(phi & psi)) = rho(!phi | !psi)",
+    "release_dual": "rho(phi R[a,b] psi) = rho(!(!phi U[a,b] !psi))",
+}
+ALL_LAWS = frozenset(LAWS)
 
 
 @dataclass(frozen=True)
@@ -47,37 +62,43 @@ class MetricInfo:
     # capabilities, read by the optimisers, the audit, the CLI and the tests instead of
     # lists of metric names:
     differentiable: bool = True  # torch gives useful gradients (time, avg: no)
-    fragment: Any = None  # "module:function" / function: formula -> bool, None: every formula
-    reference: Any = None  # "module:Class" / class: plain AND / OR for the naive reference
-    audit_params: Mapping[str, Any] = field(default_factory=dict)  # on unbounded traces
+    # "module:function" / function: formula -> bool, None: every formula
+    fragment: str | Callable[[Formula], bool] | None = None
+    # "module:Class" / class: plain AND / OR for the naive reference
+    reference: str | type[Reference] | None = None
+    audit_params: Mapping[str, object] = field(default_factory=dict)  # on unbounded traces
+    # the algebraic laws its values obey (names of `LAWS`; tests/semantics/test_algebra.py
+    # and stlopt.testing check each declared one); a plug-in that declares none claims none
+    laws: frozenset[str] = frozenset()
+
 
     @property
     def audited(self) -> bool:
         """In the measured Table I: the metrics the seed paper makes claims for."""
         return bool(self.claims)
 
-    def accepts(self, formula: Any) -> bool:
+    def accepts(self, formula: Formula) -> bool:
         """Whether the metric evaluates ``formula`` (its fragment)."""
         return True if self.fragment is None else bool(load(self.fragment)(formula))
 
     @property
-    def params(self) -> dict[str, Any]:
+    def params(self) -> dict[str, object]:
         """Parameter defaults, by their current names (not the aliases)."""
         return {p.name: p.default for p in self.param_specs}
 
-    def current_names(self, given: Mapping[str, Any]) -> dict[str, Any]:
+    def current_names(self, given: Mapping[str, object]) -> dict[str, object]:
         """``given`` with old names replaced by the current ones (unchecked), so that two
         layers of parameters (a task's, a study's) merge whatever names each uses."""
         return {self.aliases.get(k, k): v for k, v in given.items()}
 
-    def resolve_params(self, given: Mapping[str, Any]) -> dict[str, Any]:
+    def resolve_params(self, given: Mapping[str, object]) -> dict[str, object]:
         """Defaults overlaid with ``given``, each value checked, keyed by the current
         names: an alias is checked under its own name (so an error names what was
         written) and resolved to its parameter; an alias beside its parameter, or a
         bool for a number, is a `ParameterError`."""
         owner = f"metric {self.name!r}"
         by_name = {p.name: p for p in self.param_specs}
-        renamed: dict[str, Any] = {}
+        renamed: dict[str, object] = {}
         for key, raw in given.items():
             spec = by_name.get(self.aliases.get(key, key))
             if spec is not None and isinstance(raw, bool) and "number" in spec.requirement:
@@ -95,15 +116,19 @@ class MetricInfo:
             renamed[new] = raw
         return resolve(owner, self.param_specs, renamed)
 
-    def build(self, **params: Any) -> Semantics:
+    def build(self, **params: object) -> Semantics:
         """The metric's `Semantics` with validated parameters (defaults filled in)."""
         return load(self.target)(**self.resolve_params(params))
 
 
 class MetricRegistry(Registry[MetricInfo]):
-    """Name to `MetricInfo`; checks the claim names on registration."""
+    """Name to `MetricInfo`; checks the claim names on registration. Installed
+    packages add metrics through the ``stlopt.metrics`` entry-point group (each entry
+    point names a `MetricInfo`), which spawned study workers find too."""
 
     kind = "metric"
+    group = "stlopt.metrics"
+    entry_type = MetricInfo
 
     def differentiable(self) -> tuple[str, ...]:
         return tuple(n for n, m in self.items() if m.differentiable)
@@ -143,6 +168,7 @@ METRICS.register(
         source="Donzé & Maler 2010; Fainekos & Pappas 2009",
         claims=_claims("space"),
         reference="stlopt.semantics.reference:MinMax",
+        laws=ALL_LAWS,
     )
 )
 METRICS.register(
@@ -156,6 +182,7 @@ METRICS.register(
         claims=_claims("time"),
         differentiable=False,
         reference="stlopt.semantics.reference:Time",
+        laws=ALL_LAWS,
     )
 )
 METRICS.register(
@@ -167,6 +194,7 @@ METRICS.register(
         param_specs=(positive("k", 10.0, "sharpness: LSE tends to space robustness as k grows"),),
         claims=_claims("lse"),
         reference="stlopt.semantics.reference:LSE",
+        laws=ALL_LAWS,
     )
 )
 METRICS.register(
@@ -182,6 +210,9 @@ METRICS.register(
         claims=_claims("smooth"),
         reference="stlopt.semantics.reference:Smooth",
         aliases={"k1": "k_or", "k2": "k_and"},
+        # on the NNF a negation is pushed onto the predicates: rho(!phi) is
+        # rho(nnf(!phi)), not -rho(phi) (docs/semantics.md 5.4); the NNF's identities hold
+        laws=ALL_LAWS - {"negation"},
     )
 )
 METRICS.register(
@@ -197,6 +228,9 @@ METRICS.register(
         claims=_claims("agm"),
         reference="stlopt.semantics.reference:AGM",
         audit_params={"scale": 4.0},
+        # OR is not -AND(-r) where an argument is exactly 0 (docs/semantics.md 5.5): no
+        # De Morgan, dualities or NNF there; release is until's dual by definition
+        laws=frozenset({"negation", "double_negation", "release_dual"}),
     )
 )
 METRICS.register(
@@ -209,6 +243,7 @@ METRICS.register(
         differentiable=False,
         fragment="stlopt.semantics.avg:in_fragment",
         reference="stlopt.semantics.reference:Avg",
+        laws=ALL_LAWS,
     )
 )
 METRICS.register(
@@ -220,5 +255,6 @@ METRICS.register(
         param_specs=(positive("nu", 1.0, "sharpness: tends to space robustness as nu grows"),),
         claims=_claims("new"),
         reference="stlopt.semantics.reference:NEW",
+        laws=ALL_LAWS,
     )
 )

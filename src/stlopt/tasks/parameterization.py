@@ -9,6 +9,12 @@ a task parameter or a fixed value, so the task's parameter order is the optimise
 alone. Everything is plain array indexing and stacking (NumPy or torch): the
 gradient optimiser differentiates through it, and the paper task's plan is built
 from the same floats as before parameterisations existed.
+
+Kinds are entries of `PARAMETERIZATIONS` (a `ParameterizationInfo`: the class, which
+builds itself from a task file's ``[parameterization]`` table with ``from_table``, and
+the environment input it ``feeds``, ``"parameters"`` or ``"waypoints"``); an installed
+package adds one through the ``stlopt.parameterizations`` entry-point group, and a task
+file names it by ``kind``. Nothing else in stlopt names a kind.
 """
 
 from __future__ import annotations
@@ -17,14 +23,24 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import array_api_compat
 
 from ..errors import Error
+from ..registry import Registry, load
+
+if TYPE_CHECKING:
+    from ..semantics.backend import Array
 
 __all__ = ["Parameterization", "Identity", "Waypoints", "WaypointPlan", "ParameterizationError",
-           "parameterization_from_table", "default_parameterization", "KINDS"]
+           "parameterization_from_table", "default_parameterization", "KINDS",
+           "ParameterizationInfo", "PARAMETERIZATIONS", "FEEDS"]
+
+FEEDS = ("parameters", "waypoints")  # the environment inputs (EnvInfo.inputs)
+# What a parameterisation gives an environment: the parameters themselves (feeds
+# "parameters") or a plan of waypoint segments (feeds "waypoints").
+EnvInputs: TypeAlias = "Array | WaypointPlan"
 
 
 class ParameterizationError(Error, ValueError):
@@ -36,8 +52,8 @@ class WaypointPlan:
     """``durations`` (``... x S`` seconds) and ``points`` (``... x S x D``) along ``axes``:
     the input of the environments that follow minimum-jerk waypoint segments."""
 
-    durations: Any
-    points: Any
+    durations: Array
+    points: Array
     axes: tuple[str, ...]
 
     @property
@@ -60,7 +76,7 @@ class Parameterization:
     def fixed(self) -> Mapping[str, float]:
         return {}
 
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> dict[str, object]:
         """The canonical form (part of a run's identity)."""
         raise NotImplementedError
 
@@ -88,7 +104,23 @@ class Parameterization:
                 f"fixed value(s) {', '.join(unread)} are not read by the {self.kind} "
                 f"parameterization (it reads {_names(need)})")
 
-    def __call__(self, params: Any, param_names: Sequence[str]) -> Any:
+    def outputs(self, param_names: Sequence[str]) -> tuple[str, ...]:
+        """The names of what it gives a simulator that takes parameters (the
+        environment's ``n_params`` / parameter names are checked against these); the
+        parameters themselves unless a kind says otherwise."""
+        return tuple(param_names)
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, object], param_names: Sequence[str]
+                   ) -> Parameterization:
+        """Built from a task file's ``[parameterization]`` table without its ``kind``
+        (checked: errors say which key); a kind with settings overrides this."""
+        if table:
+            raise ParameterizationError(f"{next(iter(table))}: the {cls.kind} "
+                                        "parameterization has no settings")
+        return cls()
+
+    def __call__(self, params: Array, param_names: Sequence[str]) -> EnvInputs:
         raise NotImplementedError
 
 
@@ -106,10 +138,17 @@ class Identity(Parameterization):
     def inputs(self) -> tuple[str, ...]:
         return self.names
 
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> dict[str, object]:
         return {"kind": self.kind}
 
-    def __call__(self, params: Any, param_names: Sequence[str]) -> Any:
+    @classmethod
+    def from_table(cls, table: Mapping[str, object], param_names: Sequence[str]) -> Identity:
+        if table:
+            raise ParameterizationError(f"{next(iter(table))}: the identity parameterization "
+                                        "has no settings")
+        return cls(tuple(param_names))
+
+    def __call__(self, params: Array, param_names: Sequence[str]) -> Array:
         return params
 
 
@@ -159,16 +198,20 @@ class Waypoints(Parameterization):
     def fixed(self) -> Mapping[str, float]:
         return self.values
 
-    def describe(self) -> dict[str, Any]:
+    @classmethod
+    def from_table(cls, table: Mapping[str, object], param_names: Sequence[str]) -> Waypoints:
+        return _waypoints_from_table(table)
+
+    def describe(self) -> dict[str, object]:
         return {"kind": self.kind, "segments": self.segments, "axes": list(self.axes),
                 "durations": None if self.durations is None else list(self.durations),
                 "fixed": dict(self.values)}
 
-    def __call__(self, params: Any, param_names: Sequence[str]) -> WaypointPlan:
+    def __call__(self, params: Array, param_names: Sequence[str]) -> WaypointPlan:
         xp = array_api_compat.array_namespace(params)
         index = {n: i for i, n in enumerate(param_names)}
 
-        def column(name: str) -> Any:
+        def column(name: str) -> Array:
             if name in index:
                 return params[..., index[name]]
             return xp.full(params.shape[:-1], self.values[name], dtype=params.dtype)
@@ -183,7 +226,50 @@ class Waypoints(Parameterization):
         return WaypointPlan(durations, points, tuple(self.axes))
 
 
-KINDS = {"identity": Identity, "waypoints": Waypoints}
+@dataclass(frozen=True)
+class ParameterizationInfo:
+    """A parameterisation kind: its class (``"module:Class"`` or the class), which
+    ``from_table`` builds from a task file's table, and the environment input it
+    ``feeds`` (a ``"waypoints"`` kind gives a `WaypointPlan` along its ``axes``)."""
+
+    name: str  # the ``kind`` a task file names
+    target: str | type[Parameterization]  # "module:Class" (imported on use) or the class
+    summary: str
+    feeds: str = "parameters"
+    example: Mapping[str, object] = field(default_factory=dict)  # a table the conformance
+    # suite builds it from (stlopt.testing.check_parameterization)
+
+    def __post_init__(self) -> None:
+        if self.feeds not in FEEDS:
+            raise ValueError(f"parameterization {self.name!r}: feeds must be one of "
+                             f"{', '.join(FEEDS)}, got {self.feeds!r}")
+
+    def from_table(self, table: Mapping[str, object], param_names: Sequence[str]
+                   ) -> Parameterization:
+        out = load(self.target).from_table(table, param_names)
+        if not isinstance(out, Parameterization) or out.kind != self.name:
+            raise ParameterizationError(f"kind {self.name!r}: {self.target!r}.from_table gave "
+                                        f"{out!r}, not a Parameterization of kind "
+                                        f"{self.name!r}")
+        return out
+
+
+class ParameterizationRegistry(Registry[ParameterizationInfo]):
+    """Kind to `ParameterizationInfo`; installed packages add kinds through the
+    ``stlopt.parameterizations`` entry-point group (each names a ParameterizationInfo)."""
+
+    kind = "parameterization"
+    group = "stlopt.parameterizations"
+    entry_type = ParameterizationInfo
+
+
+PARAMETERIZATIONS = ParameterizationRegistry()
+PARAMETERIZATIONS.register(ParameterizationInfo(
+    "identity", Identity, "the parameter vector itself, in the task's order"))
+PARAMETERIZATIONS.register(ParameterizationInfo(
+    "waypoints", Waypoints, "minimum-jerk segments through waypoints d1..dS, x1, y1, ..",
+    feeds="waypoints"))
+KINDS = PARAMETERIZATIONS  # the name before the registry: kind -> entry
 
 
 def default_parameterization(env_inputs: str, param_names: Sequence[str]) -> Parameterization:
@@ -200,29 +286,36 @@ def default_parameterization(env_inputs: str, param_names: Sequence[str]) -> Par
     return Waypoints(segments=n)
 
 
+def parameterization_from_table(table: Mapping[str, object], param_names: Sequence[str]
+                                ) -> Parameterization:
+    """A task file's ``[parameterization]`` table: its ``kind`` (default waypoints)
+    looked up in `PARAMETERIZATIONS`, the rest read by that kind (errors say which key)."""
+    from ..errors import did_you_mean
+
+    kind = table.get("kind", "waypoints")
+    if not isinstance(kind, str) or kind not in PARAMETERIZATIONS:
+        kinds = list(PARAMETERIZATIONS)
+        raise ParameterizationError(f"kind: unknown parameterization {kind!r}"
+                                    f"{did_you_mean(str(kind), kinds)}; kinds: "
+                                    f"{', '.join(kinds)}")
+    try:
+        info = PARAMETERIZATIONS[kind]
+    except Error as exc:  # a broken plug-in: its own message
+        raise ParameterizationError(f"kind: {exc}") from None
+    return info.from_table({k: v for k, v in table.items() if k != "kind"}, param_names)
+
+
 _TABLE_KEYS = ("kind", "segments", "axes", "durations", "fixed")
 
 
-def parameterization_from_table(table: Mapping[str, Any], param_names: Sequence[str]
-                                ) -> Parameterization:
-    """A task file's ``[parameterization]`` table (checked; errors say which key)."""
+def _waypoints_from_table(table: Mapping[str, object]) -> Waypoints:
+    """`Waypoints.from_table`: segments, axes, durations, fixed (each checked)."""
     from ..errors import did_you_mean
 
     for k in table:
         if k not in _TABLE_KEYS:
             raise ParameterizationError(f"unknown key {k!r}{did_you_mean(k, _TABLE_KEYS)}; "
                                         f"keys: {', '.join(_TABLE_KEYS)}")
-    kind = table.get("kind", "waypoints")
-    if kind not in KINDS:
-        raise ParameterizationError(f"kind: unknown parameterization {kind!r}"
-                                    f"{did_you_mean(str(kind), KINDS)}; kinds: "
-                                    f"{', '.join(KINDS)}")
-    if kind == "identity":
-        extra = [k for k in table if k != "kind"]
-        if extra:
-            raise ParameterizationError(f"{extra[0]}: the identity parameterization has no "
-                                        "settings")
-        return Identity(tuple(param_names))
     segments = table.get("segments", 3)
     axes = table.get("axes", ["x", "y"])
     if not isinstance(axes, list):
