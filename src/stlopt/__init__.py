@@ -3,7 +3,7 @@
 The public surface is curated here; submodules are implementation detail.
 """
 
-from . import spec, stl  # noqa: F401 - stlopt.stl, and stlopt.spec its old name
+from . import stl  # noqa: F401 - stlopt.stl (stlopt.spec, its old name, loads on use)
 from .errors import (
     Error,
     EvaluationError,
@@ -35,6 +35,10 @@ _LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost o
 
 
 def __getattr__(name: str) -> object:
+    if name == "spec":  # the deprecated alias of stlopt.stl: warns when loaded
+        import importlib
+
+        return importlib.import_module("stlopt.spec")
     if name in _LAZY:
         import importlib
 

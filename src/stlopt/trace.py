@@ -11,14 +11,21 @@ for `resample`, so no interpolation ever happens silently.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import array_api_compat
 import numpy as np
 
 from .errors import TraceError, did_you_mean
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import torch
+    from numpy.typing import ArrayLike
+
+    from .semantics.backend import Array
 
 __all__ = ["Trace", "resample", "stack_traces", "hold_last"]
 
@@ -27,13 +34,13 @@ _MAX_SAMPLES = 10**7  # resample's grid: 80 MB per channel (10^9 asked for 8 GB 
 # died of a MemoryError); a finer grid than this over a whole file is a typo
 
 
-def _torch_float64() -> Any:
+def _torch_float64() -> torch.dtype:
     import torch
 
     return torch.float64
 
 
-def _as_array(name: str, value: Any) -> Any:
+def _as_array(name: str, value: object) -> Array:
     """A channel's samples as a float array (torch tensors stay torch), or a `TraceError`."""
     if array_api_compat.is_torch_array(value):
         if value.dtype.is_complex:
@@ -63,7 +70,7 @@ def _as_array(name: str, value: Any) -> Any:
         raise TraceError(f"channel {name!r} is not numeric: {exc}") from None
 
 
-def _number(what: str, value: Any) -> float:
+def _number(what: str, value: object) -> float:
     """A scalar argument (``dt``, ``t0``, ``resample``, a bound) as a float, or a `TraceError`."""
     if value is None:
         raise TraceError(f"{what} must be a number, got None")
@@ -76,7 +83,7 @@ def _number(what: str, value: Any) -> float:
                          f"{value!r}") from None
 
 
-def _bounds(bounds: Any, names: Any) -> dict[str, tuple[float, float]]:
+def _bounds(bounds: object, names: Collection[str]) -> dict[str, tuple[float, float]]:
     if bounds is None:
         return {}
     if not isinstance(bounds, Mapping):
@@ -104,7 +111,7 @@ def _bounds(bounds: Any, names: Any) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _time_stamps(t: Any, source: str) -> np.ndarray:
+def _time_stamps(t: object, source: str) -> np.ndarray:
     if t is None or isinstance(t, (str, bytes, Mapping)):
         what = "None" if t is None else f"a {type(t).__name__}"
         raise TraceError(f"{source} must be an array of numbers, got {what}")
@@ -126,7 +133,7 @@ class Trace:
 
     def __init__(
         self,
-        channels: Mapping[str, Any],
+        channels: Mapping[str, ArrayLike],
         *,
         dt: float,
         t0: float = 0.0,
@@ -143,7 +150,7 @@ class Trace:
         t0 = _number("t0", t0)
         if not math.isfinite(t0):
             raise TraceError(f"t0 must be finite, got {t0}")
-        arrays: dict[str, Any] = {}
+        arrays: dict[str, Array] = {}
         for key, v in channels.items():
             k = str(key)
             if not k:
@@ -173,7 +180,7 @@ class Trace:
             _check_finite(k, a, dt, t0)
         self.dt, self.t0, self.T, self.batch_shape = dt, t0, int(T), tuple(batch)
         self._t: np.ndarray | None = None
-        self.channels: dict[str, Any] = arrays
+        self.channels: dict[str, Array] = arrays
         self.bounds: dict[str, tuple[float, float]] = _bounds(bounds, arrays)
 
     # ------------------------------------------------------------ constructors
@@ -185,7 +192,7 @@ class Trace:
         dt: float,
         t0: float = 0.0,
         bounds: Mapping[str, tuple[float, float]] | None = None,
-        **channels: Any,
+        **channels: ArrayLike,
     ) -> Trace:
         """Channels already on a uniform grid of step ``dt`` starting at ``t0``.
 
@@ -197,13 +204,13 @@ class Trace:
     @classmethod
     def from_samples(
         cls,
-        t: Any,
+        t: ArrayLike,
         /,
         *,
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
         source: str = "the time stamps",
-        **channels: Any,
+        **channels: ArrayLike,
     ) -> Trace:
         """Channels with explicit time stamps ``t`` (1-D, strictly increasing).
 
@@ -218,8 +225,8 @@ class Trace:
     @classmethod
     def _from_samples(
         cls,
-        t: Any,
-        channels: Mapping[str, Any],
+        t: ArrayLike,
+        channels: Mapping[str, ArrayLike | tuple[np.ndarray, ArrayLike]],
         *,
         resample: float | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -279,7 +286,7 @@ class Trace:
     @classmethod
     def from_dict(
         cls,
-        data: Mapping[str, Any],
+        data: Mapping[str, ArrayLike],
         *,
         time_key: str = "t",
         resample: float | None = None,
@@ -318,7 +325,7 @@ class Trace:
     @classmethod
     def from_pandas(
         cls,
-        df: Any,
+        df: pd.DataFrame,
         *,
         time_column: str | None = None,
         resample: float | None = None,
@@ -370,7 +377,7 @@ class Trace:
     def names(self) -> tuple[str, ...]:
         return tuple(self.channels)
 
-    def __getitem__(self, name: str) -> Any:
+    def __getitem__(self, name: str) -> Array:
         return self.channels[name]
 
     def __len__(self) -> int:
@@ -410,7 +417,7 @@ def stack_traces(traces: list[Trace]) -> Trace:
     return Trace(chans, dt=first.dt, t0=first.t0, bounds=first.bounds)
 
 
-def _check_finite(name: str, a: Any, dt: float, t0: float) -> None:
+def _check_finite(name: str, a: Array, dt: float, t0: float) -> None:
     xp = array_api_compat.array_namespace(a)
     if bool(xp.all(xp.isfinite(a))):
         return
@@ -425,7 +432,7 @@ def _check_finite(name: str, a: Any, dt: float, t0: float) -> None:
     )
 
 
-def _to_numpy(a: Any) -> np.ndarray:
+def _to_numpy(a: ArrayLike) -> np.ndarray:
     if array_api_compat.is_torch_array(a):
         return a.detach().cpu().numpy()
     return np.asarray(a)
@@ -433,7 +440,7 @@ def _to_numpy(a: Any) -> np.ndarray:
 
 def resample_samples(
     t: np.ndarray,
-    channels: Mapping[str, Any],
+    channels: Mapping[str, ArrayLike | tuple[np.ndarray, ArrayLike]],
     dt: float,
     *,
     bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -467,7 +474,8 @@ def resample_samples(
 
 def _from_columns(cls: type[Trace], where: str, origin: float,
                   chans: Mapping[str, tuple[np.ndarray, np.ndarray]], *,
-                  resample: float | None, bounds: Any) -> Trace:
+                  resample: float | None, bounds: Mapping[str, tuple[float, float]] | None
+                  ) -> Trace:
     """A trace of a read log's channels (`logs.csvlog.read_csv`): one uniform grid, or
     resampled onto one; channels with their own time stamps need ``resample``."""
     stamps = [t for t, _ in chans.values()]
@@ -494,7 +502,7 @@ def _from_columns(cls: type[Trace], where: str, origin: float,
         raise TraceError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
-def resample(t: Any, /, *, dt: float, bounds: Mapping[str, tuple[float, float]] | None = None,
-             **channels: Any) -> Trace:
+def resample(t: ArrayLike, /, *, dt: float, bounds: Mapping[str, tuple[float, float]] | None = None,
+             **channels: ArrayLike) -> Trace:
     """Public form of `Trace.from_samples(t, resample=dt, ...)`."""
     return Trace._from_samples(t, channels, resample=_number("dt", dt), bounds=bounds)

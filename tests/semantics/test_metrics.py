@@ -111,7 +111,13 @@ def _bounded(data):
     return {k: v / (2 * max(1e-9, np.abs(v).max())) for k, v in data.items()}
 
 
-@pytest.mark.parametrize("metric", list(METRIC_PARAMS))
+def _param_sets(metric):
+    """The parameter sets tried for ``metric``: the hand-picked ones above, or (a metric
+    added later, with no entry here) its defaults: every registered metric is checked."""
+    return METRIC_PARAMS.get(metric, [{}])
+
+
+@pytest.mark.parametrize("metric", list(stlopt.METRICS))
 def test_fast_kernels_match_naive_reference(metric):
     rng = random.Random(zlib.crc32(metric.encode()) % 1000)  # stable across processes
     nrng = np.random.default_rng(len(metric))
@@ -125,7 +131,7 @@ def test_fast_kernels_match_naive_reference(metric):
         if metric == "agm":
             data = _bounded(data)
             f = _agm_friendly(f)
-        params = METRIC_PARAMS[metric][checked % len(METRIC_PARAMS[metric])]
+        params = _param_sets(metric)[checked % len(_param_sets(metric))]
         kw = dict(params)
         if metric == "agm":
             kw["scale"] = 4.0
@@ -145,7 +151,7 @@ LONG_SPECS = ["F[0,40] (x >= 0 & y <= 0.5)", "G[2,60] x > 0", "F[5,30] x > y",
               "G[0,20] (x > -0.25 | y < -0.1)", "x > 0 & F[0,70] y >= 0"]
 
 
-@pytest.mark.parametrize("metric", list(METRIC_PARAMS))
+@pytest.mark.parametrize("metric", list(stlopt.METRICS))
 def test_long_windows_match_naive_reference(metric):
     """Windows of tens of samples over hundreds of outputs (the kernels' fast routes
     start there), on a signal with runs of each sign, exact zeros and ties."""
@@ -163,7 +169,7 @@ def test_long_windows_match_naive_reference(metric):
         f = stlopt.parse(spec)
         if metric == "agm":
             f = _agm_friendly(f)
-        for params in METRIC_PARAMS[metric]:
+        for params in _param_sets(metric):
             kw = dict(params, **({"scale": 4.0} if metric == "agm" else {}))
             fast = robustness(f, Trace.from_arrays(dt=0.5, **data), metric, at="all", **kw).values
             ref = np.array(naive_signal(f, data, 0.5, metric, **kw))
@@ -341,13 +347,15 @@ def test_parameter_errors_list_valid_ones():
         robustness("x > 0", tr, "new", nu=-1)
     with pytest.raises(stlopt.ParameterError, match="must be one of right, left, got 'up'"):
         robustness("x > 0", tr, "time", side="up")
-    with pytest.raises(stlopt.UnknownNameError, match="available metrics: space, time, lse, "
-                       "smooth, agm, avg, new"):
+    with pytest.raises(stlopt.UnknownNameError,
+                       match="available metrics: " + ", ".join(stlopt.METRICS)):
         robustness("x > 0", tr, "smoth2")
 
 
 def test_registry_lists_seven_metrics_with_claims():
-    assert list(stlopt.METRICS) == ["space", "time", "lse", "smooth", "agm", "avg", "new"]
+    built_in = [m for m, info in stlopt.METRICS.items() if isinstance(info.target, str)
+                and info.target.startswith("stlopt.")]  # plug-ins may follow them
+    assert built_in == ["space", "time", "lse", "smooth", "agm", "avg", "new"]
     assert stlopt.METRICS["lse"].claims["sound"] is False
     assert stlopt.METRICS["agm"].claims["scale_invariant"] is False
     assert stlopt.METRICS["new"].params == {"nu": 1.0}
@@ -457,7 +465,8 @@ def test_cli_metric_all_prints_seven_rows(tmp_path, capsys):
     assert main(["eval", spec, str(path), "--metric", "all", "--bounds", "x=0:1",
                  "--bounds", "y=-1:1"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert [line.split()[0] for line in out[2:9]] == list(stlopt.METRICS)
+    rows = out[2:2 + len(stlopt.METRICS)]
+    assert [line.split()[0] for line in rows] == list(stlopt.METRICS)
     assert main(["eval", spec, str(path), "--metric", "all", "--json", "--param", "nu=2",
                  "--bounds", "x=0:1", "--bounds", "y=-1:1"]) == 0
     import json

@@ -23,8 +23,12 @@ from stlopt import Trace, robustness
 from stlopt.properties.generate import random_formula
 from stlopt.semantics.agm import NormalizationWarning
 
-METRICS = {"space": {}, "lse": {"k": 3.0}, "smooth": {"k_or": 2.0, "k_and": 4.0},
-           "agm": {"scale": 4.0}, "new": {"nu": 1.5}}
+# every differentiable metric of the registry; sharpness chosen so finite differences
+# resolve the gradient (a metric not listed here runs with its audit parameters)
+PARAMS = {"lse": {"k": 3.0}, "smooth": {"k_or": 2.0, "k_and": 4.0}, "agm": {"scale": 4.0},
+          "new": {"nu": 1.5}}
+METRICS = {m: PARAMS.get(m, dict(stlopt.METRICS[m].audit_params))
+           for m in stlopt.METRICS.differentiable()}
 SPECS = ["F[1,2] x > 0", "G[1,2] x > 0", "x > 0 U[1,2] y < 1", "x > 0 R[1,2] y < 1",
          "F[0,1] G[1,2] x > 0", "G[0,2] F[1,3] (x > 0 | y > 0.5)",
          "G[0,3] (x > 0 | y < 1 | F[0,2] x > 0.1)",

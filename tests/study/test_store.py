@@ -34,7 +34,7 @@ def test_store_round_trip_and_resume(tmp_path):
 
     store = Store(tmp_path / "r.db")
     sid = store.create_study("s", {"a": 1})
-    rid = store.run(sid, "k", spec)
+    rid = store.register_run(sid, "k", spec)
     # first part of the run, as if killed after 7 evaluations
     part = RunConfig(task, "smooth", "cma", seed=2, budget=7)
     run_optimization(part, on_evaluation=lambda ev: store.add(rid, ev))
@@ -54,7 +54,7 @@ def test_store_round_trip_and_resume(tmp_path):
     store.finish(rid, stop={"note": 1})
     run = store.runs(sid)[0]
     assert run["state"] == "done" and run["stop"] == {"note": 1}
-    assert store.run(sid, "k", spec) == rid  # the same configuration: the same run
+    assert store.register_run(sid, "k", spec) == rid  # the same configuration: the same run
     store.close()
 
 
@@ -65,7 +65,7 @@ def test_a_run_made_with_another_configuration_is_refused(tmp_path):
     spec = RunConfig(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1})
     store = Store(tmp_path / "r.db")
     sid = store.create_study("s", {})
-    store.run(sid, "k", spec)
+    store.register_run(sid, "k", spec)
     changed_text = task.text.replace("F[13, 15] C", "F[12, 15] C")
     changed_task = stlopt.tasks.task.task_from_toml(changed_text)
     for other, expect in [
@@ -77,7 +77,7 @@ def test_a_run_made_with_another_configuration_is_refused(tmp_path):
          "+F[3, 4] A & F[8, 10] B & F[12, 15] C"),
     ]:
         with pytest.raises(StudyChangedError, match="another configuration") as info:
-            store.run(sid, "k", other)
+            store.register_run(sid, "k", other)
         assert expect in str(info.value), str(info.value)
     # k = 1 and k = 1.0 are the same parameter
     same = RunConfig(task, "lse", "random", seed=0, budget=3, metric_params={"k": 1.0})
@@ -274,7 +274,7 @@ def test_optimizer_diagnostics_are_stored_and_shown(tmp_path):
     spec = RunConfig(task, "space", "random", seed=0, budget=2)
     with Store(tmp_path / "r.db") as store:
         sid = store.create_study("s", {})
-        rid = store.run(sid, "space/random/seed=0", spec)
+        rid = store.register_run(sid, "space/random/seed=0", spec)
         for ev in run_optimization(spec).evaluations:
             store.add(rid, ev)
         store.finish(rid, stop={"gp_fit_failures": 2})

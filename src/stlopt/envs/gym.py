@@ -1,4 +1,4 @@
-"""Any Gymnasium environment as an stlopt environment: policy parameters in, a trace out.
+"""Every Gymnasium environment as an stlopt environment: policy parameters in, a trace out.
 
 One job: run a Gymnasium id for one episode under a parameterised policy (open-loop
 piecewise-constant actions, or linear state feedback) and record chosen observation
@@ -47,7 +47,8 @@ import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,6 +56,10 @@ from ..errors import Error, did_you_mean
 from ..options import Param
 from ..trace import Trace, hold_last, stack_traces
 from .registry import MAX_SAMPLES
+
+if TYPE_CHECKING:
+    import gymnasium
+    from numpy.typing import ArrayLike
 
 __all__ = ["GymEnv", "GymEpisodeError", "SETTINGS", "check_settings", "channels_for",
            "param_names_for", "parse_channels", "default_dt", "read_sample", "gymnasium_module",
@@ -69,7 +74,7 @@ class GymEpisodeError(Error, RuntimeError):
     """An episode that cannot be recorded: a missing info key, a non-scalar value."""
 
 
-def gymnasium_module(what: str = "environment 'gymnasium'") -> Any:
+def gymnasium_module(what: str = "environment 'gymnasium'") -> ModuleType:
     """``gymnasium``, imported now, or an error naming the extra that installs it."""
     try:
         import gymnasium
@@ -84,13 +89,13 @@ def gymnasium_module(what: str = "environment 'gymnasium'") -> Any:
 
 
 # ---------------------------------------------------------------- settings
-def _text(v: Any) -> str:
+def _text(v: object) -> str:
     if not isinstance(v, str) or not v:
         raise TypeError(v)
     return v
 
 
-def _table(v: Any) -> dict[str, Any] | None:
+def _table(v: object) -> dict[str, object] | None:
     if v is None:
         return None
     if not isinstance(v, Mapping) or not all(isinstance(k, str) for k in v):
@@ -98,7 +103,7 @@ def _table(v: Any) -> dict[str, Any] | None:
     return dict(v)
 
 
-def _count(v: Any) -> int | None:
+def _count(v: object) -> int | None:
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, int | float) or not float(v).is_integer():
@@ -106,7 +111,7 @@ def _count(v: Any) -> int | None:
     return int(v)
 
 
-def _seconds(v: Any) -> float | None:
+def _seconds(v: object) -> float | None:
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, int | float):
@@ -137,7 +142,7 @@ SETTINGS: tuple[Param, ...] = (
 )
 
 
-def parse_channels(table: Mapping[str, Any], n_obs: int | None, where: str = "channels"
+def parse_channels(table: Mapping[str, object], n_obs: int | None, where: str = "channels"
                    ) -> dict[str, int | str]:
     """``name -> index | "info:KEY"`` checked: names are channel names, indices lie in
     ``0 .. n_obs - 1`` (``n_obs`` None: not checked), info keys are not empty. Raises
@@ -165,7 +170,7 @@ def parse_channels(table: Mapping[str, Any], n_obs: int | None, where: str = "ch
     return out
 
 
-def default_dt(env: Any) -> float:
+def default_dt(env: gymnasium.Env) -> float:
     """Seconds per step: ``unwrapped.dt``, else ``1 / metadata["render_fps"]``, else 1."""
     value = getattr(env.unwrapped, "dt", None)
     if isinstance(value, int | float) and not isinstance(value, bool) \
@@ -195,7 +200,7 @@ _PROBES: dict[tuple[str, str, str], _Probe] = {}
 _RENDER_MODES = (None, "rgb_array")  # what runs without a display
 
 
-def _resolve_id(gym: Any, env_id: str) -> None:
+def _resolve_id(gym: ModuleType, env_id: str) -> None:
     """``env_id`` registered (importing ``package:`` first), or ValueError naming it."""
     import importlib
 
@@ -214,7 +219,7 @@ def _resolve_id(gym: Any, env_id: str) -> None:
                      "imported: write 'package:Id-v0')")
 
 
-def _probe(settings: Mapping[str, Any]) -> _Probe:
+def _probe(settings: Mapping[str, object]) -> _Probe:
     gym = gymnasium_module()
     env_id, kwargs = settings["id"], settings["kwargs"] or {}
     options = settings.get("reset_options")
@@ -252,7 +257,7 @@ def _probe(settings: Mapping[str, Any]) -> _Probe:
     return probe
 
 
-def check_settings(s: Mapping[str, Any]) -> None:
+def check_settings(s: Mapping[str, object]) -> None:
     """The settings taken together, against the environment (ValueError naming the key)."""
     if s["id"] is None:
         raise ValueError("setting id is required: a Gymnasium id such as "
@@ -271,7 +276,7 @@ def check_settings(s: Mapping[str, Any]) -> None:
                          "piece needs a step")
 
 
-def _steps(s: Mapping[str, Any], probe: _Probe) -> int:
+def _steps(s: Mapping[str, object], probe: _Probe) -> int:
     if s["steps"] is not None:
         return int(s["steps"])
     if probe.max_episode_steps is None:
@@ -280,14 +285,14 @@ def _steps(s: Mapping[str, Any], probe: _Probe) -> int:
     return int(probe.max_episode_steps)
 
 
-def channels_for(s: Mapping[str, Any]) -> tuple[str, ...]:
+def channels_for(s: Mapping[str, object]) -> tuple[str, ...]:
     """The trace channels these settings produce."""
     if s["channels"] is not None:
         return tuple(s["channels"])
     return tuple(f"obs{i}" for i in range(_probe(s).n_obs))
 
 
-def param_names_for(s: Mapping[str, Any]) -> tuple[str, ...]:
+def param_names_for(s: Mapping[str, object]) -> tuple[str, ...]:
     """The policy's parameters, in the order `GymEnv.run` reads them."""
     probe = _probe(s)
     A = probe.n_act
@@ -301,7 +306,7 @@ def param_names_for(s: Mapping[str, Any]) -> tuple[str, ...]:
     return gains + tuple(f"b{i}" for i in range(1, A + 1))
 
 
-def read_sample(obs: Any, info: Mapping[str, Any], sources: Mapping[str, int | str],
+def read_sample(obs: ArrayLike, info: Mapping[str, object], sources: Mapping[str, int | str],
                 step: int) -> dict[str, float | None]:
     """One sample of every channel from an observation and its ``info``; an info key
     missing at the reset (``step`` 0) is None (the caller fills it from step 1)."""
@@ -327,7 +332,7 @@ def read_sample(obs: Any, info: Mapping[str, Any], sources: Mapping[str, int | s
     return out
 
 
-def _numeric(v: Any) -> bool:
+def _numeric(v: object) -> bool:
     try:
         np.asarray(v, dtype=float)
     except (TypeError, ValueError):
@@ -344,9 +349,9 @@ class GymEnv:
 
     def __init__(self, *, id: str, policy: str = "open-loop", knots: int = 4,
                  steps: int | None = None, dt: float | None = None,
-                 channels: Mapping[str, Any] | None = None,
-                 kwargs: Mapping[str, Any] | None = None,
-                 reset_options: Mapping[str, Any] | None = None,
+                 channels: Mapping[str, object] | None = None,
+                 kwargs: Mapping[str, object] | None = None,
+                 reset_options: Mapping[str, object] | None = None,
                  bounds: Mapping[str, tuple[float, float]] | None = None) -> None:
         gym = gymnasium_module()
         settings = {"id": id, "policy": policy, "knots": knots, "steps": steps, "dt": dt,
@@ -392,7 +397,7 @@ class GymEnv:
     def close(self) -> None:
         self.env.close()
 
-    def action(self, params: np.ndarray, step: int, obs: Any) -> np.ndarray:
+    def action(self, params: np.ndarray, step: int, obs: ArrayLike) -> np.ndarray:
         """The policy's action at ``step`` (0-based) given the observation, clipped."""
         A = self._n_act
         if self.policy == "open-loop":
@@ -405,7 +410,7 @@ class GymEnv:
         a = np.clip(a, self._low, self._high)
         return a.astype(self._act_dtype).reshape(self._act_shape)
 
-    def run(self, params: Any, seed: int | None = None) -> Trace:
+    def run(self, params: ArrayLike, seed: int | None = None) -> Trace:
         p = np.asarray(params, dtype=float).reshape(-1)
         if p.shape[0] != len(self.param_names):
             shown = ", ".join(self.param_names[:12]) + (", .." if len(self.param_names) > 12
@@ -432,7 +437,7 @@ class GymEnv:
         # an episode that ended early holds its last sample
         return Trace(hold_last(data, T), dt=self.dt, bounds=self.bounds)
 
-    def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+    def run_batch(self, params: ArrayLike, seed: int | None = None) -> Trace:
         """Episodes one by one (a Gymnasium environment steps one state), stacked."""
         P = np.asarray(params, dtype=float)
         return stack_traces([self.run(p, seed=seed) for p in P.reshape(-1, P.shape[-1])])

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from ..extras import MissingExtraError
 from ..stl import ast as A
 from ..stl import nnf, parse
 from ..stl.transforms import channels as formula_channels
+
+if TYPE_CHECKING:
+    from stlpy.STL import LinearPredicate, NonlinearPredicate, STLFormula, STLTree
 
 __all__ = ["from_stlpy", "to_stlpy", "InteropError"]
 
@@ -39,7 +43,7 @@ class InteropError(Error, ValueError):
     """A formula object that has no counterpart on the other side: names the node."""
 
 
-def _stlpy() -> Any:
+def _stlpy() -> ModuleType:
     try:
         import stlpy.STL as stl
     except ModuleNotFoundError:
@@ -64,20 +68,20 @@ def _channels(channels: Sequence[str] | None, d: int) -> tuple[str, ...]:
     return names
 
 
-def _dt(dt: Any) -> float:
+def _dt(dt: object) -> float:
     if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
             or dt <= 0:
         raise InteropError(f"dt: expected a finite number of seconds > 0, got {dt!r}")
     return float(dt)
 
 
-def _describe(node: Any) -> str:
+def _describe(node: object) -> str:
     name = getattr(node, "name", None)
     return type(node).__name__ + (f" {name!r}" if name else "")
 
 
 # ---------------------------------------------------------------- stlpy -> stlopt
-def from_stlpy(spec: Any, channels: Sequence[str] | None = None, dt: float = 1) -> A.Formula:
+def from_stlpy(spec: STLFormula, channels: Sequence[str] | None = None, dt: float = 1) -> A.Formula:
     """The stlopt formula of the stlpy formula ``spec`` over the channels ``channels``
     (the rows of stlpy's signal ``y``; default ``y0, y1, ..``), its time step ``k`` at
     ``k * dt`` seconds. Its space robustness on a trace equals stlpy's
@@ -94,7 +98,7 @@ class _FromStlpy:
     """One translation: shared stlpy sub-formulas (``always`` repeats its child object
     at every step) are translated once and shared in the result."""
 
-    def __init__(self, stl: Any, names: tuple[str, ...], dt: float) -> None:
+    def __init__(self, stl: ModuleType, names: tuple[str, ...], dt: float) -> None:
         self.stl, self.names, self.dt = stl, names, dt
         self.done: dict[int, A.Formula] = {}
 
@@ -102,13 +106,13 @@ class _FromStlpy:
         """Step ``k`` in seconds, as written (``3 * 0.1`` is 0.3, not 0.30000000000000004)."""
         return float(f"{k * self.dt:.12g}")
 
-    def node(self, f: Any, where: str) -> A.Formula:
+    def node(self, f: STLFormula, where: str) -> A.Formula:
         key = id(f)
         if key not in self.done:
             self.done[key] = self._node(f, where)
         return self.done[key]
 
-    def _node(self, f: Any, where: str) -> A.Formula:
+    def _node(self, f: STLFormula, where: str) -> A.Formula:
         stl = self.stl
         if getattr(f, "d", None) != len(self.names):
             raise InteropError(f"{where} ({_describe(f)}): over a signal of dimension "
@@ -122,7 +126,7 @@ class _FromStlpy:
         raise InteropError(f"{where} ({_describe(f)}): stlopt cannot translate this node "
                            "(it reads LinearPredicate, NonlinearPredicate and STLTree)")
 
-    def _linear(self, f: Any, where: str) -> A.Formula:
+    def _linear(self, f: LinearPredicate, where: str) -> A.Formula:
         a = np.asarray(f.a, dtype=float).reshape(-1)
         b = float(np.asarray(f.b, dtype=float).reshape(-1)[0])
         terms = [(float(c), self.names[i]) for i, c in enumerate(a) if c != 0.0]
@@ -144,7 +148,7 @@ class _FromStlpy:
         assert expr is not None
         return A.Predicate(expr, ">=", A.Const(b))
 
-    def _nonlinear(self, f: Any, where: str) -> A.Formula:
+    def _nonlinear(self, f: NonlinearPredicate, where: str) -> A.Formula:
         y = np.empty(len(self.names), dtype=object)
         for i, name in enumerate(self.names):
             y[i] = _Sym(A.Var(name))
@@ -162,7 +166,7 @@ class _FromStlpy:
             raise InteropError(f"{where} ({_describe(f)}): g(y) does not depend on y")
         return A.Predicate(expr, ">=", A.Const(0.0))
 
-    def _tree(self, f: Any, where: str) -> A.Formula:
+    def _tree(self, f: STLTree, where: str) -> A.Formula:
         kind = f.combination_type
         subs, steps = list(f.subformula_list), list(f.timesteps)
         if kind not in ("and", "or") or len(subs) != len(steps) or not subs \
@@ -172,7 +176,7 @@ class _FromStlpy:
         until = self._until(f, where) if kind == "or" else None
         if until is not None:
             return until
-        groups: dict[int, tuple[int, Any, list[int]]] = {}
+        groups: dict[int, tuple[int, STLFormula, list[int]]] = {}
         for i, (sub, t) in enumerate(zip(subs, steps, strict=True)):
             groups.setdefault(id(sub), (i, sub, []))[2].append(t)
         temporal = A.Always if kind == "and" else A.Eventually
@@ -186,7 +190,7 @@ class _FromStlpy:
             return parts[0]
         return (A.And if kind == "and" else A.Or)(tuple(parts))
 
-    def _until(self, f: Any, where: str) -> A.Formula | None:
+    def _until(self, f: STLTree, where: str) -> A.Formula | None:
         """``phi U[0, b] psi`` if ``f`` is stlpy's until from step 0, else None: an "or"
         at step 0 of conjunctions ``phi`` at ``0..k-1``, ``psi`` at ``k``, ``k = 0..b``."""
         subs = f.subformula_list
@@ -232,32 +236,32 @@ class _Sym:
     def __init__(self, e: A.Expr) -> None:
         self.e = e
 
-    def _bin(self, op: str, other: Any, flip: bool = False) -> _Sym:
+    def _bin(self, op: str, other: _Sym | float, flip: bool = False) -> _Sym:
         o = _lift(other)
         return _Sym(A.BinOp(op, o, self.e) if flip else A.BinOp(op, self.e, o))
 
-    def __add__(self, o: Any) -> _Sym:
+    def __add__(self, o: _Sym | float) -> _Sym:
         return self._bin("+", o)
 
-    def __radd__(self, o: Any) -> _Sym:
+    def __radd__(self, o: _Sym | float) -> _Sym:
         return self._bin("+", o, True)
 
-    def __sub__(self, o: Any) -> _Sym:
+    def __sub__(self, o: _Sym | float) -> _Sym:
         return self._bin("-", o)
 
-    def __rsub__(self, o: Any) -> _Sym:
+    def __rsub__(self, o: _Sym | float) -> _Sym:
         return self._bin("-", o, True)
 
-    def __mul__(self, o: Any) -> _Sym:
+    def __mul__(self, o: _Sym | float) -> _Sym:
         return self._bin("*", o)
 
-    def __rmul__(self, o: Any) -> _Sym:
+    def __rmul__(self, o: _Sym | float) -> _Sym:
         return self._bin("*", o, True)
 
-    def __truediv__(self, o: Any) -> _Sym:
+    def __truediv__(self, o: _Sym | float) -> _Sym:
         return self._bin("/", o)
 
-    def __rtruediv__(self, o: Any) -> _Sym:
+    def __rtruediv__(self, o: _Sym | float) -> _Sym:
         return self._bin("/", o, True)
 
     def __neg__(self) -> _Sym:
@@ -269,7 +273,7 @@ class _Sym:
     def __abs__(self) -> _Sym:
         return _Sym(A.Abs(self.e))
 
-    def __pow__(self, n: Any) -> _Sym:
+    def __pow__(self, n: object) -> _Sym:
         if isinstance(n, bool) or not isinstance(n, int | float | np.number) \
                 or float(n) != int(n) or not 1 <= int(n) <= 16:
             raise TypeError(f"power {n!r} (only integer powers 1..16)")
@@ -282,7 +286,7 @@ class _Sym:
         raise TypeError("a comparison or branch on the signal's value")
 
 
-def _lift(v: Any) -> A.Expr:
+def _lift(v: object) -> A.Expr:
     if isinstance(v, _Sym):
         return v.e
     if isinstance(v, bool) or not isinstance(v, int | float | np.number):
@@ -294,7 +298,7 @@ def _lift(v: Any) -> A.Expr:
 
 # ---------------------------------------------------------------- stlopt -> stlpy
 def to_stlpy(formula: str | A.Formula, channels: Sequence[str] | None = None,
-             dt: float = 1) -> Any:
+             dt: float = 1) -> STLFormula:
     """The stlpy formula of ``formula`` over the signal rows ``channels`` (default: the
     formula's channels, sorted), its seconds at steps of ``dt``. Intervals must fall on
     whole steps; an until or release whose window starts after 0 has no stlpy form
@@ -319,18 +323,18 @@ def to_stlpy(formula: str | A.Formula, channels: Sequence[str] | None = None,
 
 
 class _ToStlpy:
-    def __init__(self, stl: Any, names: tuple[str, ...], dt: float) -> None:
+    def __init__(self, stl: ModuleType, names: tuple[str, ...], dt: float) -> None:
         self.stl, self.names, self.dt = stl, names, dt
         self.index = {n: i for i, n in enumerate(names)}
 
-    def steps(self, f: Any) -> tuple[int, int]:
+    def steps(self, f: A.Always | A.Eventually | A.Until | A.Release) -> tuple[int, int]:
         a, b = f.interval.a / self.dt, f.interval.b / self.dt
         if abs(a - round(a)) > 1e-9 or abs(b - round(b)) > 1e-9:
             raise InteropError(f"{f}: its interval [{f.interval.a:g}, {f.interval.b:g}] does "
                                f"not fall on whole steps of dt = {self.dt:g}")
         return round(a), round(b)
 
-    def node(self, f: A.Formula) -> Any:
+    def node(self, f: A.Formula) -> STLFormula:
         stl = self.stl
         if isinstance(f, A.Predicate):
             return self.predicate(f)
@@ -357,7 +361,7 @@ class _ToStlpy:
         return stl.STLTree([stl.STLTree([phi] * k + [psi], "or", list(range(k + 1)))
                             for k in range(b + 1)], "and", [0] * (b + 1))
 
-    def predicate(self, p: A.Predicate) -> Any:
+    def predicate(self, p: A.Predicate) -> STLFormula:
         sign = 1.0 if p.op in (">", ">=") else -1.0
         lin = _linear(A.BinOp("-", p.lhs, p.rhs))
         d = len(self.names)
@@ -370,7 +374,8 @@ class _ToStlpy:
                 return self.stl.LinearPredicate(a, -sign * c, name=str(p))
         index, lhs, rhs = self.index, p.lhs, p.rhs
 
-        def g(y: Any) -> Any:  # plain operators: numbers here, and traced back by from_stlpy
+        # plain operators: numbers here, and traced back by from_stlpy
+        def g(y: np.ndarray) -> float:
             return sign * (_value(lhs, y, index) - _value(rhs, y, index))
 
         return self.stl.NonlinearPredicate(g, d, name=str(p))
@@ -380,7 +385,7 @@ _OPS = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * 
         "/": lambda a, b: a / b}
 
 
-def _value(e: A.Expr, y: Any, index: dict[str, int]) -> Any:
+def _value(e: A.Expr, y: np.ndarray, index: dict[str, int]) -> float:
     if isinstance(e, A.Var):
         return y[index[e.name]]
     if isinstance(e, A.Const):

@@ -20,11 +20,14 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import TraceError, UnknownChannelError, did_you_mean
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
 
 __all__ = ["BAG_SUFFIXES", "is_bag", "channel_name", "read_bag", "bag_channels"]
 
@@ -47,7 +50,7 @@ def channel_name(topic: str, field: str) -> str:
     return name if re.match(r"[A-Za-z_]", name) else "_" + name
 
 
-def _leaves(msg: Any, prefix: str = "") -> Iterable[tuple[str, Any]]:
+def _leaves(msg: object, prefix: str = "") -> Iterable[tuple[str, object]]:
     """``(field path, value)`` of every scalar in a message (nested messages walked,
     small numeric arrays by index)."""
     fields = getattr(msg, "__dataclass_fields__", None)
@@ -67,11 +70,11 @@ def _leaves(msg: Any, prefix: str = "") -> Iterable[tuple[str, Any]]:
             yield path, value
 
 
-def _is_number(v: Any) -> bool:
+def _is_number(v: object) -> bool:
     return isinstance(v, int | float | np.integer | np.floating | bool | np.bool_)
 
 
-def _get(msg: Any, path: str) -> Any:
+def _get(msg: object, path: str) -> object:
     value = msg
     for part in path.split("."):
         if isinstance(value, np.ndarray | list | tuple) and part.isdigit():
@@ -81,7 +84,7 @@ def _get(msg: Any, path: str) -> Any:
     return value
 
 
-def _open(path: Path) -> Any:
+def _open(path: Path) -> AnyReader:
     try:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
@@ -152,7 +155,7 @@ def bag_channels(path: str | Path) -> dict[str, tuple[str, str, str]]:
 STAMPS = ("log", "header")
 
 
-def _header_ns(msg: Any, path: Path, topic: str, msgtype: str) -> int:
+def _header_ns(msg: object, path: Path, topic: str, msgtype: str) -> int:
     stamp = getattr(getattr(msg, "header", None), "stamp", None)
     if stamp is None:
         raise TraceError(f"{path}: topic {topic!r} ({msgtype}) has no header stamp; read it "
@@ -177,7 +180,15 @@ def read_bag(path: str | Path, names: Iterable[str], *,
         raise TraceError(f"cannot read log file {str(path)!r}: no such file or directory")
     if stamp not in STAMPS:
         raise TraceError(f"stamp must be 'log' or 'header', got {stamp!r}")
-    fields = dict(fields or {})
+    wanted = _wanted(path, names, dict(fields or {}))
+    stamps, values = _read_messages(path, wanted, stamp)
+    return _channel_arrays(path, wanted, stamps, values, stamp)
+
+
+def _wanted(path: Path, names: Iterable[str], fields: Mapping[str, str]
+            ) -> dict[str, tuple[str, str]]:
+    """Each channel's ``(topic, field path)``: mapped in ``fields``, else found by its
+    derived name (the bag's channels are listed only when a name needs them)."""
     wanted: dict[str, tuple[str, str]] = {}
     for name in names:
         if name in fields:
@@ -202,6 +213,14 @@ def read_bag(path: str | Path, names: Iterable[str], *,
     if not wanted:
         raise TraceError(f"{path}: no channel to read (the specification names none); a "
                          "bag has no time base without one")
+    return wanted
+
+
+def _read_messages(path: Path, wanted: Mapping[str, tuple[str, str]], stamp: str
+                   ) -> tuple[dict[str, list[int]], dict[str, list[float]]]:
+    """One pass over the bag's messages of the wanted topics: each channel's time stamps
+    (ns) and values. A missing topic or field, or a field that is not a number, is an
+    error naming it; anything else the reader raises means the bag is unreadable."""
     by_topic: dict[str, list[str]] = {}
     for name, (topic, _) in wanted.items():
         by_topic.setdefault(topic, []).append(name)
@@ -242,6 +261,15 @@ def read_bag(path: str | Path, names: Iterable[str], *,
         raise
     except Exception as exc:
         raise _unreadable(path, exc) from None
+    return stamps, values
+
+
+def _channel_arrays(path: Path, wanted: Mapping[str, tuple[str, str]],
+                    stamps: Mapping[str, list[int]], values: Mapping[str, list[float]],
+                    stamp: str) -> tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """``(origin, {name: (t, values)})``, times in seconds from the earliest stamp of
+    any channel (int64 nanoseconds until then: epoch seconds in a float lose them);
+    stamps that do not increase and values that are not finite are errors."""
     for name, (topic, _) in wanted.items():
         if not stamps[name]:
             raise TraceError(f"{path}: topic {topic!r} has no messages")

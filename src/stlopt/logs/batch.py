@@ -26,7 +26,6 @@ import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -92,7 +91,7 @@ def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str | Mapping
 
 
 def _csv(f: ast.Formula, path: Path, metric: str, time_column: str | None,
-         bounds: Mapping[str, tuple[float, float]] | None, params: Mapping[str, Any]
+         bounds: Mapping[str, tuple[float, float]] | None, params: Mapping[str, object]
          ) -> LogResult:
     from ..semantics.evaluator import robustness, satisfied
     from ..trace import Trace
@@ -117,7 +116,7 @@ def evaluate_file(formula: str | ast.Formula, path: str | Path, metric: str = "s
                   fields: Mapping[str, str] | None = None, stamp: str = "log",
                   chunk: int | None = None,
                   bounds: Mapping[str, tuple[float, float]] | None = None,
-                  progress: bool | None = False, **params: Any) -> LogResult:
+                  progress: bool | None = False, **params: object) -> LogResult:
     """One log, whatever its kind (see the module's docstring)."""
     from .bags import is_bag
 
@@ -162,14 +161,14 @@ def expand_logs(patterns: Iterable[str]) -> list[Path]:
     return list(out.values())
 
 
-def _row(result: LogResult | None, log: str, error: str | None) -> dict[str, Any]:
+def _row(result: LogResult | None, log: str, error: str | None) -> dict[str, object]:
     if result is None:
         return {k: (log if k == "log" else error if k == "error" else None) for k in ROW_KEYS}
     d = result.as_dict()
     return {k: d.get(k) for k in ROW_KEYS}
 
 
-def _one(text: str, log: str, metric: str, options: dict[str, Any]) -> dict[str, Any]:
+def _one(text: str, log: str, metric: str, options: dict[str, object]) -> dict[str, object]:
     """A worker's job: one log to one row (errors become the row's ``error``)."""
     try:
         return _row(evaluate_file(text, log, metric, **options), log, None)
@@ -179,7 +178,7 @@ def _one(text: str, log: str, metric: str, options: dict[str, Any]) -> dict[str,
         return _row(None, log, f"{type(exc).__name__}: {exc}")
 
 
-def _key(text: str, metric: str, options: Mapping[str, Any]) -> str:
+def _key(text: str, metric: str, options: Mapping[str, object]) -> str:
     """What a stored row was computed from (its log aside): resuming with another
     specification or metric must not reuse it."""
     blob = json.dumps([text, metric, {k: options[k] for k in sorted(options)}],
@@ -187,11 +186,11 @@ def _key(text: str, metric: str, options: Mapping[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _stored(results: Path, key: str) -> dict[str, dict[str, Any]]:
+def _stored(results: Path, key: str) -> dict[str, dict[str, object]]:
     """The rows of a results file computed with ``key`` and without error. A last line
     cut off by a killed run is removed from the file (appending after it would glue the
     next row to it); a bad line before the end is an error."""
-    done: dict[str, dict[str, Any]] = {}
+    done: dict[str, dict[str, object]] = {}
     if not results.exists():
         return done
     data = results.read_bytes()
@@ -217,8 +216,8 @@ def _stored(results: Path, key: str) -> dict[str, dict[str, Any]]:
 EXECUTORS = ("local", "ray")
 
 
-def _ray_rows(text: str, todo: list[str], metric: str, options: dict[str, Any],
-              finish: Callable[[dict[str, Any]], None]) -> None:
+def _ray_rows(text: str, todo: list[str], metric: str, options: dict[str, object],
+              finish: Callable[[dict[str, object]], None]) -> None:
     """The logs as Ray tasks (one CPU each), on the cluster ``ray.init`` finds (or a local
     one), as the study's ``--executor ray`` does; rows are finished as they arrive."""
     try:
@@ -240,8 +239,8 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
                   metric: str = "space", *, jobs: int | None = None,
                   executor: str = "local", results: str | Path | None = None,
                   progress: bool | None = None,
-                  on_row: Callable[[dict[str, Any]], None] | None = None,
-                  **options: Any) -> list[dict[str, Any]]:
+                  on_row: Callable[[dict[str, object]], None] | None = None,
+                  **options: object) -> list[dict[str, object]]:
     """One row per log (glob patterns expanded), in the order of the logs, on ``jobs``
     processes (default: one per core, at most one per log; ``jobs=1`` runs here), or with
     ``executor="ray"`` as Ray tasks (the study's engine; ``jobs`` does not apply). The
@@ -264,7 +263,7 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
     key = _key(text, metric, options)
     out_path = None if results is None else Path(results)
     done = {} if out_path is None else _stored(out_path, key)
-    rows: dict[str, dict[str, Any]] = {p: done[p] for p in paths if p in done}
+    rows: dict[str, dict[str, object]] = {p: done[p] for p in paths if p in done}
     todo = [p for p in paths if p not in rows]
     from tqdm import tqdm
 
@@ -273,7 +272,7 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
                desc="eval")
     sink = None if out_path is None else out_path.open("a", encoding="utf-8")
 
-    def finish(row: dict[str, Any]) -> None:
+    def finish(row: dict[str, object]) -> None:
         rows[row["log"]] = row
         if sink is not None:
             sink.write(json.dumps({**row, "key": key}, default=_json_float) + "\n")
@@ -312,12 +311,12 @@ def evaluate_logs(formula: str | ast.Formula, logs: Iterable[str | Path],
     return [{k: v for k, v in rows[p].items() if k != "key"} for p in paths]
 
 
-def _json_float(value: Any) -> Any:
+def _json_float(value: object) -> object:
     if isinstance(value, np.floating | np.integer):
         return value.item()
     return str(value)
 
 
-def rows_table(rows: Sequence[Mapping[str, Any]]) -> list[list[Any]]:
+def rows_table(rows: Sequence[Mapping[str, object]]) -> list[list[object]]:
     """The rows as table cells, in `ROW_KEYS` order (the CLI's table)."""
     return [[r.get(k) for k in ROW_KEYS] for r in rows]

@@ -21,7 +21,7 @@ import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from ..stl.transforms import channels as formula_channels
 from ..stl.transforms import horizon
 from ..trace import _UNIFORM_RTOL, Trace
 from .sources import ArraySource, LogSource, open_source
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 __all__ = ["LogResult", "evaluate_log", "DEFAULT_CHUNK"]
 
@@ -71,7 +74,7 @@ class LogResult:
     out: str | None = None
     interpolation: str | None = None  # dense time (`stlopt.logs.Log`); None: the grid's
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         return asdict(self)
 
 
@@ -160,12 +163,13 @@ class _NpyWriter:
         self.fh.close()
 
 
-def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mapping[str, Any],
+def evaluate_log(formula: str | ast.Formula,
+                 log: str | Path | LogSource | Mapping[str, np.ndarray],
                  metric: str = "space", *, dt: float | None = None, t0: float = 0.0,
                  time_column: str | None = None, chunk: int = DEFAULT_CHUNK,
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  out: str | Path | None = None, progress: bool | None = None,
-                 **params: Any) -> LogResult:
+                 **params: object) -> LogResult:
     """Evaluate ``formula`` over a whole log in chunks of ``chunk`` rows.
 
     ``log``: a ``.npy`` file (structured: one field per column), a directory of 1-D
@@ -190,23 +194,73 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
     else:
         source = log
     where = source.where
-    names = sorted(formula_channels(f)) or [source.names[0]]
-    for n in names:
-        if n not in source.names:
-            raise UnknownChannelError(f"{where}: no channel {n!r}"
-                                      f"{did_you_mean(n, list(source.names))} (the "
-                                      f"specification reads it); the log has "
-                                      f"{', '.join(source.names)}")
+    names = _channels_read(f, source)
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise EvaluationError(f"chunk= takes a positive number of rows, got {chunk!r}")
     if bounds is not None:
-        for k in bounds:
-            if k not in source.names:
-                raise TraceError(f"{where}: bounds given for channel {k!r}"
-                                 f"{did_you_mean(str(k), list(source.names))}, which the log "
-                                 f"does not have; its channels are {', '.join(source.names)}")
-        bounds = {k: v for k, v in bounds.items() if k in names}
+        bounds = _bounds_read(bounds, source, names)
     total = source.length
+    stamps, dt, t0 = _time_base(source, dt, t0, total)
+    H = horizon_samples(f, dt)
+    hrz = horizon(f)
+    if total - 1 < H:
+        raise HorizonError(f"{where}: the log ends at {t0 + (total - 1) * dt:g} s, but "
+                           f"evaluating at t = {t0:g} s needs samples up to {t0 + hrz:g} s "
+                           f"(the specification's horizon is {hrz:g} s)")
+    scan = _Scan(f, metric, params, names, dt, t0, H, total - H, bounds)
+    writer = _NpyWriter(Path(out), total) if out is not None else None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, disable=(None if progress is None else not progress),
+               unit="sample", unit_scale=True, file=sys.stderr, dynamic_ncols=True,
+               desc=Path(where).name)
+    try:
+        scan.run(source, chunk, stamps, writer, bar)
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    if scan.read != total:
+        raise TraceError(f"{where}: truncated: {total} rows announced, {scan.read} read")
+    assert scan.first_value is not None and scan.first_sat is not None
+    lo, hi = scan.lo, scan.hi
+    return LogResult(
+        log=where, metric=metric, samples=total, dt=dt, t0=t0, horizon=hrz,
+        robustness=scan.first_value, satisfied=scan.first_sat, complete=total - H,
+        min=lo[0], t_min=t0 + lo[1] * dt, max=hi[0], t_max=t0 + hi[1] * dt,
+        out=None if out is None else str(out))
+
+
+def _channels_read(f: ast.Formula, source: LogSource) -> list[str]:
+    """The columns the formula reads (one, for a formula of constants), each checked
+    to be in the log before any block is read."""
+    names = sorted(formula_channels(f)) or [source.names[0]]
+    for n in names:
+        if n not in source.names:
+            raise UnknownChannelError(f"{source.where}: no channel {n!r}"
+                                      f"{did_you_mean(n, list(source.names))} (the "
+                                      f"specification reads it); the log has "
+                                      f"{', '.join(source.names)}")
+    return names
+
+
+def _bounds_read(bounds: Mapping[str, tuple[float, float]], source: LogSource,
+                 names: list[str]) -> dict[str, tuple[float, float]]:
+    """The bounds of the channels read: a bound for a channel the log lacks is an error
+    (a typo), one for a channel the formula does not read is dropped."""
+    for k in bounds:
+        if k not in source.names:
+            raise TraceError(f"{source.where}: bounds given for channel {k!r}"
+                             f"{did_you_mean(str(k), list(source.names))}, which the log "
+                             f"does not have; its channels are {', '.join(source.names)}")
+    return {k: v for k, v in bounds.items() if k in names}
+
+
+def _time_base(source: LogSource, dt: float | None, t0: float, total: int
+               ) -> tuple[_Stamps | None, float, float]:
+    """(the time column's checker, step, start): from the log's time column, or the
+    ``dt`` / ``t0`` given for a log without one (not both: two steps could disagree)."""
+    where = source.where
     stamps = None
     if source.time_name is not None:
         if dt is not None:
@@ -219,34 +273,37 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
     elif dt is None:
         raise TraceError(f"{where}: no time column (t or time); pass dt= (and t0=) for a log "
                          "on a uniform grid, or time_column=")
-    dt = float(dt)
-    H = horizon_samples(f, dt)
-    hrz = horizon(f)
-    if total - 1 < H:
-        raise HorizonError(f"{where}: the log ends at {t0 + (total - 1) * dt:g} s, but "
-                           f"evaluating at t = {t0:g} s needs samples up to {t0 + hrz:g} s "
-                           f"(the specification's horizon is {hrz:g} s)")
-    n_complete = total - H
-    writer = _NpyWriter(Path(out), total) if out is not None else None
-    from tqdm import tqdm
+    return stamps, float(dt), t0
 
-    bar = tqdm(total=total, disable=(None if progress is None else not progress),
-               unit="sample", unit_scale=True, file=sys.stderr, dynamic_ncols=True,
-               desc=Path(where).name)
-    first_value: float | None = None
-    first_sat: bool | None = None
-    lo = (math.inf, -1)
-    hi = (-math.inf, -1)
-    carry: dict[str, np.ndarray] | None = None
-    start = 0  # the row of carry's first sample (or of the next block's)
-    read = 0
-    try:
+
+class _Scan:
+    """The block loop of `evaluate_log` and what it gathers: the value and satisfaction
+    at t0, the extremes over the complete samples (value, row), and the rows read. Each
+    block is evaluated after the last ``H`` rows of the one before (its overlap), so
+    that the rows it emits have their in-memory values."""
+
+    def __init__(self, f: ast.Formula, metric: str, params: Mapping[str, object],
+                 names: list[str], dt: float, t0: float, H: int, n_complete: int,
+                 bounds: Mapping[str, tuple[float, float]] | None) -> None:
+        self.f, self.metric, self.params, self.names = f, metric, params, names
+        self.dt, self.t0, self.H, self.n_complete, self.bounds = dt, t0, H, n_complete, bounds
+        self.first_value: float | None = None
+        self.first_sat: bool | None = None
+        self.lo: tuple[float, int] = (math.inf, -1)
+        self.hi: tuple[float, int] = (-math.inf, -1)
+        self.read = 0
+
+    def run(self, source: LogSource, chunk: int, stamps: _Stamps | None,
+            writer: _NpyWriter | None, bar: tqdm) -> None:
+        names, H = self.names, self.H
+        carry: dict[str, np.ndarray] | None = None
+        start = 0  # the row of carry's first sample (or of the next block's)
         for block, last in _peek(source.blocks(names, chunk)):
             size = len(block[names[0]])
             if stamps is not None:
                 stamps.check(block[source.time_name])  # type: ignore[index]
-            _check_values(where, block, names, read)
-            read += size
+            _check_values(source.where, block, names, self.read)
+            self.read += size
             buf = block if carry is None else {n: np.concatenate([carry[n], block[n]])
                                                for n in names}
             n = len(buf[names[0]])
@@ -254,40 +311,38 @@ def evaluate_log(formula: str | ast.Formula, log: str | Path | LogSource | Mappi
             if emit <= 0:
                 carry = buf
                 continue
-            trace = Trace({k: buf[k] for k in names}, dt=dt, t0=t0 + start * dt,
-                          bounds=bounds)
-            try:
-                values = np.asarray(robustness(f, trace, metric, at="all", **params).values)
-                if first_sat is None:  # at t0: the first H + 1 rows are all it reads
-                    head = Trace({k: buf[k][: H + 1] for k in names}, dt=dt, t0=t0,
-                                 bounds=bounds)
-                    first_sat = bool(satisfied(f, head))
-            except Error as exc:
-                raise type(exc)(f"{where}: rows {start}..{start + n - 1}: {exc}") from None
-            values = values[:emit]
-            if first_value is None:
-                first_value = float(values[0])
-            keep = values[: max(0, min(emit, n_complete - start))]
-            if keep.size:
-                i, j = int(np.argmin(keep)), int(np.argmax(keep))
-                if keep[i] < lo[0]:
-                    lo = (float(keep[i]), start + i)
-                if keep[j] > hi[0]:
-                    hi = (float(keep[j]), start + j)
+            values = self._values(source.where, buf, start, n)[:emit]
+            if self.first_value is None:
+                self.first_value = float(values[0])
+            self._extremes(values[: max(0, min(emit, self.n_complete - start))], start)
             if writer is not None:
                 writer.write(values)
             start += emit
             bar.update(emit)
             carry = None if last else {k: v[emit:].copy() for k, v in buf.items()}
-    finally:
-        bar.close()
-        if writer is not None:
-            writer.close()
-    if read != total:
-        raise TraceError(f"{where}: truncated: {total} rows announced, {read} read")
-    assert first_value is not None and first_sat is not None
-    return LogResult(
-        log=where, metric=metric, samples=total, dt=dt, t0=t0, horizon=hrz,
-        robustness=first_value, satisfied=first_sat, complete=n_complete,
-        min=lo[0], t_min=t0 + lo[1] * dt, max=hi[0], t_max=t0 + hi[1] * dt,
-        out=None if out is None else str(out))
+
+    def _values(self, where: str, buf: Mapping[str, np.ndarray], start: int, n: int
+                ) -> np.ndarray:
+        """The robustness signal of the rows in ``buf`` (and, on the first block, the
+        satisfaction at t0); an error names the rows."""
+        f, names, dt, H, bounds = self.f, self.names, self.dt, self.H, self.bounds
+        trace = Trace({k: buf[k] for k in names}, dt=dt, t0=self.t0 + start * dt,
+                      bounds=bounds)
+        try:
+            values = np.asarray(robustness(f, trace, self.metric, at="all",
+                                           **self.params).values)
+            if self.first_sat is None:  # at t0: the first H + 1 rows are all it reads
+                head = Trace({k: buf[k][: H + 1] for k in names}, dt=dt, t0=self.t0,
+                             bounds=bounds)
+                self.first_sat = bool(satisfied(f, head))
+        except Error as exc:
+            raise type(exc)(f"{where}: rows {start}..{start + n - 1}: {exc}") from None
+        return values
+
+    def _extremes(self, keep: np.ndarray, start: int) -> None:
+        if keep.size:
+            i, j = int(np.argmin(keep)), int(np.argmax(keep))
+            if keep[i] < self.lo[0]:
+                self.lo = (float(keep[i]), start + i)
+            if keep[j] > self.hi[0]:
+                self.hi = (float(keep[j]), start + j)

@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING
 
 import array_api_compat
 import numpy as np
@@ -55,6 +55,10 @@ from ..stl.transforms import predicates
 from .backend import chunked, same_numpy
 from .base import Aggregator, AggregatorSemantics, PredicateContext
 from .windows import ADD, Monoid, sliding_min, sliding_op
+
+if TYPE_CHECKING:
+    from ..trace import Trace
+    from .backend import Array, Namespace
 
 __all__ = ["AGM", "NormalizationWarning", "expression_range"]
 
@@ -76,7 +80,7 @@ class NormalizationWarning(UserWarning):
         self.keys = keys or (predicate,)
 
 
-def _left_bounds(xp: Any, ctx: PredicateContext) -> tuple[str, list[str]]:
+def _left_bounds(xp: Namespace, ctx: PredicateContext) -> tuple[str, list[str]]:
     """Which channel of the predicate left which of its bounds, and by how much, on
     the samples the predicate was read on ("" when none did: the scale was given too
     small); and the bounds left (``x<``, ``y>``)."""
@@ -100,11 +104,11 @@ def _left_bounds(xp: Any, ctx: PredicateContext) -> tuple[str, list[str]]:
     return "; ".join(out), sides
 
 
-def _and_lift(xp: Any, r: Any) -> tuple[Any, ...]:
+def _and_lift(xp: Namespace, r: Array) -> tuple[Array, ...]:
     return (xp.ones_like(r), xp.astype(r <= 0, r.dtype), *_terms(xp, r, True))
 
 
-def _expm1(xp: Any, z: Any) -> Any:
+def _expm1(xp: Namespace, z: Array) -> Array:
     """``expm1(z)``, +inf at +inf without an infinite local derivative: the backward
     pass of ``where`` would multiply it by the zero gradient of an unselected branch
     (NaN). The log1p sums are +inf exactly when an argument is infinite (a clipped
@@ -113,22 +117,22 @@ def _expm1(xp: Any, z: Any) -> Any:
     return xp.where(finite, xp.expm1(xp.where(finite, z, 0.0)), z)
 
 
-def _and_finish(xp: Any, s: tuple[Any, ...]) -> Any:
+def _and_finish(xp: Namespace, s: tuple[Array, ...]) -> Array:
     count, nonpos, neg, logs = s
     return xp.where(count == 0, math.inf, _agm_value(xp, True, count, nonpos > 0, neg, logs))
 
 
-def _or_lift(xp: Any, r: Any) -> tuple[Any, ...]:
+def _or_lift(xp: Namespace, r: Array) -> tuple[Array, ...]:
     return (xp.ones_like(r), xp.astype(r > 0, r.dtype), *_terms(xp, r, False))
 
 
-def _or_finish(xp: Any, s: tuple[Any, ...]) -> Any:
+def _or_finish(xp: Namespace, s: tuple[Array, ...]) -> Array:
     count, pos, total, logs = s
     return xp.where(count == 0, -math.inf, _agm_value(xp, False, count, pos > 0, total, logs))
 
 
-def _agm_value(xp: Any, is_and: bool, count: Any, arithmetic: Any, clipped: Any, logs: Any
-               ) -> Any:
+def _agm_value(xp: Namespace, is_and: bool, count: Array, arithmetic: Array, clipped: Array,
+               logs: Array) -> Array:
     """The definition, once: where ``arithmetic`` (AND: some argument <= 0; OR: some
     argument > 0), the mean of the clipped parts; elsewhere the geometric mean,
     ``expm1(mean log1p)``, of ``1 + r`` (AND) or ``1 - r`` (OR)."""
@@ -137,7 +141,7 @@ def _agm_value(xp: Any, is_and: bool, count: Any, arithmetic: Any, clipped: Any,
     return xp.where(arithmetic, clipped / m, geometric if is_and else -geometric)
 
 
-def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:
+def _terms(xp: Namespace, r: Array, is_and: bool) -> tuple[Array, Array]:
     """The clipped part and the log1p term of each value: ``([r]-, log1p([r]+))`` for
     AND, ``([r]+, log1p(-[r]-))`` for OR."""
     if is_and:
@@ -145,14 +149,14 @@ def _terms(xp: Any, r: Any, is_and: bool) -> tuple[Any, Any]:
     return xp.maximum(r, 0.0), xp.log1p(-xp.minimum(r, 0.0))
 
 
-def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
+def _nary(xp: Namespace, xs: Iterable[Array], is_and: bool) -> Array:
     """AND / OR of the children (m of them): their extremum decides the branch, then
     the mean of the clipped parts or the geometric mean through log1p."""
     xs = list(xs)
     if len(xs) == 1:
         return xs[0]
 
-    def combine(*rs: Any) -> Any:
+    def combine(*rs: Array) -> Array:
         pick = xp.minimum if is_and else xp.maximum
         ext = rs[0]
         for r in rs[1:]:
@@ -179,7 +183,7 @@ def _nary(xp: Any, xs: Iterable[Any], is_and: bool) -> Any:
     return chunked(combine, xs) if same_numpy(xs) else combine(*xs)
 
 
-def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
+def _window(xp: Namespace, x: Array, w: int, n: int, is_and: bool) -> Array:
     """AND / OR over windows of ``w`` samples, ``n`` outputs; past the end of ``x`` a
     window counts only the samples it has, and an empty one is the identity."""
     T = x.shape[-1]
@@ -195,7 +199,7 @@ def _window(xp: Any, x: Any, w: int, n: int, is_and: bool) -> Any:
     # OR's is "some r > 0", exactly "the sum of the [r]+ is > 0" (no cancellation)
     extreme = sliding_min(xp, x, w, n) if is_and else clipped
 
-    def value(count: Any, extreme: Any, clipped: Any, logs: Any) -> Any:
+    def value(count: Array, extreme: Array, clipped: Array, logs: Array) -> Array:
         v = _agm_value(xp, is_and, count, extreme <= 0 if is_and else extreme > 0, clipped,
                        logs)
         return xp.where(count == 0, math.inf if is_and else -math.inf, v)
@@ -246,7 +250,7 @@ class AGM(AggregatorSemantics):
         self.conj = Aggregator(_SUMS, _and_lift, _and_finish)
         self.disj = Aggregator(_SUMS, _or_lift, _or_finish)
 
-    def prepare(self, formula: Formula, trace: Any) -> dict[Predicate, float]:
+    def prepare(self, formula: Formula, trace: Trace) -> dict[Predicate, float]:
         """Every predicate's scale, fixed before evaluating (and what is missing named)."""
         texts = {to_text(p): p for p in predicates(formula)}
         unknown = sorted(set(self.scales) - set(texts))
@@ -257,7 +261,7 @@ class AGM(AggregatorSemantics):
             )
         return {p: self._scale_for(p, text, trace) for text, p in texts.items()}
 
-    def _scale_for(self, p: Predicate, text: str, trace: Any) -> float:
+    def _scale_for(self, p: Predicate, text: str, trace: Trace) -> float:
         if text in self.scales:
             return float(self.scales[text])
         if self.scale is not None:
@@ -281,19 +285,19 @@ class AGM(AggregatorSemantics):
             )
         return scale
 
-    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def and_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return _nary(xp, xs, is_and=True)
 
-    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def or_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return _nary(xp, xs, is_and=False)
 
-    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def always(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return _window(xp, x, w, n, is_and=True)
 
-    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def eventually(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return _window(xp, x, w, n, is_and=False)
 
-    def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
+    def predicate(self, xp: Namespace, value: Array, ctx: PredicateContext) -> Array:
         r = value / ctx.prepared[ctx.predicate]
         if r.shape == () or r.shape[-1] == 0 or (bool(xp.max(r) <= 1.0)
                                                   and bool(xp.min(r) >= -1.0)):

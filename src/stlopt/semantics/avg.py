@@ -23,7 +23,7 @@ smooth, not convergent.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +35,10 @@ from .backend import is_torch
 from .base import MinMaxSemantics, position
 from .kernels.compiled import running_max_sums
 from .windows import sliding_max, sliding_min
+
+if TYPE_CHECKING:
+    from ..trace import Trace
+    from .backend import Array, Namespace
 
 __all__ = ["Avg", "in_fragment"]
 
@@ -66,7 +70,7 @@ def in_fragment(f: Formula) -> bool:
 class Avg(MinMaxSemantics):
     name = "avg"
 
-    def check(self, formula: Formula, trace: Any) -> None:
+    def check(self, formula: Formula, trace: Trace) -> None:
         found = _violation(formula)
         if found is None:
             return
@@ -90,7 +94,7 @@ class Avg(MinMaxSemantics):
             f"{to_text(node)!r} at {_where(formula, node)} is inside {to_text(inside)!r}"
         )
 
-    def _running(self, xp: Any, x: Any, w: int, n: int, *, is_max: bool) -> Any:
+    def _running(self, xp: Namespace, x: Array, w: int, n: int, *, is_max: bool) -> Array:
         """F (``is_max``) or G over windows of ``w`` samples, ``n`` outputs.
 
         The mean of the running maximum of ``[r]+`` for F; for G, the running minimum
@@ -127,10 +131,10 @@ class Avg(MinMaxSemantics):
         head = np.where(head > 0, mean, head) if is_max else np.where(head > 0, head, mean)
         return np.concatenate([head, extreme[..., m:]], axis=-1)
 
-    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def eventually(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return self._running(xp, x, w, n, is_max=True)
 
-    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def always(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return self._running(xp, x, w, n, is_max=False)
 
 

@@ -8,31 +8,42 @@ of the metrics evaluate their elementwise formulas in cache-sized chunks (`chunk
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, TypeAlias
 
 import array_api_compat
 import numpy as np
 
-__all__ = ["namespace", "is_torch", "chunked", "same_numpy", "CHUNK"]
+if TYPE_CHECKING:
+    import torch
+
+__all__ = ["namespace", "is_torch", "chunked", "same_numpy", "CHUNK", "Array", "Namespace"]
+
+# What the semantics compute on: a NumPy array or a torch tensor (one code path through
+# the array API). A string, so that naming it never imports torch.
+Array: TypeAlias = "np.ndarray | torch.Tensor"
+# An array API namespace (``array_api_compat.numpy`` or ``.torch``): the ``xp`` argument.
+Namespace: TypeAlias = ModuleType
 
 
-def namespace(*arrays: Any) -> Any:
+def namespace(*arrays: Array) -> Namespace:
     return array_api_compat.array_namespace(*arrays)
 
 
-def is_torch(x: Any) -> bool:
+def is_torch(x: object) -> bool:
     return array_api_compat.is_torch_array(x)
 
 
 CHUNK = 1 << 15  # columns per chunk of `chunked`: a few arrays of it stay in cache
 
 
-def same_numpy(arrays: list[Any]) -> bool:
+def same_numpy(arrays: list[Array]) -> bool:
     """Whether `chunked` can take these: NumPy arrays, all of one shape."""
     return all(isinstance(a, np.ndarray) for a in arrays) and len({a.shape for a in arrays}) == 1
 
 
-def chunked(fn: Callable[..., Any], arrays: list[np.ndarray], outs: int = 1) -> Any:
+def chunked(fn: Callable[..., np.ndarray | tuple[np.ndarray, ...]], arrays: list[np.ndarray],
+            outs: int = 1) -> np.ndarray | list[np.ndarray]:
     """``fn`` (elementwise over its 1-D NumPy arguments, ``outs`` results) applied chunk
     by chunk of columns of same-shaped arrays: the many small passes of a metric's
     formula then run in cache instead of streaming T-sized temporaries through memory

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -35,16 +35,21 @@ from .windows import (
     window_view,
 )
 
+if TYPE_CHECKING:
+    from ..stl.ast import Formula, Predicate
+    from ..trace import Trace
+    from .backend import Array, Namespace
+
 __all__ = ["Semantics", "Aggregator", "AggregatorSemantics", "MinMaxSemantics",
            "PredicateContext", "position"]
 
 
-def position(root: Any, node: Any) -> str:
+def position(root: Formula, node: Formula) -> str:
     """Where ``node`` sits in ``root``, for messages: ``"the top"`` or the path of
     ``Class[child index]`` steps from the root, e.g. ``"Eventually[0] > Or[1]"``."""
     from ..stl.transforms import children
 
-    def path(f: Any, trail: tuple[str, ...]) -> tuple[str, ...] | None:
+    def path(f: Formula, trail: tuple[str, ...]) -> tuple[str, ...] | None:
         if f is node:
             return trail
         for i, c in enumerate(children(f)):
@@ -66,8 +71,8 @@ class PredicateContext:
 
     __slots__ = ("predicate", "trace", "lo", "hi", "values", "prepared")
 
-    def __init__(self, predicate: Any, trace: Any, lo: int, hi: int,
-                 values: Callable[[int, int], Any], prepared: Any = None) -> None:
+    def __init__(self, predicate: Predicate, trace: Trace, lo: int, hi: int,
+                 values: Callable[[int, int], Array], prepared: object = None) -> None:
         self.predicate, self.trace, self.lo, self.hi = predicate, trace, lo, hi
         self.values, self.prepared = values, prepared
 
@@ -88,38 +93,38 @@ class Semantics:
     # overflow in LSE, say); beyond it the evaluator refuses instead of returning inf
     max_magnitude: float = math.inf
 
-    def check(self, formula: Any, trace: Any) -> None:
+    def check(self, formula: Formula, trace: Trace) -> None:
         """Refuse formulas or traces the metric cannot evaluate (before any work), on
         the formula as the user wrote it (so positions in messages are theirs)."""
 
-    def prepare(self, formula: Any, trace: Any) -> Any:
+    def prepare(self, formula: Formula, trace: Trace) -> object:
         """What this evaluation needs fixed before the walk, computed on the formula the
         hooks will see (after the NNF where ``needs_nnf``); handed to the predicate hook
         as ``ctx.prepared``. A `Semantics` keeps no state between evaluations: one
         instance may evaluate many traces, from several threads."""
         return None
 
-    def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
+    def predicate(self, xp: Namespace, value: Array, ctx: PredicateContext) -> Array:
         return value
 
-    def neg(self, xp: Any, x: Any) -> Any:
+    def neg(self, xp: Namespace, x: Array) -> Array:
         return -x
 
-    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def and_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         """n-ary AND; ``xs`` yields the children's values lazily, in order (call
         ``list(xs)`` when the metric needs them all at once)."""
         raise NotImplementedError
 
-    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def or_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         raise NotImplementedError
 
-    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def always(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         raise NotImplementedError
 
-    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def eventually(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         raise NotImplementedError
 
-    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+    def until(self, xp: Namespace, left: Array, right: Array, a: int, b: int, n: int) -> Array:
         """``left`` holds child values from sample 0 of the output, ``right`` from sample ``a``.
 
         Output ``i``: OR over ``j in [a, b]`` of AND(right[i + j - a], AND of left[i .. i+j-1]),
@@ -128,7 +133,7 @@ class Semantics:
         """
         raise NotImplementedError
 
-    def release(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+    def release(self, xp: Namespace, left: Array, right: Array, a: int, b: int, n: int) -> Array:
         """``phi R psi``, by its definition ``!(!phi U !psi)``. Metrics evaluated on the
         negation normal form override this with the direct dual, so that no negation
         reappears above a temporal operator."""
@@ -145,10 +150,10 @@ class Aggregator:
     """
 
     monoid: Monoid
-    lift: Callable[[Any, Any], State]
-    finish: Callable[[Any, State], Any]
+    lift: Callable[[Namespace, Array], State]
+    finish: Callable[[Namespace, State], Array]
 
-    def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def reduce(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         state: State | None = None
         for x in xs:
             s = self.lift(xp, x)
@@ -156,10 +161,10 @@ class Aggregator:
         assert state is not None, "n-ary operators have at least one child"
         return self.finish(xp, state)
 
-    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def window(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return self.finish(xp, sliding(xp, self.lift(xp, x), w, n, self.monoid))
 
-    def pad(self, xp: Any, state: State, n: int) -> State:
+    def pad(self, xp: Namespace, state: State, n: int) -> State:
         return tuple(pad_to(xp, s, n, f) for s, f in zip(state, self.monoid.identity,
                                                          strict=True))
 
@@ -170,22 +175,22 @@ class AggregatorSemantics(Semantics):
     conj: Aggregator
     disj: Aggregator
 
-    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def and_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return self.conj.reduce(xp, xs)
 
-    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def or_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return self.disj.reduce(xp, xs)
 
-    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def always(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return self.conj.window(xp, x, w, n)
 
-    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def eventually(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return self.disj.window(xp, x, w, n)
 
-    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+    def until(self, xp: Namespace, left: Array, right: Array, a: int, b: int, n: int) -> Array:
         return _until_loop(xp, self.conj, self.disj, left, right, a, b, n, math.inf)
 
-    def release(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+    def release(self, xp: Namespace, left: Array, right: Array, a: int, b: int, n: int) -> Array:
         if not self.needs_nnf:
             return super().release(xp, left, right, a, b, n)
         # the direct dual: AND over the window of OR(psi, OR of phi over [k, k'))
@@ -201,8 +206,8 @@ class AggregatorSemantics(Semantics):
 _OFFSETS_AXIS_BUDGET = 1 << 16
 
 
-def _until_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any, right: Any,
-                a: int, b: int, n: int, left_fill: float) -> Any:
+def _until_loop(xp: Namespace, inner_op: Aggregator, outer_op: Aggregator, left: Array,
+                right: Array, a: int, b: int, n: int, left_fill: float) -> Array:
     """Until (inner AND, outer OR) or the release dual (inner OR, outer AND).
 
     O(n * b): one pass per offset j, the inner operator carried as a monoid state.
@@ -216,8 +221,8 @@ def _until_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any, 
     return _until_offsets_loop(xp, inner_op, outer_op, left, right, a, b, n, left_fill)
 
 
-def _until_offsets_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, left: Any,
-                        right: Any, a: int, b: int, n: int, left_fill: float) -> Any:
+def _until_offsets_loop(xp: Namespace, inner_op: Aggregator, outer_op: Aggregator, left: Array,
+                        right: Array, a: int, b: int, n: int, left_fill: float) -> Array:
     """`_until_loop` as one pass per offset j: O(n * b) in b + 1 Python steps."""
     left = pad_to(xp, left, n + b, left_fill)
     valid_right = right.shape[-1]
@@ -245,8 +250,8 @@ def _until_offsets_loop(xp: Any, inner_op: Aggregator, outer_op: Aggregator, lef
     return outer_op.finish(xp, outer)
 
 
-def _until_offsets_axis(inner_op: Aggregator, outer_op: Aggregator, left: Any, right: Any,
-                        a: int, b: int, n: int, left_fill: float) -> Any:
+def _until_offsets_axis(inner_op: Aggregator, outer_op: Aggregator, left: Array, right: Array,
+                        a: int, b: int, n: int, left_fill: float) -> Array:
     """`_until_loop` with the offsets as an axis: the same terms, combined in another order.
 
     NumPy only, finite or infinite but not NaN values, and at most
@@ -333,7 +338,8 @@ def _tree_reduce(monoid: Monoid, states: State) -> State:
     return tuple(s[..., 0, :] for s in states)
 
 
-def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
+def _fold(xp: Namespace, op: Callable[[Array, Array], Array], np_op: Callable[..., object],
+          xs: Iterable[Array]) -> Array:
     """``op`` folded over ``xs``; on NumPy into one fresh buffer (no temporaries).
 
     Allocation matters here: at T = 1e6 a fresh 8 MB result per pair costs more in
@@ -357,11 +363,11 @@ def _fold(xp: Any, op: Any, np_op: Any, xs: Iterable[Any]) -> Any:
     return out
 
 
-def _identity_lift(xp: Any, x: Any) -> State:
+def _identity_lift(xp: Namespace, x: Array) -> State:
     return (x,)
 
 
-def _identity_finish(xp: Any, s: State) -> Any:
+def _identity_finish(xp: Namespace, s: State) -> Array:
     return s[0]
 
 
@@ -375,19 +381,19 @@ class MinMaxSemantics(AggregatorSemantics):
     conj = MIN_AGG
     disj = MAX_AGG
 
-    def and_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def and_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return _fold(xp, xp.minimum, np.minimum, xs)
 
-    def or_(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def or_(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         return _fold(xp, xp.maximum, np.maximum, xs)
 
-    def always(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def always(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return sliding_min(xp, x, w, n)
 
-    def eventually(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def eventually(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         return sliding_max(xp, x, w, n)
 
-    def until(self, xp: Any, left: Any, right: Any, a: int, b: int, n: int) -> Any:
+    def until(self, xp: Namespace, left: Array, right: Array, a: int, b: int, n: int) -> Array:
         """O(T) on NumPy, by min / max distributing over each other: with ``c = b - a``,
         ``rho(i) = min(G[0, a) phi (i), F[0, c] psi (i + a), U(i))``, where ``U`` is the
         unbounded strict until of ``phi`` shifted by ``a`` and ``psi``, over the samples

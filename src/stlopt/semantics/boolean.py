@@ -9,9 +9,12 @@ success by this, never by a metric's sign.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from .base import MinMaxSemantics, PredicateContext
+
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
 
 __all__ = ["Boolean"]
 
@@ -19,6 +22,6 @@ __all__ = ["Boolean"]
 class Boolean(MinMaxSemantics):
     name = "boolean"
 
-    def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
+    def predicate(self, xp: Namespace, value: Array, ctx: PredicateContext) -> Array:
         holds = value > 0 if ctx.predicate.op in (">", "<") else value >= 0
         return xp.where(holds, 1.0, -1.0)

@@ -31,9 +31,9 @@ time needs ``t + horizon`` inside the log, as the discrete evaluator does.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -230,26 +230,57 @@ def _constant(value: float, like: Piecewise) -> Piecewise:
     return Piecewise(t, np.full(t.size, float(value)), like.end, like.kind)
 
 
-class _Dense:
-    def __init__(self, signals: Mapping[str, Piecewise], kind: str, root: ast.Formula) -> None:
-        self.signals, self.kind, self.root = signals, kind, root
+S = TypeVar("S")  # the signal type a walk computes with: Piecewise or Jumpy
+_Ufunc = Callable[..., np.ndarray]  # np.add, np.subtract, ...
+
+
+class _Walk(Generic[S]):
+    """The recursion over a formula shared by the two dense evaluators: expressions,
+    predicates, Boolean and temporal operators, on signals whose primitives (negation,
+    pointwise extremum, window maximum, arithmetic) the subclass supplies."""
+
+    def __init__(self, signals: Mapping[str, S]) -> None:
+        self.signals = signals
         self.domain = next(iter(signals.values()))
 
-    def expr(self, e: ast.Expr, where: ast.Predicate) -> Piecewise | float:
+    # the primitives -------------------------------------------------------------
+    def negate(self, x: S) -> S:
+        raise NotImplementedError
+
+    def extreme(self, xs: list[S], *, upper: bool) -> S:
+        raise NotImplementedError
+
+    def window_max(self, x: S, a: float, b: float) -> S:
+        raise NotImplementedError
+
+    def combine(self, x: S | float, y: S | float, fn: _Ufunc) -> S:
+        raise NotImplementedError
+
+    def absolute(self, x: S) -> S:
+        raise NotImplementedError
+
+    def constant(self, value: float) -> S:
+        raise NotImplementedError
+
+    def not_affine(self, where: ast.Predicate, e: ast.Expr) -> str | None:
+        """Why a product or quotient of channels cannot be evaluated (None: it can)."""
+        raise NotImplementedError
+
+    def checked(self, value: S, p: ast.Predicate) -> S:
+        return value
+
+    # the recursion --------------------------------------------------------------
+    def expr(self, e: ast.Expr, where: ast.Predicate) -> S | float:
         if isinstance(e, ast.Var):
             return self.signals[e.name]
         if isinstance(e, ast.Const):
             return float(e.value)
         if isinstance(e, ast.Neg):
             x = self.expr(e.operand, where)
-            return -x if isinstance(x, float) else _negate(x)
+            return -x if isinstance(x, float) else self.negate(x)
         if isinstance(e, ast.Abs):
             x = self.expr(e.operand, where)
-            if isinstance(x, float):
-                return abs(x)
-            if x.kind == "linear":
-                return extreme([x, _negate(x)], upper=True)
-            return Piecewise(x.t, np.abs(x.v), x.end, x.kind)
+            return abs(x) if isinstance(x, float) else self.absolute(x)
         left, right = self.expr(e.left, where), self.expr(e.right, where)
         ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
         fn = ops[e.op]
@@ -257,42 +288,78 @@ class _Dense:
             return float(fn(left, right))
         product = e.op == "*" and not (isinstance(left, float) or isinstance(right, float))
         quotient = e.op == "/" and not isinstance(right, float)
-        if self.kind == "linear" and (product or quotient):
-            raise EvaluationError(
-                f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
-                "value between samples is not piecewise linear: linear interpolation "
-                "cannot evaluate it exactly; use interpolation 'hold' or resample")
+        why = self.not_affine(where, e) if product or quotient else None
+        if why is not None:
+            raise EvaluationError(why)
         with np.errstate(all="ignore"):
-            return _combine(left, right, fn)
+            return self.combine(left, right, fn)
 
-    def predicate(self, p: ast.Predicate) -> Piecewise:
+    def predicate(self, p: ast.Predicate) -> S:
         diff = ast.BinOp("-", p.lhs, p.rhs) if p.op in (">", ">=") else \
             ast.BinOp("-", p.rhs, p.lhs)
         value = self.expr(diff, p)
         if isinstance(value, float):
-            value = _constant(value, self.domain)
+            value = self.constant(value)
+        return self.checked(value, p)
+
+    def run(self, f: ast.Formula) -> S:
+        if isinstance(f, ast.Predicate):
+            return self.predicate(f)
+        if isinstance(f, ast.Not):
+            return self.negate(self.run(f.child))
+        if isinstance(f, ast.And | ast.Or):
+            return self.extreme([self.run(c) for c in f.children], upper=isinstance(f, ast.Or))
+        if isinstance(f, ast.Eventually):
+            return self.window_max(self.run(f.child), f.interval.a, f.interval.b)
+        if isinstance(f, ast.Always):
+            inner = self.negate(self.run(f.child))
+            return self.negate(self.window_max(inner, f.interval.a, f.interval.b))
+        raise EvaluationError(
+            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
+            "resample onto a uniform grid (resample=DT) for the discrete semantics")
+
+
+class _Dense(_Walk[Piecewise]):
+    """On `Piecewise` signals, every channel read one way (``kind``: hold or linear)."""
+
+    def __init__(self, signals: Mapping[str, Piecewise], kind: str, root: ast.Formula) -> None:
+        super().__init__(signals)
+        self.kind, self.root = kind, root
+
+    def negate(self, x: Piecewise) -> Piecewise:
+        return _negate(x)
+
+    def extreme(self, xs: list[Piecewise], *, upper: bool) -> Piecewise:
+        return extreme(xs, upper=upper)
+
+    def window_max(self, x: Piecewise, a: float, b: float) -> Piecewise:
+        return window_max(x, a, b)
+
+    def combine(self, x: Piecewise | float, y: Piecewise | float, fn: _Ufunc) -> Piecewise:
+        return _combine(x, y, fn)
+
+    def absolute(self, x: Piecewise) -> Piecewise:
+        if x.kind == "linear":
+            return extreme([x, _negate(x)], upper=True)
+        return Piecewise(x.t, np.abs(x.v), x.end, x.kind)
+
+    def constant(self, value: float) -> Piecewise:
+        return _constant(value, self.domain)
+
+    def not_affine(self, where: ast.Predicate, e: ast.Expr) -> str | None:
+        if self.kind != "linear":
+            return None
+        return (f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
+                "value between samples is not piecewise linear: linear interpolation "
+                "cannot evaluate it exactly; use interpolation 'hold' or resample")
+
+    def checked(self, value: Piecewise, p: ast.Predicate) -> Piecewise:
         bad = ~np.isfinite(value.v)
         if bad.any():
             t = float(value.t[int(np.argmax(bad))])
             raise EvaluationError(f"{to_text(p)!r} is not finite at t = {t:g} s (a division "
                                   "by zero or an overflow)")
         return value
-
-    def run(self, f: ast.Formula) -> Piecewise:
-        if isinstance(f, ast.Predicate):
-            return self.predicate(f)
-        if isinstance(f, ast.Not):
-            return _negate(self.run(f.child))
-        if isinstance(f, ast.And | ast.Or):
-            return extreme([self.run(c) for c in f.children], upper=isinstance(f, ast.Or))
-        if isinstance(f, ast.Eventually):
-            return window_max(self.run(f.child), f.interval.a, f.interval.b)
-        if isinstance(f, ast.Always):
-            inner = _negate(self.run(f.child))
-            return _negate(window_max(inner, f.interval.a, f.interval.b))
-        raise EvaluationError(
-            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
-            "resample onto a uniform grid (resample=DT) for the discrete semantics")
 
 
 def _kinds(interpolation: str | Mapping[str, str], names: list[str]) -> dict[str, str]:
@@ -369,7 +436,7 @@ def _signals(formula: ast.Formula, channels: Mapping[str, tuple[np.ndarray, np.n
     return {k: s.clip(lo, hi) for k, s in sigs.items()}, kind
 
 
-def _run(formula: ast.Formula, sigs: Mapping[str, Any], kind: str) -> Piecewise | Jumpy:
+def _run(formula: ast.Formula, sigs: Mapping[str, Piecewise], kind: str) -> Piecewise | Jumpy:
     if kind == "mixed":
         return _MixedDense(sigs).run(formula)
     return _Dense(sigs, kind, formula).run(formula)
@@ -503,7 +570,8 @@ def _jgrid(x: Jumpy, y: Jumpy) -> np.ndarray:
     return grid[np.concatenate([[True], np.diff(grid) > tol])] if grid.size > 1 else grid
 
 
-def _jcombine(x: Jumpy | float, y: Jumpy | float, fn: Any) -> Jumpy:
+def _jcombine(x: Jumpy | float, y: Jumpy | float,
+              fn: Callable[..., np.ndarray]) -> Jumpy:
     """``fn`` pointwise, exact for affine ``fn`` (linear pieces stay linear)."""
     if isinstance(y, float):
         return Jumpy(x.t, fn(x.v, y), fn(x.vl, y))  # type: ignore[union-attr]
@@ -604,60 +672,29 @@ def _jnegate(f: Jumpy) -> Jumpy:
     return Jumpy(f.t, -f.v, -f.vl)
 
 
-class _MixedDense:
-    """The recursion of `_Dense` on `Jumpy` signals."""
+class _MixedDense(_Walk[Jumpy]):
+    """The recursion of `_Walk` on `Jumpy` signals (channels read in different ways)."""
 
-    def __init__(self, signals: Mapping[str, Jumpy]) -> None:
-        self.signals = signals
-        self.domain = next(iter(signals.values()))
+    def negate(self, x: Jumpy) -> Jumpy:
+        return _jnegate(x)
 
-    def expr(self, e: ast.Expr, where: ast.Predicate) -> Jumpy | float:
-        if isinstance(e, ast.Var):
-            return self.signals[e.name]
-        if isinstance(e, ast.Const):
-            return float(e.value)
-        if isinstance(e, ast.Neg):
-            x = self.expr(e.operand, where)
-            return -x if isinstance(x, float) else _jnegate(x)
-        if isinstance(e, ast.Abs):
-            x = self.expr(e.operand, where)
-            return abs(x) if isinstance(x, float) else _jabs(x)
-        left, right = self.expr(e.left, where), self.expr(e.right, where)
-        ops = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}
-        fn = ops[e.op]
-        if isinstance(left, float) and isinstance(right, float):
-            return float(fn(left, right))
-        product = e.op == "*" and not (isinstance(left, float) or isinstance(right, float))
-        quotient = e.op == "/" and not isinstance(right, float)
-        if product or quotient:
-            raise EvaluationError(
-                f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
+    def extreme(self, xs: list[Jumpy], *, upper: bool) -> Jumpy:
+        return _jextreme(xs, upper=upper)
+
+    def window_max(self, x: Jumpy, a: float, b: float) -> Jumpy:
+        return _jwindow_max(x, a, b)
+
+    def combine(self, x: Jumpy | float, y: Jumpy | float, fn: _Ufunc) -> Jumpy:
+        return _jcombine(x, y, fn)
+
+    def absolute(self, x: Jumpy) -> Jumpy:
+        return _jabs(x)
+
+    def constant(self, value: float) -> Jumpy:
+        d = self.domain
+        return Jumpy(np.array([d.start, d.end]), np.full(2, value), np.full(2, value))
+
+    def not_affine(self, where: ast.Predicate, e: ast.Expr) -> str | None:
+        return (f"{to_text(where)!r} is not affine in the channels ({to_text(e)!r}), so its "
                 "value between samples of the linear channels is not piecewise linear; "
                 "read every channel with 'hold', or resample")
-        with np.errstate(all="ignore"):
-            return _jcombine(left, right, fn)
-
-    def predicate(self, p: ast.Predicate) -> Jumpy:
-        diff = ast.BinOp("-", p.lhs, p.rhs) if p.op in (">", ">=") else \
-            ast.BinOp("-", p.rhs, p.lhs)
-        value = self.expr(diff, p)
-        if isinstance(value, float):
-            d = self.domain
-            value = Jumpy(np.array([d.start, d.end]), np.full(2, value), np.full(2, value))
-        return value
-
-    def run(self, f: ast.Formula) -> Jumpy:
-        if isinstance(f, ast.Predicate):
-            return self.predicate(f)
-        if isinstance(f, ast.Not):
-            return _jnegate(self.run(f.child))
-        if isinstance(f, ast.And | ast.Or):
-            return _jextreme([self.run(c) for c in f.children], upper=isinstance(f, ast.Or))
-        if isinstance(f, ast.Eventually):
-            return _jwindow_max(self.run(f.child), f.interval.a, f.interval.b)
-        if isinstance(f, ast.Always):
-            inner = _jnegate(self.run(f.child))
-            return _jnegate(_jwindow_max(inner, f.interval.a, f.interval.b))
-        raise EvaluationError(
-            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
-            "resample onto a uniform grid (resample=DT) for the discrete semantics")

@@ -24,7 +24,7 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import array_api_compat
 import numpy as np
@@ -64,6 +64,9 @@ from .base import PredicateContext, Semantics, position
 from .boolean import Boolean
 from .registry import METRICS
 
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
+
 __all__ = ["robustness", "satisfied", "RobustnessSignal", "evaluate", "sample_offsets",
            "horizon_samples", "past_samples"]
 
@@ -81,7 +84,7 @@ class RobustnessSignal:
     """
 
     t: np.ndarray
-    values: Any
+    values: Array
     n_complete: int
     metric: str
     horizon: float
@@ -161,7 +164,7 @@ def past_samples(f: Formula, dt: float) -> int:
 class _Walker:
     __slots__ = ("trace", "sem", "xp", "T", "dt", "prepared")
 
-    def __init__(self, trace: Trace, sem: Semantics, prepared: Any = None) -> None:
+    def __init__(self, trace: Trace, sem: Semantics, prepared: object = None) -> None:
         self.trace = trace
         self.sem = sem
         self.prepared = prepared
@@ -169,11 +172,11 @@ class _Walker:
         self.T = trace.T
         self.dt = trace.dt
 
-    def read(self, name: str, lo: int, hi: int) -> Any:
+    def read(self, name: str, lo: int, hi: int) -> Array:
         """The one place channel samples are read (tests spy on it)."""
         return self.trace.channels[name][..., lo:hi]
 
-    def expr(self, e: Expr, lo: int, hi: int) -> Any:
+    def expr(self, e: Expr, lo: int, hi: int) -> Array | float:
         if isinstance(e, Var):
             return self.read(e.name, lo, hi)
         if isinstance(e, Const):
@@ -202,7 +205,7 @@ class _Walker:
             raise _NotFinite(f"{to_text(e)!r} is not finite on the trace (division by zero?)")
         return out
 
-    def raw(self, p: Predicate, lo: int, hi: int) -> Any:
+    def raw(self, p: Predicate, lo: int, hi: int) -> Array:
         """The predicate's signed distance ``lhs - rhs`` (or ``rhs - lhs``) on ``[lo, hi)``."""
         xp = self.xp
         with np.errstate(all="ignore"):  # non-finite results are reported below, not warned
@@ -229,19 +232,19 @@ class _Walker:
                 "predicate (e.g. divide it by a constant), or use space robustness")
         return value
 
-    def predicate(self, p: Predicate, lo: int, hi: int) -> Any:
+    def predicate(self, p: Predicate, lo: int, hi: int) -> Array:
         value = self.raw(p, lo, hi)
         ctx = PredicateContext(p, self.trace, lo, hi, lambda a, b: self.raw(p, a, b),
                                self.prepared)
         return self.sem.predicate(self.xp, value, ctx)
 
-    def _dtype(self) -> Any:
+    def _dtype(self) -> object:  # np.dtype or torch.dtype
         return next(iter(self.trace.channels.values())).dtype
 
-    def _device(self) -> Any:
+    def _device(self) -> object:
         return array_api_compat.device(next(iter(self.trace.channels.values())))
 
-    def run(self, f: Formula, lo: int, hi: int) -> Any:
+    def run(self, f: Formula, lo: int, hi: int) -> Array:
         """Values of ``f`` on samples ``[lo, hi)``, layout ``batch_shape x (hi - lo)``."""
         xp, sem, T = self.xp, self.sem, self.T
         if isinstance(f, Predicate):
@@ -289,7 +292,7 @@ class _Walker:
     # samples before the trace start lie past the reversed end, where the future hooks
     # clip. So every metric's own window and until hooks serve, unchanged: the past value
     # is the metric's aggregation over the mirrored window (docs/semantics.md, past time).
-    def _past_window(self, f: Once | Historically | Prev, lo: int, hi: int) -> Any:
+    def _past_window(self, f: Once | Historically | Prev, lo: int, hi: int) -> Array:
         xp, sem = self.xp, self.sem
         if isinstance(f, Prev):  # H[1 sample] (weak) or O[1 sample] (strong)
             a = b = 1
@@ -303,7 +306,7 @@ class _Walker:
         w = min(b - a + 1, max(stop - start, 1))
         return xp.flip(op(xp, xp.flip(child, axis=-1), w, n), axis=-1)
 
-    def _since(self, f: Since | Trigger, lo: int, hi: int) -> Any:
+    def _since(self, f: Since | Trigger, lo: int, hi: int) -> Array:
         xp, sem = self.xp, self.sem
         a, b = sample_offsets(f.interval, self.dt)
         n = hi - lo
@@ -330,7 +333,7 @@ class _SampleWalker(_Walker):
         self.xp = np
         self.sample = sample
 
-    def read(self, name: str, lo: int, hi: int) -> Any:
+    def read(self, name: str, lo: int, hi: int) -> Array:
         return self.sample[name]
 
 
@@ -400,7 +403,7 @@ def evaluate(
     at: float | str | None = None,
     metric_name: str = "?",
     parts: bool = False,
-) -> Any:
+) -> Array | RobustnessSignal | tuple[str | None, list[Array]]:
     """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls).
     ``parts``: instead of the value at ``at``, ``(op, values)`` of the top-level
     conjuncts or disjuncts of the formula the metric sees (`robustness_parts`)."""
@@ -447,7 +450,7 @@ def parts_operator(formula: Formula) -> str | None:
     return "and" if isinstance(formula, And) else "or" if isinstance(formula, Or) else None
 
 
-def _check_nan(xp: Any, values: Any, formula: Formula) -> None:
+def _check_nan(xp: Namespace, values: Array, formula: Formula) -> None:
     # NaN propagates through max: one reduction, no T-sized mask
     if math.prod(values.shape) and bool(xp.isnan(xp.max(values))):
         raise EvaluationError(
@@ -456,11 +459,11 @@ def _check_nan(xp: Any, values: Any, formula: Formula) -> None:
         )
 
 
-def _semantics(metric: str, params: Mapping[str, Any]) -> Semantics:
+def _semantics(metric: str, params: Mapping[str, object]) -> Semantics:
     return METRICS[metric].build(**params)
 
 
-def _formula(formula: Any) -> Formula:
+def _formula(formula: object) -> Formula:
     if not isinstance(formula, (str, Formula)):
         raise SpecError(
             f"the specification must be text or a stlopt.Formula (stlopt.parse), got "
@@ -475,8 +478,8 @@ def robustness(
     metric: str = "space",
     *,
     at: float | str | None = None,
-    **params: Any,
-) -> Any:
+    **params: object,
+) -> Array | RobustnessSignal:
     """Robustness of ``formula`` on ``trace`` under ``metric`` (see `stlopt.METRICS`).
 
     ``at=None`` gives the value at the trace's first sample, ``at=t`` the value at time
@@ -489,7 +492,7 @@ def robustness(
 
 
 def robustness_parts(formula: str | Formula, trace: Trace, metric: str = "space",
-                     **params: Any) -> tuple[str | None, list[Any]]:
+                     **params: object) -> tuple[str | None, list[Array]]:
     """The values at the first sample of the top-level conjuncts (``"and"``) or
     disjuncts (``"or"``) of ``formula`` as the metric sees it (after its NNF), computed
     in the same evaluation as the formula's value, so that the metric's own AND / OR of
@@ -499,14 +502,15 @@ def robustness_parts(formula: str | Formula, trace: Trace, metric: str = "space"
                     parts=True)
 
 
-def parts_of(formula: str | Formula, metric: str = "space", **params: Any) -> str | None:
+def parts_of(formula: str | Formula, metric: str = "space", **params: object) -> str | None:
     """How `robustness_parts` of ``formula`` compose under ``metric``, known from the
     formula alone (after the metric's NNF)."""
     f = _formula(formula)
     return parts_operator(nnf(f) if _semantics(metric, params).needs_nnf else f)
 
 
-def combine_parts(metric: str, op: str | None, parts: list[Any], **params: Any) -> Any:
+def combine_parts(metric: str, op: str | None, parts: list[Array | float], **params: object
+                  ) -> Array | float:
     """The metric's n-ary AND / OR of part values (any array namespace: NumPy, torch),
     the inverse of `robustness_parts`."""
     if op is None:
@@ -520,7 +524,8 @@ def combine_parts(metric: str, op: str | None, parts: list[Any], **params: Any) 
     return out[..., 0]
 
 
-def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = None) -> Any:
+def satisfied(formula: str | Formula, trace: Trace, *, at: float | str | None = None
+              ) -> Array | RobustnessSignal:
     """Boolean satisfaction (strict ``>`` / ``<`` respected), shaped like `robustness`."""
     f = _formula(formula)
     out = evaluate(f, trace, Boolean(), at=at, metric_name="boolean")

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from .windows import (
     sliding_min,
 )
 
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
+
 __all__ = ["LSE", "soft_max", "soft_min"]
 
 _LSE = Monoid((-math.inf,), (LOGADDEXP,))
@@ -46,7 +49,7 @@ class _SoftExtremum(Aggregator):
     k: float = 1.0
     sign: float = 1.0
 
-    def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def reduce(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         xs = list(xs)
         if len(xs) < 3 or not same_numpy(xs):
             return super().reduce(xp, xs)  # pairwise logaddexp
@@ -74,7 +77,7 @@ class _SoftExtremum(Aggregator):
 
         return chunked(soft, xs)
 
-    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def window(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         if is_torch(x):  # finite gradients at the infinities of clipped windows
             scale = self.sign * self.k
             return logsumexp_windows(xp, scale * x, w, n) / scale

@@ -16,33 +16,39 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, TypeAlias
+
+if TYPE_CHECKING:
+    from mpmath import mpf
 
 __all__ = ["Reference", "MinMax", "Time", "Avg", "LSE", "Smooth", "AGM", "NEW"]
 
 INF = math.inf
+# a value: a float, or an mpmath number for an exact reference (``m=mpmath``)
+Value: TypeAlias = "float | mpf"
 
 
 class Reference:
     nnf = False
     from_runs = False
 
-    def __init__(self, m: Any = math, **params: Any) -> None:
+    def __init__(self, m: ModuleType = math, **params: float) -> None:  # the metric's numbers
         self.m, self.p = m, params
 
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         raise NotImplementedError
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         raise NotImplementedError
 
     def normalise(self, v: float, scale: float) -> float:
         return v
 
-    def window(self, vals: Sequence[Any], eventually: bool) -> Any:
+    def window(self, vals: Sequence[Value], eventually: bool) -> Value:
         return self.OR(vals) if eventually else self.AND(vals)
 
-    def _lse(self, vals: Sequence[Any]) -> Any:  # log sum exp, shifted by the max
+    def _lse(self, vals: Sequence[Value]) -> Value:  # log sum exp, shifted by the max
         top = max(vals)
         if top in (INF, -INF):
             return top
@@ -52,10 +58,10 @@ class Reference:
 class MinMax(Reference):
     """Space robustness: AND = min, OR = max."""
 
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         return min(r)
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         return max(r)
 
 
@@ -68,8 +74,8 @@ class Time(MinMax):
 class Avg(MinMax):
     """avg: F / G as the mean of the running maximum / minimum over the window."""
 
-    def window(self, vals: Sequence[Any], eventually: bool) -> Any:
-        run: list[Any] = []
+    def window(self, vals: Sequence[Value], eventually: bool) -> Value:
+        run: list[Value] = []
         for v in vals:
             run.append(v if not run else (max(run[-1], v) if eventually else min(run[-1], v)))
         last, n = run[-1], len(vals)
@@ -79,11 +85,11 @@ class Avg(MinMax):
 
 
 class LSE(Reference):
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         k = self.p.get("k", 10.0)
         return -self._lse([-k * v for v in r]) / k
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         k = self.p.get("k", 10.0)
         return self._lse([k * v for v in r]) / k
 
@@ -93,11 +99,11 @@ class Smooth(Reference):
 
     nnf = True
 
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         k = self.p.get("k_and", self.p.get("k2", 10.0))
         return -self._lse([-k * v for v in r]) / k
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         k = self.p.get("k_or", self.p.get("k1", 10.0))
         top = max(r)
         if top in (INF, -INF):
@@ -112,12 +118,12 @@ class AGM(Reference):
     def normalise(self, v: float, scale: float) -> float:
         return max(-1.0, min(1.0, v / scale))
 
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         if any(v <= 0 for v in r):
             return sum(min(v, 0.0) for v in r) / len(r)
         return self.m.exp(sum(self.m.log1p(v) for v in r) / len(r)) - 1
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         if any(v > 0 for v in r):
             return sum(max(v, 0.0) for v in r) / len(r)
         return 1 - self.m.exp(sum(self.m.log1p(-v) for v in r) / len(r))
@@ -126,7 +132,7 @@ class AGM(Reference):
 class NEW(Reference):
     """Weighted mean relative to the minimum (``nu``); OR by duality."""
 
-    def AND(self, r: Sequence[Any]) -> Any:
+    def AND(self, r: Sequence[Value]) -> Value:
         nu = self.p.get("nu", 1.0)
         rmin = min(r)
         if rmin in (INF, -INF):
@@ -143,5 +149,5 @@ class NEW(Reference):
             den = sum(ws)
         return num / den
 
-    def OR(self, r: Sequence[Any]) -> Any:
+    def OR(self, r: Sequence[Value]) -> Value:
         return -self.AND([-v for v in r])

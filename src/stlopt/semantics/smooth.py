@@ -53,7 +53,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -70,14 +70,17 @@ from .windows import (
     window_view,
 )
 
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
+
 __all__ = ["Smooth", "boltzmann"]
 
 
-def _detach(x: Any) -> Any:
+def _detach(x: Array) -> Array:
     return x.detach() if is_torch(x) else x
 
 
-def _mean_over(xp: Any, X: Any, k: float, axis: int) -> Any:
+def _mean_over(xp: Namespace, X: Array, k: float, axis: int) -> Array:
     """The Boltzmann mean over ``axis`` of ``X``: ``M + sum (r - M) w / sum w`` with
     ``M`` the maximum; +inf if some value is +inf, -inf if every value is -inf (or
     none), and -inf values take no weight."""
@@ -95,23 +98,23 @@ def _mean_over(xp: Any, X: Any, k: float, axis: int) -> Any:
     return xp.where(xp.isfinite(Mv), value, Mv)
 
 
-def _indicator(xp: Any, cond: Any, like: Any) -> Any:
+def _indicator(xp: Namespace, cond: Array, like: Array) -> Array:
     """``cond`` as 1.0 / 0.0 in ``like``'s dtype (torch's ``where`` of two Python
     scalars would give float32)."""
     return xp.where(cond, xp.ones_like(like), xp.zeros_like(like))
 
 
-def _lift(xp: Any, r: Any, k: float) -> State:
+def _lift(xp: Namespace, r: Array, k: float) -> State:
     return r, _indicator(xp, r > -math.inf, r), xp.zeros_like(r)
 
 
-def _combine(xp: Any, a: State, b: State, k: float) -> State:
+def _combine(xp: Namespace, a: State, b: State, k: float) -> State:
     """``(M, S, D)`` states: largest value, ``sum exp(k (r - M))`` and ``sum (r - M)
     exp(k (r - M))`` (the empty set is ``(-inf, 0, 0)``)."""
     (m1, s1, d1), (m2, s2, d2) = a, b
     M = xp.maximum(m1, m2)
 
-    def part(mi: Any, si: Any, di: Any) -> tuple[Any, Any]:
+    def part(mi: Array, si: Array, di: Array) -> tuple[Array, Array]:
         # a finite gap to the new maximum; else the weight is 1 (this side holds the
         # maximum, +inf included) or 0 (-inf, or a finite side beside +inf)
         live = xp.isfinite(mi) & xp.isfinite(M) & (mi != M)
@@ -124,14 +127,14 @@ def _combine(xp: Any, a: State, b: State, k: float) -> State:
     return M, sa + sb, da + db
 
 
-def _finish(xp: Any, s: State) -> Any:
+def _finish(xp: Namespace, s: State) -> Array:
     M, S, D = s
     with np.errstate(invalid="ignore"):
         value = xp.where(xp.isfinite(M), M, 0.0) + D / xp.where(S > 0, S, 1.0)
     return xp.where(xp.isfinite(M), value, M)
 
 
-def _doubling_windows(xp: Any, x: Any, k: float, w: int, n: int) -> Any:
+def _doubling_windows(xp: Namespace, x: Array, k: float, w: int, n: int) -> Array:
     """The Boltzmann mean over each window of ``w`` samples (``n`` windows, clipped at
     the end of ``x``), O(T log w), differentiable: torch's route (NumPy takes the
     compiled scan, `compiled.boltzmann_windows`, the same states in sequence).
@@ -192,7 +195,7 @@ def _doubling_windows(xp: Any, x: Any, k: float, w: int, n: int) -> Any:
 _GAP_FLOOR = -1e300  # gaps below this weigh exp(k * gap) = 0 anyway; keeps gap * S finite
 
 
-def _meet(xp: Any, a: tuple[Any, ...], b: tuple[Any, ...], k: float) -> tuple[Any, ...]:
+def _meet(xp: Namespace, a: tuple[Array, ...], b: tuple[Array, ...], k: float) -> tuple[Array, ...]:
     """Two runs' ``(M, lo, S, D)`` states (see `_doubling_windows`) as one, both moved
     to the larger maximum: ``S = fa Sa + fb Sb``, ``D = fa Da + fb Db + fa ga Sa + fb
     gb Sb`` with the gaps ``g = M_i - M <= 0`` and ``f = exp(k g)`` (one side's gap is
@@ -218,7 +221,7 @@ def _meet(xp: Any, a: tuple[Any, ...], b: tuple[Any, ...], k: float) -> tuple[An
 class _BoltzmannMax(Aggregator):
     k: float = 1.0
 
-    def reduce(self, xp: Any, xs: Iterable[Any]) -> Any:
+    def reduce(self, xp: Namespace, xs: Iterable[Array]) -> Array:
         xs = list(xs)
         if len(xs) == 1:
             return xs[0]
@@ -226,7 +229,7 @@ class _BoltzmannMax(Aggregator):
             return chunked(lambda *cols: _mean_over(np, np.stack(cols), self.k, 0), xs)
         return _mean_over(xp, xp.stack(list(xp.broadcast_arrays(*xs)), axis=0), self.k, 0)
 
-    def window(self, xp: Any, x: Any, w: int, n: int) -> Any:
+    def window(self, xp: Namespace, x: Array, w: int, n: int) -> Array:
         if w <= 1:
             return pad_to(xp, x, n, -math.inf)
         w = min(w, max(x.shape[-1], 1))  # a window clipped at the trace end: no wider

@@ -16,12 +16,15 @@ The seed paper's Table I does not list time robustness: no claims are registered
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .backend import is_torch
 from .base import MinMaxSemantics, PredicateContext
+
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
 
 __all__ = ["TimeRobustness"]
 
@@ -32,7 +35,7 @@ class TimeRobustness(MinMaxSemantics):
     def __init__(self, side: str = "right") -> None:
         self.side = side
 
-    def predicate(self, xp: Any, value: Any, ctx: PredicateContext) -> Any:
+    def predicate(self, xp: Namespace, value: Array, ctx: PredicateContext) -> Array:
         T = ctx.trace.T
         strict = ctx.predicate.op in (">", "<")
         if self.side == "right":

@@ -34,12 +34,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import array_api_compat
 import numpy as np
 
 from .backend import is_torch
+
+if TYPE_CHECKING:
+    from .backend import Array, Namespace
 
 __all__ = ["Op", "MAX", "MIN", "LOGADDEXP", "ADD", "Monoid", "sliding", "sliding_max",
            "sliding_min", "pad_to", "window_view", "logsumexp", "logsumexp_windows",
@@ -56,10 +59,10 @@ LOG0 = -1e300
 _ACROSS_BLOCKS_MAX_W = 1024
 _ACROSS_BLOCKS_MIN_B = 64
 
-State = tuple[Any, ...]
+State: TypeAlias = "tuple[Array, ...]"
 
 
-def _np_logaddexp(a: Any, b: Any, out: np.ndarray | None = None) -> np.ndarray:
+def _np_logaddexp(a: Array, b: Array, out: np.ndarray | None = None) -> np.ndarray:
     """``log(exp(a) + exp(b))`` as max + log1p(exp(-|a - b|)): the same value as
     ``np.logaddexp`` (within an ulp) at about a third of its cost, whose scalar loop
     dominated LSE and smooth at T = 1e6. Writes ``out`` last, so it may alias ``a``."""
@@ -90,28 +93,28 @@ class Op:
     name: str
     identity: float
     ufunc: np.ufunc
-    torch_cum: Callable[[Any], Any]
-    torch_combine: Callable[[Any, Any], Any]
-    reduce_last: Callable[[Any, Any], Any]
-    apply: Callable[..., Any] | None = None
+    torch_cum: Callable[[Array], Array]
+    torch_combine: Callable[[Array, Array], Array]
+    reduce_last: Callable[[Namespace, Array], Array]
+    apply: Callable[..., Array] | None = None
     idempotent: bool = False  # a op a = a (min, max): overlapping halves are harmless
 
-    def np_apply(self, a: Any, b: Any, out: Any = None) -> Any:
+    def np_apply(self, a: Array, b: Array, out: Array | None = None) -> Array:
         return (self.apply or self.ufunc)(a, b, out=out)
 
-    def combine(self, xp: Any, a: Any, b: Any) -> Any:
+    def combine(self, xp: Namespace, a: Array, b: Array) -> Array:
         if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
             return self.np_apply(a, b)
         return self.torch_combine(a, b)
 
-    def reduce(self, xp: Any, x: Any) -> Any:
+    def reduce(self, xp: Namespace, x: Array) -> Array:
         """The operator over the last axis (the identity for an empty axis)."""
         if x.shape[-1] == 0:
             return xp.full(x.shape[:-1], self.identity, dtype=x.dtype)
         return self.reduce_last(xp, x)
 
 
-def logsumexp(xp: Any, x: Any) -> Any:
+def logsumexp(xp: Namespace, x: Array) -> Array:
     """``log(sum(exp(x)))`` over the last axis, stable, exact for infinite entries
     (on torch with finite gradients: see `LOG0`)."""
     if is_torch(x):
@@ -130,8 +133,8 @@ def logsumexp(xp: Any, x: Any) -> Any:
         return np.log(np.sum(np.exp(x - shift), axis=-1)) + shift[..., 0]
 
 
-def _torch(name: str) -> Callable[..., Any]:
-    def call(*args: Any) -> Any:
+def _torch(name: str) -> Callable[..., Array]:
+    def call(*args: Array) -> Array:
         import torch
 
         return getattr(torch, name)(*args)
@@ -139,8 +142,8 @@ def _torch(name: str) -> Callable[..., Any]:
     return call
 
 
-def _torch_cum(name: str) -> Callable[[Any], Any]:
-    def call(x: Any) -> Any:
+def _torch_cum(name: str) -> Callable[[Array], Array]:
+    def call(x: Array) -> Array:
         import torch
 
         out = getattr(torch, name)(x, dim=-1)
@@ -149,7 +152,7 @@ def _torch_cum(name: str) -> Callable[[Any], Any]:
     return call
 
 
-def _torch_logaddexp(a: Any, b: Any) -> Any:
+def _torch_logaddexp(a: Array, b: Array) -> Array:
     """``logaddexp`` whose backward pass stays finite at infinite arguments (torch's
     gives NaN at two -inf): there the value is the larger argument, and so is the
     gradient's path."""
@@ -179,16 +182,16 @@ class Monoid:
 
     identity: tuple[float, ...]
     ops: tuple[Op, ...] | None = None
-    combine_fn: Callable[[Any, State, State], State] | None = None
+    combine_fn: Callable[[Namespace, State, State], State] | None = None
 
-    def combine(self, xp: Any, a: State, b: State) -> State:
+    def combine(self, xp: Namespace, a: State, b: State) -> State:
         if self.ops is not None:
             return tuple(op.combine(xp, u, v) for op, u, v in zip(self.ops, a, b, strict=True))
         assert self.combine_fn is not None
         return self.combine_fn(xp, a, b)
 
 
-def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
+def pad_to(xp: Namespace, x: Array, length: int, fill: float) -> Array:
     """``x`` cut or padded with ``fill`` along the last axis to exactly ``length``."""
     m = x.shape[-1]
     if m >= length:
@@ -198,7 +201,7 @@ def pad_to(xp: Any, x: Any, length: int, fill: float) -> Any:
     return xp.concat([x, pad], axis=-1)
 
 
-def window_view(xp: Any, x: Any, w: int, n: int, fill: float) -> Any:
+def window_view(xp: Namespace, x: Array, w: int, n: int, fill: float) -> Array:
     """``... x n x w`` windows of ``x`` (a view where the backend allows), padded with
     ``fill`` past the end: row i is ``x[i : i + w]``."""
     padded = pad_to(xp, x, n + w - 1, fill)
@@ -249,14 +252,14 @@ def _numpy_across_blocks(x: np.ndarray, w: int, n: int, op: Op) -> np.ndarray:
     return out.reshape(*batch, length)[..., :n]
 
 
-def _along_blocks(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
+def _along_blocks(xp: Namespace, x: Array, w: int, n: int, op: Op) -> Array:
     b, length = _blocks(n, w)
     padded = pad_to(xp, x, length, op.identity)
     shaped = (*padded.shape[:-1], b, w)
     if is_torch(x):
         cum = op.torch_cum
     else:
-        def cum(v: Any) -> Any:
+        def cum(v: Array) -> Array:
             return op.ufunc.accumulate(v, axis=-1)
     prefix = xp.reshape(cum(xp.reshape(padded, shaped)), padded.shape)
     # suffix combinations: running combinations of the reversed signal, reversed back
@@ -268,13 +271,13 @@ def _along_blocks(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     return xp.where(_block_starts(xp, n, w, x), suffix[..., :n], both)
 
 
-def _block_starts(xp: Any, n: int, w: int, like: Any) -> Any:
+def _block_starts(xp: Namespace, n: int, w: int, like: Array) -> Array:
     """Windows that start a block are that block: its suffix alone (the prefix at
     ``i + w - 1`` would be the same block again, counted twice by a sum)."""
     return (xp.arange(n, device=array_api_compat.device(like)) % w) == 0
 
 
-def sliding_op(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
+def sliding_op(xp: Namespace, x: Array, w: int, n: int, op: Op) -> Array:
     """``op`` over each window of ``w`` samples, ``n`` windows, identity past the end."""
     if w <= 1:
         return pad_to(xp, x, n, op.identity)
@@ -285,7 +288,7 @@ def sliding_op(xp: Any, x: Any, w: int, n: int, op: Op) -> Any:
     return _along_blocks(xp, x, w, n, op)
 
 
-def logsumexp_windows(xp: Any, t: Any, w: int, n: int) -> Any:
+def logsumexp_windows(xp: Namespace, t: Array, w: int, n: int) -> Array:
     """``log sum exp`` of ``t`` over each window of ``w`` samples (``n`` windows,
     clipped at the end of ``t``): -inf for a window without a finite or +inf value,
     +inf for one that holds +inf. On torch the kernels see finite values only (±inf
@@ -304,17 +307,17 @@ def logsumexp_windows(xp: Any, t: Any, w: int, n: int) -> Any:
     return torch.where(torch.isfinite(top), L, top)
 
 
-def sliding_max(xp: Any, x: Any, w: int, n: int) -> Any:
+def sliding_max(xp: Namespace, x: Array, w: int, n: int) -> Array:
     """Max over each window of ``w`` samples, ``n`` windows, -inf past the end."""
     return sliding_op(xp, x, w, n, MAX)
 
 
-def sliding_min(xp: Any, x: Any, w: int, n: int) -> Any:
+def sliding_min(xp: Namespace, x: Array, w: int, n: int) -> Array:
     """Min over each window of ``w`` samples, ``n`` windows, +inf past the end."""
     return sliding_op(xp, x, w, n, MIN)
 
 
-def sliding(xp: Any, states: State, w: int, n: int, mon: Monoid) -> State:
+def sliding(xp: Namespace, states: State, w: int, n: int, mon: Monoid) -> State:
     """The monoid over each window of ``w`` states, ``n`` windows, identity past the end:
     component-wise, so only for monoids with ``ops`` (a monoid with a combined
     ``combine_fn``, smooth's (M, S, D) states, brings its own window)."""

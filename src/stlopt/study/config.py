@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..checked_toml import TomlReader, read_text
 from ..errors import Error, did_you_mean
@@ -36,6 +36,11 @@ from ..semantics import METRICS
 from ..tasks import ENVIRONMENTS, Task, task_from_ref
 from ..tasks.task import TaskError
 from .run import RunConfig, RunError, check_seed
+
+if TYPE_CHECKING:
+    from ..optim.base import OptimizerInfo
+    from ..registry import Registry
+    from ..semantics.registry import MetricInfo
 
 __all__ = ["Study", "StudyError", "load_study", "study_from_toml", "run_key", "MAX_RUNS",
            "check_seed"]
@@ -65,8 +70,8 @@ class Study:
     seeds: tuple[int, ...]
     metrics: tuple[str, ...]
     optimizers: tuple[str, ...]
-    metric_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    metric_params: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    options: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
     source_text: str = ""
     tasks: tuple[Task, ...] = ()  # every task in the file's order (default: the one task)
     environments: tuple[str, ...] = ()  # each task's environment (default: the one)
@@ -186,7 +191,7 @@ def study_from_toml(text: str, *, source: str = "<study>", base: Path | None = N
                  environments=tuple(envs), multi=multi)
 
 
-def _tasks(r: TomlReader, head: Mapping[str, Any], base: Path | None) -> list[Task]:
+def _tasks(r: TomlReader, head: Mapping[str, object], base: Path | None) -> list[Task]:
     """``task = REF`` (default "paper") or ``tasks = [REF, ...]``: distinct references to
     tasks of distinct names (the names key the runs)."""
     if "task" in head and "tasks" in head:
@@ -212,7 +217,7 @@ def _tasks(r: TomlReader, head: Mapping[str, Any], base: Path | None) -> list[Ta
     return tasks
 
 
-def _task(r: TomlReader, key: str, ref: Any, base: Path | None) -> Task:
+def _task(r: TomlReader, key: str, ref: object, base: Path | None) -> Task:
     """A packaged task by name (``paper``, ``obstacle``, ...) or a task file (relative
     to the study file); a bare name that is neither is an unknown packaged task."""
     if not isinstance(ref, str) or not ref:
@@ -224,7 +229,7 @@ def _task(r: TomlReader, key: str, ref: Any, base: Path | None) -> Task:
         raise r.fail(key, str(exc)) from None
 
 
-def _seeds(r: TomlReader, raw: Any) -> tuple[int, ...]:
+def _seeds(r: TomlReader, raw: object) -> tuple[int, ...]:
     """``seeds = N`` (0..N-1) or an explicit list of distinct valid seeds."""
     if isinstance(raw, int) and not isinstance(raw, bool) and raw >= 1:
         if raw > MAX_RUNS:
@@ -243,10 +248,12 @@ def _seeds(r: TomlReader, raw: Any) -> tuple[int, ...]:
     return tuple(raw)
 
 
-def _option_tables(r: TomlReader, tables: Mapping[str, Any], kind: str, registry: Any,
-                   check: Callable[[str, Mapping[str, Any]], Any]) -> dict[str, dict[str, Any]]:
+def _option_tables(r: TomlReader, tables: Mapping[str, object], kind: str,
+                   registry: Registry[MetricInfo] | Registry[OptimizerInfo],
+                   check: Callable[[str, Mapping[str, object]], object]
+                   ) -> dict[str, dict[str, object]]:
     """``[metric.NAME]`` / ``[optimizer.NAME]`` tables: a known name, its options checked."""
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, dict[str, object]] = {}
     for name, table in tables.items():
         if name not in registry or not isinstance(table, Mapping):
             raise r.fail(f"{kind}.{name}", f"expected a table of options of a known {kind}"

@@ -35,7 +35,6 @@ import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 __all__ = ["Fingerprint", "fingerprint", "identity_lines", "unknown_identity", "UNKNOWN"]
 
@@ -73,7 +72,7 @@ def _library_roots() -> tuple[str, ...]:
     return tuple(sorted(str(Path(r).resolve()) for r in roots if r))
 
 
-def _is_library(obj: Any) -> bool:
+def _is_library(obj: object) -> bool:
     module = getattr(obj, "__module__", None) or ""
     if module.split(".")[0] in ("stlopt", "builtins") or module in sys.builtin_module_names:
         return True
@@ -92,7 +91,7 @@ def _is_library(obj: Any) -> bool:
     return resolved.startswith(_library_roots())
 
 
-def _name(obj: Any) -> str:
+def _name(obj: object) -> str:
     module = getattr(obj, "__module__", None) or "?"
     return f"{module}:{getattr(obj, '__qualname__', getattr(obj, '__name__', '?'))}"
 
@@ -106,7 +105,7 @@ class _Renderer:
         self.budget = _BUDGET
         self.active: set[int] = set()  # ids on the path being rendered: cycles
 
-    def value(self, v: Any, depth: int = 0) -> str:
+    def value(self, v: object, depth: int = 0) -> str:
         self.budget -= 1
         if self.budget < 0:
             raise _Unknown("too large to hash")
@@ -124,7 +123,7 @@ class _Renderer:
         finally:
             self.active.discard(id(v))
 
-    def _compound(self, v: Any, depth: int) -> str:
+    def _compound(self, v: object, depth: int) -> str:
         import numpy as np
 
         if isinstance(v, np.ndarray):
@@ -160,7 +159,7 @@ class _Renderer:
             return "tensor " + self.value(v.detach().cpu().numpy(), depth + 1)
         return self.instance(v, depth)
 
-    def instance(self, v: Any, depth: int) -> str:
+    def instance(self, v: object, depth: int) -> str:
         """An object by its pickling state (what defines it, without its address)."""
         cls = type(v)
         try:
@@ -206,7 +205,7 @@ class _Renderer:
             raise _Unknown("; ".join(fp.unknown))
         return f"class {_name(cls)} sha256 {fp.digest()}"
 
-    def callable(self, fn: Any, depth: int = 0) -> Fingerprint:
+    def callable(self, fn: object, depth: int = 0) -> Fingerprint:
         """The fingerprint of any callable: function, partial, bound method, instance."""
         if isinstance(fn, functools.partial):
             inner = self.callable(fn.func, depth + 1)
@@ -259,7 +258,7 @@ class _Renderer:
             self._put(out, f"default {name}", value, depth)
         return out
 
-    def _put(self, out: Fingerprint, what: str, value: Any, depth: int) -> None:
+    def _put(self, out: Fingerprint, what: str, value: object, depth: int) -> None:
         """One line for ``value``, or, for a user function or an object with
         attributes, one line per thing in it (so that a refusal names the global a
         helper reads, or the attribute of an instance, that changed)."""
@@ -292,7 +291,7 @@ class _Renderer:
         out.lines.append((what, shown))
 
 
-def _attributes(v: Any) -> list[tuple[str, Any]] | None:
+def _attributes(v: object) -> list[tuple[str, object]] | None:
     """The attributes of an instance of a user class (its ``__dict__`` and slots),
     sorted; None for anything else (rendered whole)."""
     cls = type(v)
@@ -311,7 +310,7 @@ def _attributes(v: Any) -> list[tuple[str, Any]] | None:
     return sorted(out.items())
 
 
-def _is_named(fn: Any) -> bool:
+def _is_named(fn: object) -> bool:
     """A callable of the standard library or an installed package (a builtin, a numpy
     ufunc): named, not hashed; its behaviour is the environment's."""
     if isinstance(fn, types.BuiltinFunctionType | types.BuiltinMethodType
@@ -325,7 +324,7 @@ def _is_named(fn: Any) -> bool:
             and isinstance(getattr(fn, "__name__", None), str))
 
 
-def _is_plain_instance(v: Any) -> bool:
+def _is_plain_instance(v: object) -> bool:
     """A callable object that is neither a function, method, partial, class nor builtin
     (an instance with ``__call__``): its state decides its results."""
     return not isinstance(v, types.FunctionType | types.MethodType | functools.partial
@@ -334,7 +333,7 @@ def _is_plain_instance(v: Any) -> bool:
                           | types.MethodDescriptorType | types.ClassMethodDescriptorType)
 
 
-def _describe(fn: Any) -> str:
+def _describe(fn: object) -> str:
     if isinstance(fn, functools.partial):
         return f"partial({_describe(fn.func)})"
     if isinstance(fn, types.MethodType):
@@ -348,7 +347,7 @@ def _cap(text: str) -> str:
     return text if len(text) <= _SHORT else f"sha256 {_sha(text)} ({len(text)} chars)"
 
 
-def _source_digest(obj: Any) -> str:
+def _source_digest(obj: object) -> str:
     try:
         return _sha(inspect.getsource(obj))
     except (OSError, TypeError):
@@ -358,7 +357,7 @@ def _source_digest(obj: Any) -> str:
         return "code " + _sha(repr(_code_parts(code)))
 
 
-def _code_parts(code: types.CodeType) -> tuple[Any, ...]:
+def _code_parts(code: types.CodeType) -> tuple[object, ...]:
     """A code object without its source, by what it does (no addresses, no line
     numbers): the bytecode, constants (nested code too) and names."""
     consts = tuple(_code_parts(c) if isinstance(c, types.CodeType) else repr(c)
@@ -378,7 +377,7 @@ def _global_names(code: types.CodeType) -> set[str]:
     return out
 
 
-def fingerprint(fn: Callable[..., Any]) -> Fingerprint:
+def fingerprint(fn: Callable[..., object]) -> Fingerprint:
     """What decides ``fn``'s results: its code and the values it closes over."""
     return _Renderer().callable(fn)
 
@@ -386,7 +385,7 @@ def fingerprint(fn: Callable[..., Any]) -> Fingerprint:
 UNKNOWN = "stlopt: identity unknown:"  # marks a task text whose runs cannot be stored
 
 
-def identity_lines(fn: Callable[..., Any], fn_batch: Callable[..., Any] | None,
+def identity_lines(fn: Callable[..., object], fn_batch: Callable[..., object] | None,
                    dt: float | None, version: str | None) -> list[str]:
     """The comment lines of a Python task's text that make its runs' identity: the code
     digests (the line stlopt wrote before, so a function that closes over nothing keeps

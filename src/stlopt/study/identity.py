@@ -17,9 +17,13 @@ import hashlib
 import json
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..errors import Error
+
+if TYPE_CHECKING:
+    from .config import Study
+    from .run import RunConfig
 
 __all__ = ["run_config", "config_hash", "differences", "study_identity", "StudyChangedError",
            "compare_studies"]
@@ -29,7 +33,7 @@ class StudyChangedError(Error, ValueError):
     """A study or run re-run on a database that holds it with another configuration."""
 
 
-def _canonical(value: Any) -> Any:
+def _canonical(value: object) -> object:
     """JSON-stable values: tuples as lists, non-finite numbers as text. Parameters are
     compared after `resolve` has cast them (``k = 10`` and ``k = 10.0`` are one value)."""
     if isinstance(value, Mapping):
@@ -54,7 +58,7 @@ def _version() -> str:
     return __version__
 
 
-def run_config(spec: Any) -> dict[str, Any]:
+def run_config(spec: RunConfig) -> dict[str, object]:
     """Everything that determines a run's evaluations, in canonical form: the task's
     text, the environment, the optimised metric and its resolved parameters (every
     metric is scored, so the task's metric table is in the task text), the optimiser
@@ -85,12 +89,12 @@ def run_config(spec: Any) -> dict[str, Any]:
     })
 
 
-def config_hash(config: Mapping[str, Any]) -> str:
+def config_hash(config: Mapping[str, object]) -> str:
     text = json.dumps(_canonical(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def study_identity(study: Any) -> dict[str, Any]:
+def study_identity(study: Study) -> dict[str, object]:
     """A study's configuration: what its runs share (task, environment, budget,
     version) and its grid (seeds; metrics with parameters; optimisers with options)."""
     from ..optim import OPTIMIZERS
@@ -111,7 +115,7 @@ def study_identity(study: Any) -> dict[str, Any]:
     })
 
 
-def _show(value: Any) -> str:
+def _show(value: object) -> str:
     text = json.dumps(value, sort_keys=True)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -122,7 +126,7 @@ def _text_diff(old: str, new: str, limit: int = 6) -> list[str]:
     return [f"    {ln}" for ln in lines[:limit]] + (["    ..."] if len(lines) > limit else [])
 
 
-def differences(old: Any, new: Any, where: str = "") -> list[str]:
+def differences(old: object, new: object, where: str = "") -> list[str]:
     """Human-readable differences between two canonical configurations."""
     if isinstance(old, Mapping) and isinstance(new, Mapping):
         out = []
@@ -142,7 +146,7 @@ def differences(old: Any, new: Any, where: str = "") -> list[str]:
     return [f"{where}: {_show(old)} -> {_show(new)}"]
 
 
-def compare_studies(old: Mapping[str, Any], new: Mapping[str, Any]
+def compare_studies(old: Mapping[str, object], new: Mapping[str, object]
                     ) -> tuple[list[str], list[str]]:
     """(changes, additions) of ``new`` against the stored ``old``. Changes (anything
     shared by runs, a metric's parameters or an optimiser's options, removed seeds or

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +29,11 @@ from ..tasks import Task
 from ..trace import Trace
 from .codec import decode_trace, encode_trace
 from .outcome import first_success, success_rate
+
+if TYPE_CHECKING:
+    from ..optim.base import Optimizer
+    from ..semantics.backend import Array
+    from ..tasks.task import TaskEnv
 
 __all__ = ["RunConfig", "RunSpec", "Evaluation", "RunResult", "run_optimization", "encode_trace",
            "decode_trace", "success_rate", "first_success", "RunError", "check_seed",
@@ -50,14 +55,14 @@ class RunConfig:
     seed: int
     budget: int
     env: str | None = None
-    metric_params: Mapping[str, Any] = field(default_factory=dict)
-    options: Mapping[str, Any] = field(default_factory=dict)
+    metric_params: Mapping[str, object] = field(default_factory=dict)
+    options: Mapping[str, object] = field(default_factory=dict)
 
     @property
     def env_name(self) -> str:
         return self.env or self.task.environment
 
-    def params_for(self, metric: str) -> dict[str, Any]:
+    def params_for(self, metric: str) -> dict[str, object]:
         """Task defaults overlaid with the run's own (for the optimised metric)."""
         info = METRICS[metric]
         out = info.current_names(self.task.metric_params.get(metric, {}))
@@ -81,10 +86,19 @@ class Evaluation:
 
 @dataclass
 class RunResult:
-    spec: RunConfig
+    config: RunConfig
     evaluations: list[Evaluation]
     wall_time: float = 0.0
-    stop: dict[str, Any] = field(default_factory=dict)
+    stop: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def spec(self) -> RunConfig:
+        """The old name of `config` (a "spec" is a specification everywhere else)."""
+        import warnings
+
+        warnings.warn("RunResult.spec is now RunResult.config", DeprecationWarning,
+                      stacklevel=2)
+        return self.config
 
     @property
     def best(self) -> Evaluation:
@@ -93,7 +107,8 @@ class RunResult:
     @property
     def best_params(self) -> dict[str, float]:
         """The best evaluation's parameters, by name."""
-        return dict(zip(self.spec.task.param_names, map(float, self.best.params), strict=True))
+        return dict(zip(self.config.task.param_names, map(float, self.best.params),
+                        strict=True))
 
     @property
     def success_rate(self) -> float:
@@ -116,7 +131,7 @@ def check_seed(seed: object) -> int:
     return int(seed)
 
 
-def _simulate_ahead(env: Any, task: Task, X: np.ndarray, first: int, n_replay: int,
+def _simulate_ahead(env: TaskEnv, task: Task, X: np.ndarray, first: int, n_replay: int,
                     seed: int, threads: int, needs_gradient: bool) -> dict[int, Trace]:
     """The traces of the batch's points not replayed, simulated on ``threads`` threads
     (empty when there is nothing to run concurrently)."""
@@ -137,7 +152,7 @@ def _noise_seed(seed: int, index: int) -> int:
     return (seed * 1_000_003 + index) % (2**32)
 
 
-def resolve_optimizer(spec: RunConfig) -> tuple[str, dict[str, Any], Choice | None]:
+def resolve_optimizer(spec: RunConfig) -> tuple[str, dict[str, object], Choice | None]:
     """The algorithm a run uses and its options: the named one, or what ``auto``
     chooses from the run (a pure function of its configuration, so a resumed run
     chooses the same) with the choice to store beside the run."""
@@ -321,7 +336,7 @@ class _Parts:
         self.op = parts_of(spec.task.formula, spec.metric, **self.params)
         self.combine_parts = combine_parts
 
-    def combine(self, Z: Any) -> Any:
+    def combine(self, Z: Array) -> Array:
         """The metric's composition over the last axis of ``Z`` (samples of the parts)."""
         if self.op is None:
             return Z[..., 0]
@@ -363,7 +378,7 @@ class _Traces:
     """Each evaluation's trace for optimisers that model it (trace composite BO), and
     the known function of the trace they compose: the run's formula and metric."""
 
-    def __init__(self, spec: RunConfig, opt: Any) -> None:
+    def __init__(self, spec: RunConfig, opt: Optimizer) -> None:  # one with needs_trace
         self.spec, self.opt, self.composed = spec, opt, False
 
     def stored(self, ev: Evaluation, index: int) -> Trace:
@@ -384,7 +399,7 @@ class _Traces:
         return trace
 
 
-def _gradient(spec: RunConfig, env: Any, x: np.ndarray, seed: int | None
+def _gradient(spec: RunConfig, env: TaskEnv, x: np.ndarray, seed: int | None
               ) -> tuple[Trace, np.ndarray]:
     try:
         import torch

@@ -32,7 +32,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..errors import Error
 from .config import Study, study_from_toml
@@ -40,6 +40,13 @@ from .errors import StoreError
 from .identity import StudyChangedError, compare_studies, study_identity
 from .run import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from .run import Evaluation
 
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
            "worker_threads", "stored_identity", "compare_identities",
@@ -142,14 +149,14 @@ def describe_error(exc: BaseException) -> str:
 
 
 def execute_run(store: Store, run_id: int, spec: RunConfig,
-                on_evaluation: Callable[[Any], None] | None = None,
+                on_evaluation: Callable[[Evaluation], None] | None = None,
                 threads: int = 1) -> RunResult:
     """Carry out (or resume) one registered run into the store: the one function the
     study workers and ``stlopt optimize --db`` share. An error marks the run failed
     with its message; an interrupt leaves it resumable."""
     done = store.evaluations(run_id)
 
-    def seen(ev: Any) -> None:
+    def seen(ev: Evaluation) -> None:
         store.add(run_id, ev)
         if on_evaluation is not None:
             on_evaluation(ev)
@@ -182,7 +189,7 @@ def _execute(db: str, study_text: str, source: str, base: str | None, name: str,
         return _STORE, str(exc)
     try:
         sid = store.study_id(study.name)
-        execute_run(store, store.run(sid, key, spec), spec)
+        execute_run(store, store.register_run(sid, key, spec), spec)
         return _DONE, ""
     except StoreError as exc:
         return _STORE, str(exc)
@@ -192,7 +199,7 @@ def _execute(db: str, study_text: str, source: str, base: str | None, name: str,
         store.close()
 
 
-def stored_identity(study: Study) -> dict[str, Any]:
+def stored_identity(study: Study) -> dict[str, object]:
     """The identity a study is stored with: `identity.study_identity` for a study of one
     task (unchanged since before studies could list tasks); for one that lists tasks,
     each task's by name, ``{"tasks": {name: study_identity of the study on it}}``."""
@@ -201,7 +208,7 @@ def stored_identity(study: Study) -> dict[str, Any]:
     return {"tasks": {s.task.name: study_identity(s) for s in study.per_task()}}
 
 
-def compare_identities(old: dict[str, Any], new: dict[str, Any]
+def compare_identities(old: dict[str, object], new: dict[str, object]
                        ) -> tuple[list[str], list[str]]:
     """(changes, additions) of ``new`` against the stored ``old``, as
     `identity.compare_studies`; for studies that list tasks, an added task is an
@@ -276,7 +283,7 @@ def run_study(
     progress: bool = True,
     extend: bool = False,
     on_progress: Callable[[int, int, int, int], None] | None = None,
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """Run (or resume) every run of ``study`` into the store at ``db``."""
     if executor not in EXECUTORS:
         raise Error(f"unknown executor {executor!r}; executors: {', '.join(EXECUTORS)}")
@@ -293,7 +300,7 @@ def run_study(
         lock.acquire()
         sid = register_study(store, study, extend=extend)
         for key, spec in grid:
-            store.run(sid, key, spec)
+            store.register_run(sid, key, spec)
         states = {r["key"]: r["state"] for r in store.runs(sid)}
         pending = [key for key, _ in grid if states.get(key) != "done"]
         total_evals = len(grid) * study.budget
@@ -335,14 +342,14 @@ def run_study(
             "skipped": [{"task": t, "metric": m} for t, m in study.skipped()]}
 
 
-def _bar(total: int, enabled: bool) -> Any:
+def _bar(total: int, enabled: bool) -> tqdm:
     from tqdm import tqdm
 
     return tqdm(total=total, unit="eval", desc="study", file=sys.stderr, disable=not enabled,
                 dynamic_ncols=True)
 
 
-def _local(db: str, args: tuple[Any, ...], keys: list[str], workers: int,
+def _local(db: str, args: tuple[object, ...], keys: list[str], workers: int,
            poll: Callable[[], None], store: Store, sid: int) -> list[str]:
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -413,7 +420,7 @@ def _sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _stop_pool(pool: Any) -> None:
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Kill the pool's workers now and wait until they are gone: a stopped study writes
     nothing more (its in-flight evaluations are lost; every committed one is kept).
     A second Ctrl-C meanwhile is ignored, so that the stop completes."""
@@ -440,7 +447,7 @@ def _inline(store: Store, grid: dict[str, RunConfig], keys: list[str], sid: int,
     errors = []
     for key in keys:
         try:
-            execute_run(store, store.run(sid, key, grid[key]), grid[key],
+            execute_run(store, store.register_run(sid, key, grid[key]), grid[key],
                         on_evaluation=lambda ev: poll())
         except StoreError:
             raise  # every further run would fail alike: stop once
@@ -455,7 +462,7 @@ def _mark_failed(store: Store, sid: int, key: str, message: str) -> None:
             store.finish(run["id"], error=message)
 
 
-def _ray(db: str, args: tuple[Any, ...], keys: list[str], address: str | None,
+def _ray(db: str, args: tuple[object, ...], keys: list[str], address: str | None,
          poll: Callable[[], None]) -> list[str]:
     try:
         import ray

@@ -35,7 +35,7 @@ import urllib.parse
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -81,7 +81,28 @@ _RUN_COLS = ("id", "study_id", "key", "task", "env", "metric", "metric_params", 
              "options", "seed", "budget", "state", "error", "config_hash", "stop")
 
 
-def _loads(text: Any, where: str) -> Any:
+class RunRow(TypedDict):
+    """A row of the runs table as `Store.runs` gives it (its JSON columns decoded): a
+    plain dict at run time, typed by column for readers."""
+
+    id: int
+    study_id: int
+    key: str
+    task: str
+    env: str
+    metric: str
+    metric_params: dict[str, object]
+    optimizer: str
+    options: dict[str, object]
+    seed: int
+    budget: int
+    state: str  # running, done or failed
+    error: str | None
+    config_hash: str
+    stop: dict[str, object]
+
+
+def _loads(text: str | bytes, where: str) -> Any:  # JSON: whatever it holds
     try:
         return json.loads(text)
     except (TypeError, ValueError) as exc:
@@ -214,7 +235,7 @@ class Store:
     def __enter__(self) -> Store:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     @contextmanager
@@ -247,31 +268,31 @@ class Store:
             with suppress(sqlite3.DatabaseError):
                 self.db.execute("ROLLBACK")
 
-    def _query(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    def _query(self, sql: str, args: tuple[object, ...] = ()) -> list[tuple[Any, ...]]:
         try:
             return self.db.execute(sql, args).fetchall()
         except sqlite3.DatabaseError as exc:
             raise StoreError(self._explain(exc)) from None
 
     # ------------------------------------------------------------ studies
-    def find_study(self, name: str) -> tuple[int, dict[str, Any]] | None:
+    def find_study(self, name: str) -> tuple[int, dict[str, object]] | None:
         rows = self._query("SELECT id, config FROM studies WHERE name=?", (name,))
         if not rows:
             return None
         return int(rows[0][0]), _loads(rows[0][1], f"study {name!r}: its configuration")
 
-    def create_study(self, name: str, config: dict[str, Any]) -> int:
+    def create_study(self, name: str, config: dict[str, object]) -> int:
         with self.transaction() as db:
             cur = db.execute("INSERT INTO studies (name, config, created) VALUES (?, ?, ?)",
                              (name, json.dumps(config, sort_keys=True), time.time()))
             return int(cur.lastrowid)
 
-    def set_study_config(self, study_id: int, config: dict[str, Any]) -> None:
+    def set_study_config(self, study_id: int, config: dict[str, object]) -> None:
         with self.transaction() as db:
             db.execute("UPDATE studies SET config=? WHERE id=?",
                        (json.dumps(config, sort_keys=True), study_id))
 
-    def studies(self) -> list[dict[str, Any]]:
+    def studies(self) -> list[dict[str, object]]:
         """Every study with its run counts per state, oldest first."""
         out = []
         for sid, name, config, created in self._query(
@@ -292,7 +313,7 @@ class Store:
         return found[0]
 
     # ------------------------------------------------------------ runs
-    def run(self, study_id: int, key: str, spec: RunConfig) -> int:
+    def register_run(self, study_id: int, key: str, spec: RunConfig) -> int:
         """The id of the run ``key`` of the study, created from ``spec`` if new. An
         existing run made with another configuration is refused with the differences."""
         config = run_config(spec)
@@ -329,7 +350,7 @@ class Store:
                  ev.value, json.dumps(ev.values), int(ev.satisfied), ev.wall_time, ev.trace))
 
     def finish(self, run_id: int, *, error: str | None = None,
-               stop: dict[str, Any] | None = None) -> None:
+               stop: dict[str, object] | None = None) -> None:
         with self.transaction() as db:
             db.execute("UPDATE runs SET state=?, error=?, finished=?, stop=? WHERE id=?",
                        ("failed" if error else "done", error, time.time(),
@@ -359,9 +380,9 @@ class Store:
                 raise StoreError(f"{self.path}: {where} is damaged ({exc})") from None
         return out
 
-    def runs(self, study_id: int | None = None) -> list[dict[str, Any]]:
+    def runs(self, study_id: int | None = None) -> list[RunRow]:
         query = f"SELECT {', '.join(_RUN_COLS)} FROM runs"
-        args: tuple[Any, ...] = ()
+        args: tuple[object, ...] = ()
         if study_id is not None:
             query += " WHERE study_id=?"
             args = (study_id,)
@@ -520,7 +541,7 @@ class StoreLock:
         self.acquire()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()
 
 
