@@ -78,13 +78,6 @@ def rtamt_negated() -> str:
     return f"not ({phi})"
 
 
-def _ours(job: tuple[str, dict, int, int]) -> list[bool]:
-    name, options, seed, budget = job
-    r = run_optimization(RunConfig(paper_task(), "space", name, seed=seed, budget=budget,
-                                   options=options))
-    return [e.satisfied for e in r.evaluations]
-
-
 def _taliro(job: tuple[str, int, int]) -> list[bool]:
     from staliro import TestOptions, model, staliro
     from staliro.models import Trace as TaliroTrace
@@ -115,7 +108,6 @@ def _taliro(job: tuple[str, int, int]) -> list[bool]:
     optimizer = UniformRandom() if which == "uniform-random" else DualAnnealing()
     staliro(planar, DiscreteNamed(rtamt_negated()), optimizer, options)
     return satisfied[:budget]
-
 
 
 def _ours(job: tuple[str, str, str, int, int]) -> tuple[list[bool], float]:
@@ -206,19 +198,22 @@ def main(argv: list[str] | None = None) -> None:
     jobs = [(t, o, args.metric, s, args.budget) for t in tasks for o in labels
             if o not in TALIRO or t == "paper" for s in seeds]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(args.jobs, initializer=_warm, initargs=(tasks, args.metric)) as ex:
-        results = list(ex.map(_job, jobs))
-    wall = time.perf_counter() - t0
-    grouped: dict[str, dict[str, list]] = {}
-    for (t, o, *_), res in zip(jobs, results, strict=True):
-        grouped.setdefault(t, {}).setdefault(o, []).append(res)
-    stats = {t: {o: _stats(runs, args.budget) for o, runs in by.items()}
-             for t, by in grouped.items()}
     print(f"{args.budget} evaluations per run, seeds {args.seeds} ({len(seeds)} per cell), "
-          f"{args.metric} robustness, {args.jobs} jobs, {wall:.0f} s wall; load average "
-          f"before / after: {_load0} / {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
-    for t in tasks:
-        print(_table(t, stats[t], args.budget) + "\n")
+          f"{args.metric} robustness, {args.jobs} jobs; load average before: {_load0}\n",
+          flush=True)
+    left = {t: sum(j[0] == t for j in jobs) for t in tasks}
+    grouped: dict[str, dict[str, list]] = {}
+    stats: dict[str, dict[str, dict]] = {}
+    with ProcessPoolExecutor(args.jobs, initializer=_warm, initargs=(tasks, args.metric)) as ex:
+        for (t, o, *_), res in zip(jobs, ex.map(_job, jobs), strict=True):
+            grouped.setdefault(t, {}).setdefault(o, []).append(res)
+            left[t] -= 1
+            if not left[t]:  # a task's table as soon as its runs are done (a long bench
+                stats[t] = {o: _stats(runs, args.budget) for o, runs in grouped[t].items()}
+                print(_table(t, stats[t], args.budget) + "\n", flush=True)  # keeps them)
+    wall = time.perf_counter() - t0
+    print(f"{wall:.0f} s wall; load average after: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
     print(_summary(stats, labels))
 
 

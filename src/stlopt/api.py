@@ -18,7 +18,7 @@ __all__ = ["optimize", "run_stored"]
 
 
 def optimize(
-    task: Task,
+    task: Task | str | Path,
     *,
     metric: str = "space",
     optimizer: str = "auto",
@@ -33,7 +33,8 @@ def optimize(
     threads: int = 1,
 ) -> RunResult:
     """Maximise ``metric`` (space robustness by default, as on the command line) over
-    ``task``'s parameters with ``optimizer``.
+    ``task``'s parameters with ``optimizer``. ``task`` is a `Task`, a packaged task's
+    name (``"paper"``, ``"patrol"``, ...) or a task file's path, as the CLI takes them.
 
     ``optimizer="auto"`` (the default) chooses the algorithm from the task's number of
     parameters, the budget and the metric (`stlopt.optim.auto.choose`); the choice and
@@ -54,8 +55,13 @@ def optimize(
         from .study.run import RunError
 
         raise RunError(f"threads must be an integer >= 1, got {threads!r}")
+    if isinstance(task, (str, Path)):
+        from .tasks.task import task_from_ref
+
+        task = task_from_ref(str(task))  # a packaged name or a task file, as the CLI takes
     if not isinstance(task, Task):
-        raise TypeError(f"optimize takes a stlopt.Task, got {type(task).__name__}")
+        raise TypeError("optimize takes a stlopt.Task, a packaged task's name or a task "
+                        f"file's path, got {type(task).__name__}")
     spec = RunConfig(task=task, metric=metric, optimizer=optimizer, seed=seed, budget=budget,
                      env=environment, metric_params=dict(metric_params or {}),
                      options=dict(options or {}))
@@ -86,7 +92,7 @@ def run_stored(spec: RunConfig, db: str | Path, *, study: str | None = None,
         name = study or f"optimize-{spec.task.name}-{spec.env_name}"
         found = store.find_study(name)
         sid = found[0] if found else store.create_study(name, {"command": "optimize"})
-        run_id = store.run(sid, run_key(spec), spec)
+        run_id = store.register_run(sid, run_key(spec), spec)
         if before is not None:
             before(store.evaluations(run_id))
         return execute_run(store, run_id, spec, on_evaluation=on_evaluation, threads=threads)

@@ -94,7 +94,9 @@ def resolve(owner: str, specs: tuple[Param, ...], given: Mapping[str, Any]) -> d
         spec = by_name[key]
         try:
             value = spec.cast(raw)
-            ok = spec.check(value)
+            # True is the integer 1 to Python, not a number anyone means
+            ok = spec.check(value) and not (isinstance(raw, bool)
+                                            and not isinstance(spec.default, bool))
         except (TypeError, ValueError):
             ok = False
         if not ok:

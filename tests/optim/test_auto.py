@@ -48,4 +48,4 @@ def test_auto_refuses_options_and_direct_construction():
 
 def test_api_default_is_auto():
     r = stlopt.optimize(packaged_task("paper"), budget=3, seed=1)
-    assert r.spec.optimizer == "auto" and r.stop["auto"]["optimizer"] == "tbo"
+    assert r.config.optimizer == "auto" and r.stop["auto"]["optimizer"] == "tbo"

@@ -22,8 +22,9 @@ FAST = {"bo-botorch": {"num_restarts": 2, "raw_samples": 64},
         "cbo": {"mc_samples": 32}, "hebo": {"acq_iters": 10}, "smac": {"challengers": 50}}
 # a GP per suggestion: a shorter budget
 SLOW = ("bo-botorch", "optuna-gp", "hebo", "smac", "ax")
-# deterministic from the start point: Adam, and NGOpt, which picks Cobyla for 4 parameters
-DETERMINISTIC = ("gradient", "ngopt")
+# deterministic from the start point: what the registry declares unseeded (Adam), and
+# NGOpt, which picks Cobyla for 4 parameters (tests/conformance: its seeds change nothing)
+DETERMINISTIC = (*(n for n in OPTIMIZERS if not OPTIMIZERS[n].seeded), "ngopt")
 
 
 def value_trace(y):
@@ -91,8 +92,7 @@ def test_bad_options_name_themselves():
     with pytest.raises(stlopt.ParameterError, match="must be one of logei, qlognei"):
         make_optimizer("bo-botorch", 3, seed=0, acquisition="ucb")
     with pytest.raises(stlopt.UnknownNameError, match=r"unknown optimizer 'cmaes' \(did you mean "
-                       r"'cma'\?\); available optimizers: auto, random, cma, bo, cbo, tbo, "
-                       r"bo-botorch, optuna-tpe, optuna-gp, gradient, ngopt, hebo, smac, ax"):
+                       r"'cma'\?\); available optimizers: " + ", ".join(OPTIMIZERS)):
         make_optimizer("cmaes", 3, seed=0)
 
 

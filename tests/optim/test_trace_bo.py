@@ -2,6 +2,8 @@
 every window end point), the known function it composes (the evaluator's robustness,
 exactly), and that its runs resume exactly."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -89,3 +91,57 @@ def test_tbo_without_its_trace_says_so():
     x = opt.ask()
     with pytest.raises(ValueError, match="told the trace"):
         opt.tell(x, 0.0)
+
+
+def test_a_weighted_log_ei_counts_only_the_weighted_samples():
+    from stlopt.optim.acquisition import log_mean_softplus, log_sigmoid
+
+    values = np.array([[1.0, 2.0], [1.0, 2.0]])
+    weight = np.array([[0.0, -np.inf], [0.0, 0.0]])
+    got = log_mean_softplus(values, 0.0, 1.0, log_weight=weight)
+    softplus = np.log1p(np.exp([1.0, 2.0]))
+    np.testing.assert_allclose(got, [np.log(softplus[0] / 2), np.log(softplus.mean())])
+    np.testing.assert_allclose(log_sigmoid(np.array([0.0, 1000.0, -1000.0])),
+                               [-np.log(2.0), 0.0, -1000.0])
+
+
+def test_under_space_the_constraint_changes_nothing():
+    """Space robustness's improvement over a satisfying best satisfies: with and without
+    ``feasible`` a space run asks the same points."""
+    runs = [run_optimization(RunConfig(packaged_task("obstacle"), "space", "tbo", seed=5,
+                                       budget=10, options={"feasible": f}))
+            for f in (True, False)]
+    np.testing.assert_array_equal(*([e.x for e in r.evaluations] for r in runs))
+
+
+def test_before_a_success_a_soft_metric_searches_by_space_robustness():
+    """Until an evaluation satisfies, a smooth run's acquisition is the space run's
+    (constrained EI's first phase), so both ask the same points up to the first success;
+    afterwards smooth improves only among satisfying sampled traces."""
+    spec = {"seed": 1, "budget": 14}
+    smooth, space = (run_optimization(RunConfig(packaged_task("until"), m, "tbo", **spec))
+                     for m in ("smooth", "space"))
+    first = space.first_success
+    assert first is not None and 6 < first <= 14  # past the initial design
+    assert smooth.first_success == first
+    np.testing.assert_array_equal([e.x for e in smooth.evaluations[:first]],
+                                  [e.x for e in space.evaluations[:first]])
+
+
+def test_the_chance_constraint_ranks_sure_candidates_by_ei_then_the_rest_by_probability():
+    from stlopt.optim import make_optimizer
+
+    opt = make_optimizer("tbo", 2, seed=0, confidence=0.8)
+    order = opt._chance(np.array([5.0, 1.0, 3.0, 0.0, 9.0]),
+                        np.array([0.5, 0.9, 0.85, 0.2, 0.75]))
+    assert order.tolist() == [2, 1, 4, 0, 3]
+
+
+@pytest.mark.parametrize("options, needle", [
+    ({"confidence": True}, "'confidence' of optimizer 'tbo' must be a number in [0, 1], got True"),
+    ({"blocks": False}, "'blocks' of optimizer 'tbo' must be an integer >= 1, got False"),
+    ({"feasible": "yes"}, "'feasible' of optimizer 'tbo' must be true or false, got 'yes'"),
+])
+def test_a_bool_is_no_number_and_a_word_is_no_bool(options, needle):
+    with pytest.raises(stlopt.Error, match=re.escape(needle)):
+        stlopt.optimize("paper", optimizer="tbo", budget=2, options=options)

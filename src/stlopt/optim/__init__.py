@@ -59,6 +59,11 @@ OPTIMIZERS.register(OptimizerInfo(
      Param("prior_share", 0.0, lambda v: 0 <= v < 1, "a number in [0, 1)", "the share of "
            "the errors' covariance that is a smooth prior, not the observed traces'", float),
      positive("prior_time", 1.0, "the prior's correlation time in seconds"),
+     Param("feasible", True, lambda v: True, "true or false", "under a metric other than "
+           "space, improve it only where the sampled trace satisfies (constrained EI)",
+           _bool),
+     Param("confidence", 0.8, lambda v: 0 <= v <= 1, "a number in [0, 1]", "with feasible: "
+           "first the candidates that satisfy with at least this probability", float),
      integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
      Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
            "the previous hyperparameters", _bool)),
@@ -81,7 +86,8 @@ OPTIMIZERS.register(OptimizerInfo(
 OPTIMIZERS.register(OptimizerInfo(
     "gradient", "stlopt.optim.gradient:Adam",
     "Adam through the differentiable planar environment (torch)",
-    (positive("lr", 0.02, "learning rate, in unit-box units"),), needs_gradient=True))
+    (positive("lr", 0.02, "learning rate, in unit-box units"),), needs_gradient=True,
+    seeded=False))
 
 __all__ = ["OPTIMIZERS", "Optimizer", "OptimizerInfo", "make_optimizer"]
 from . import peers as _peers  # noqa: E402, F401  # registers ngopt, hebo, smac, ax

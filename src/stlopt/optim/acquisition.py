@@ -66,6 +66,11 @@ def normal_base_samples(n: int, m: int, seed: int) -> np.ndarray:
     return norm.ppf(np.clip(u, 1e-10, 1 - 1e-10))
 
 
+def log_sigmoid(x: np.ndarray) -> np.ndarray:
+    """log(1 / (1 + e^-x)), finite for every finite x (about x where e^-x overflows)."""
+    return -np.logaddexp(0.0, -np.asarray(x, dtype=float))
+
+
 def _log_softplus(x: np.ndarray) -> np.ndarray:
     """log(log(1 + e^x)), exact where e^x underflows (there it is x)."""
     out = np.array(x, dtype=float)
@@ -91,10 +96,15 @@ class CompositeLogEI:
                                  self.tau)
 
 
-def log_mean_softplus(values: np.ndarray, best: float, tau: float) -> np.ndarray:
+def log_mean_softplus(values: np.ndarray, best: float, tau: float,
+                      log_weight: np.ndarray | None = None) -> np.ndarray:
     """log of the mean over the last axis of softplus_tau(values - best): a Monte Carlo
-    log EI from samples ``values`` (N x S) of the composed objective."""
+    log EI from samples ``values`` (N x S) of the composed objective. ``log_weight``
+    (N x S) multiplies each sample's improvement in log space: a soft indicator of a
+    constraint holds for a constrained EI (the improvement counts only where it holds)."""
     logs = _log_softplus((values - best) / tau) + math.log(tau)
+    if log_weight is not None:
+        logs = logs + log_weight
     top = logs.max(axis=1, keepdims=True)
     return (top[:, 0] + np.log(np.exp(logs - top).mean(axis=1)))
 

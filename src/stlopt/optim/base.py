@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -37,7 +37,7 @@ class Optimizer(Protocol):
 
     def tell(self, x: np.ndarray, y: float, grad: np.ndarray | None = None) -> None: ...
 
-    def stop(self) -> dict[str, Any]: ...
+    def stop(self) -> dict[str, object]: ...
 
 
 class OptimizerBase:
@@ -56,26 +56,27 @@ class OptimizerBase:
     def ask_batch(self) -> np.ndarray:
         return self.ask()[None, :]
 
-    def stop(self) -> dict[str, Any]:
+    def stop(self) -> dict[str, object]:
         return {}
 
 
 @dataclass(frozen=True)
 class OptimizerInfo:
     name: str
-    target: Any  # "module:Class", or the class itself (a plug-in registered from code)
+    target: str | type[Optimizer]  # "module:Class", or the class itself (a plug-in's)
     summary: str
     option_specs: tuple[Param, ...] = ()
     needs_gradient: bool = False  # told d value / d x: a differentiable environment and metric
     needs_parts: bool = False  # told the sub-formulas' values too (composite BO)
     needs_trace: bool = False  # told each evaluation's trace, composed with the formula
     chooses: bool = False  # names no algorithm: the run chooses one (optimizer "auto")
+    seeded: bool = True  # its points depend on the seed (False: deterministic from x0)
 
     @property
-    def options(self) -> dict[str, Any]:
+    def options(self) -> dict[str, object]:
         return {p.name: p.default for p in self.option_specs}
 
-    def resolve_options(self, given: Mapping[str, Any]) -> dict[str, Any]:
+    def resolve_options(self, given: Mapping[str, object]) -> dict[str, object]:
         return resolve(f"optimizer {self.name!r}", self.option_specs, given)
 
 
@@ -84,14 +85,20 @@ class OptimizerChoiceError(Error, ValueError):
 
 
 class OptimizerRegistry(Registry[OptimizerInfo]):
+    """Name to `OptimizerInfo`. Installed packages add optimisers through the
+    ``stlopt.optimizers`` entry-point group (each entry point names an
+    `OptimizerInfo`), which spawned study workers find too."""
+
     kind = "optimizer"
+    group = "stlopt.optimizers"
+    entry_type = OptimizerInfo
 
 
 OPTIMIZERS = OptimizerRegistry()
 
 
 def make_optimizer(name: str, dim: int, *, seed: int, x0: np.ndarray | None = None,
-                   **options: Any) -> Any:
+                   **options: object) -> Optimizer:
     """A fresh optimiser ``name`` on ``[0, 1]^dim`` with validated options."""
     info = OPTIMIZERS[name]
     if info.chooses:

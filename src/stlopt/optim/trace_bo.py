@@ -18,6 +18,14 @@ with the STL robustness as the outer function). So this optimiser models the tra
   by quasi-Monte Carlo in log space as `cbo`'s. Candidates (Sobol points and
   perturbations of the best observations) are screened with a few samples, and the best
   few (``finalists``) scored with many.
+- under a metric other than space (``feasible``, on by default), the improvement counts
+  only on sampled traces that satisfy the specification (their space robustness > 0,
+  softly): a constrained EI, whose first search, before any evaluation satisfies, is
+  the space robustness's EI. A soft metric's maximiser need not satisfy (smooth
+  robustness counts samples: under ``G !obstacle`` its best can graze the obstacle),
+  and a run is judged by how often it satisfies, so the metric decides only among
+  executions that satisfy. Under space robustness the two are one (its improvement
+  over a satisfying best satisfies), so space runs are as without it.
 
 Told the trace of each evaluation (the run loop does it: ``needs_trace``) and
 composed with the run's `TraceObjective` (``compose_trace``).
@@ -26,12 +34,12 @@ composed with the run's `TraceObjective` (``compose_trace``).
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.stats import qmc
 
-from .acquisition import candidates, log_mean_softplus, normal_base_samples
+from .acquisition import candidates, log_mean_softplus, log_sigmoid, normal_base_samples
 from .bo import BayesOpt
 from .gp import SharedGP, fit_gp_shared
 from .trace_objective import TraceObjective
@@ -67,14 +75,18 @@ class TraceBO(BayesOpt):
                  raw_samples: int = 256, local_samples: int = 768, screen_samples: int = 8,
                  mc_samples: int = 64, finalists: int = 32, components: int = 32,
                  blocks: int = 4, trend: bool = False, prior_share: float = 0.0,
-                 prior_time: float = 1.0, batch: int = 1, warm_start: bool = True) -> None:
+                 prior_time: float = 1.0, feasible: bool = True, confidence: float = 0.8,
+                 batch: int = 1,
+                 warm_start: bool = True) -> None:
         super().__init__(dim, seed=seed, x0=x0, n_init=n_init, num_restarts=0,
                          raw_samples=raw_samples, local_samples=local_samples, batch=batch,
                          warm_start=warm_start)
         self.screen_samples, self.mc_samples = screen_samples, mc_samples
         self.finalists, self.components, self.blocks = finalists, components, blocks
         self.prior_share, self.prior_time, self.trend = prior_share, prior_time, trend
+        self.feasible, self.confidence = feasible, confidence
         self.V: list[np.ndarray] = []  # the reduced traces told
+        self.ok: list[bool] = []  # whether each told trace satisfies (full resolution)
         self.objective: TraceObjective | None = None
         self._theta: list[np.ndarray] | None = None
 
@@ -84,8 +96,12 @@ class TraceBO(BayesOpt):
     def tell(self, x: np.ndarray, y: float, grad: Any = None, trace: Any = None) -> None:
         if trace is None:
             raise ValueError("tbo is told the trace of every evaluation (the run loop does it)")
+        from ..semantics import satisfied
+
         super().tell(x, y)
-        self.V.append(self._objective().reduce(trace))
+        obj = self._objective()
+        self.V.append(obj.reduce(trace))
+        self.ok.append(bool(satisfied(obj.formula, trace)))
 
     def _objective(self) -> TraceObjective:
         if self.objective is None:
@@ -145,13 +161,12 @@ class TraceBO(BayesOpt):
         which = (np.arange(size) % samples) * self.blocks // samples
         return [np.flatnonzero(which == b) for b in range(self.blocks)]
 
-    def _samples(self, model: _TraceGP, root: np.ndarray, Xc: np.ndarray,
-                 base: np.ndarray) -> np.ndarray:
-        """Robustness of sampled traces: N candidates x S base samples."""
+    def _traces(self, model: _TraceGP, root: np.ndarray, Xc: np.ndarray,
+                base: np.ndarray) -> np.ndarray:
+        """Sampled reduced traces: N candidates x S base samples x D."""
         mean, var = model.predict(Xc)  # N x D, N
         noise = base[:, : root.shape[0]] @ root  # S x D
-        traces = mean[:, None, :] + np.sqrt(var)[:, None, :] * noise[None, :, :]
-        return self._objective()(traces)
+        return mean[:, None, :] + np.sqrt(var)[:, None, :] * noise[None, :, :]
 
     def _propose(self, q: int) -> list[np.ndarray]:
         out: list[np.ndarray] = []
@@ -163,16 +178,21 @@ class TraceBO(BayesOpt):
         if n_seen == 0:  # nothing to model yet: more of the design
             return out + list(self._sobol(q - len(out), n_seen))
         rng = np.random.default_rng([self.seed, n_seen])
-        X, V = np.array(self.X), np.array(self.V)
-        seen = self._objective()(V)  # the observed traces' values on the model's grid
+        obj = self._objective()
+        V = np.array(self.V)
+        seen = _Seen(np.array(self.X), V, obj(V), obj.space(V) if self._constrained()
+                     else None, np.array(self.ok))
         for x in out:  # initial points still pending: believed at the model's mean
-            X, V, seen = self._believe_trace(X, V, seen, x)
+            seen = self._believe_trace(seen, x)
         while len(out) < q:
-            x = self._suggest(X, V, seen, rng)
+            x = self._suggest(seen, rng)
             out.append(x)
             if len(out) < q:
-                X, V, seen = self._believe_trace(X, V, seen, x)
+                seen = self._believe_trace(seen, x)
         return out
+
+    def _constrained(self) -> bool:
+        return self.feasible and self._objective().metric != "space"
 
     def _sobol(self, n: int, n_seen: int) -> np.ndarray:
         with warnings.catch_warnings():
@@ -180,29 +200,76 @@ class TraceBO(BayesOpt):
             return qmc.Sobol(self.dim, scramble=True,
                              seed=np.random.default_rng([self.seed, n_seen])).random(n)
 
-    def _suggest(self, X: np.ndarray, V: np.ndarray, seen: np.ndarray,
-                 rng: np.random.Generator) -> np.ndarray:
-        gp, root = self._model(X, V)
-        best = float(seen.max())
-        cand = candidates(self.dim, rng=rng, X=X, Y=seen, n_raw=self.raw_samples,
+    def _suggest(self, seen: _Seen, rng: np.random.Generator) -> np.ndarray:
+        gp, root = self._model(seen.X, seen.V)
+        obj = self._objective()
+        if seen.rho is None:  # the metric's EI (space, or feasible=False)
+            mode, ranked = "metric", seen.values
+        elif seen.ok.any():  # the metric's EI among satisfying traces
+            mode, ranked = "feasible", np.where(seen.ok, seen.values, -np.inf)
+        else:  # no execution satisfies yet: find one by the space robustness's EI
+            mode, ranked = "find", seen.rho
+        best = float(ranked.max())
+        spread = seen.values if mode == "feasible" else ranked
+        tau = 1e-3 * max(float(np.std(spread)), 1e-9)
+        tau_rho = 1e-2 * max(float(np.std(seen.rho)), 1e-9) if seen.rho is not None else 1.0
+
+        def score(Xc: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+            """Each candidate's log EI, and (constrained) its probability to satisfy."""
+            traces = self._traces(gp, root, Xc, base)
+            p = None
+            if mode == "find":
+                out = log_mean_softplus(obj.space(traces), best, tau)
+            elif mode == "feasible":  # the metric only where `_chance` reads its EI
+                rho = obj.space(traces)
+                p = (rho > 0).mean(axis=1)
+                sure = p >= self.confidence
+                out = np.full(len(Xc), -np.inf)
+                if sure.any():
+                    out[sure] = log_mean_softplus(obj(traces[sure]), best, tau,
+                                                  log_weight=log_sigmoid(rho[sure] / tau_rho))
+            else:
+                out = log_mean_softplus(obj(traces), best, tau)
+            return np.where(np.isfinite(out), out, -np.inf), p
+
+        cand = candidates(self.dim, rng=rng, X=seen.X, Y=ranked, n_raw=self.raw_samples,
                           n_local=self.local_samples)
         k = root.shape[0]
         seed = int(rng.integers(2**31))
-        screen = normal_base_samples(self.screen_samples, k, seed)
-        tau = 1e-3 * max(float(np.std(seen)), 1e-9)
-        rough = log_mean_softplus(self._samples(gp, root, cand, screen), best, tau)
-        rough = np.where(np.isfinite(rough), rough, -np.inf)
-        top = np.argsort(-rough)[: self.finalists]
-        fine = normal_base_samples(self.mc_samples, k, seed + 1)
-        score = log_mean_softplus(self._samples(gp, root, cand[top], fine), best, tau)
-        score = np.where(np.isfinite(score), score, -np.inf)
-        return np.asarray(cand[top[int(np.argmax(score))]], dtype=float)
+        rough, p = score(cand, normal_base_samples(self.screen_samples, k, seed))
+        top = (np.argsort(-rough) if p is None else self._chance(rough, p))[: self.finalists]
+        fine, p = score(cand[top], normal_base_samples(self.mc_samples, k, seed + 1))
+        i = int(np.argmax(fine)) if p is None else int(self._chance(fine, p)[0])
+        return np.asarray(cand[top[i]], dtype=float)
 
-    def _believe_trace(self, X: np.ndarray, V: np.ndarray, seen: np.ndarray, x: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _chance(self, log_ei: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The candidates' order under a chance constraint, best first: those that
+        satisfy with probability >= ``confidence`` by EI, then the others by that
+        probability. Constrained EI alone settles on the constraint's boundary when
+        the metric and satisfaction pull apart (smooth robustness rises as a patrol
+        path grazes its regions' edges), where half the evaluations fail."""
+        sure = p >= self.confidence
+        return np.lexsort((np.where(sure, log_ei, p), sure))[::-1]
+
+    def _believe_trace(self, seen: _Seen, x: np.ndarray) -> _Seen:
         """The observations with ``x`` added at the model's mean trace (kriging believer)."""
-        gp, _ = self._model(X, V)
+        gp, _ = self._model(seen.X, seen.V)
         mean, _ = gp.predict(x[None, :])
-        v = mean[0]
-        value = self._objective()(v[None, :])
-        return np.vstack([X, x]), np.vstack([V, v]), np.concatenate([seen, value])
+        v = mean[0][None, :]
+        obj = self._objective()
+        rho = None if seen.rho is None else np.concatenate([seen.rho, obj.space(v)])
+        ok = np.append(seen.ok, bool(obj.space(v)[0] > 0))
+        return _Seen(np.vstack([seen.X, x]), np.vstack([seen.V, v]),
+                     np.concatenate([seen.values, obj(v)]), rho, ok)
+
+
+class _Seen(NamedTuple):
+    """What the acquisition knows: parameters, reduced traces, their metric values and
+    space robustness on the model's grid (``rho``: only where the EI is constrained),
+    and whether each satisfies."""
+
+    X: np.ndarray
+    V: np.ndarray
+    values: np.ndarray
+    rho: np.ndarray | None
+    ok: np.ndarray

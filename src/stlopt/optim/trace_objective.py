@@ -86,6 +86,15 @@ class TraceObjective:
 
     def __call__(self, vectors: np.ndarray) -> np.ndarray:
         """Robustness of each row (any leading shape) of reduced trace vectors."""
+        return self.value(vectors, self.metric, self.params)
+
+    def space(self, vectors: np.ndarray) -> np.ndarray:
+        """Space robustness of each row: > 0 where the specification holds on the
+        coarse grid (the Boolean semantics' sign, whatever the run's metric)."""
+        return self.value(vectors, "space", {})
+
+    def value(self, vectors: np.ndarray, metric: str, params: Mapping[str, Any]
+              ) -> np.ndarray:
         from ..semantics import robustness
 
         v = np.asarray(vectors, dtype=float)
@@ -95,5 +104,5 @@ class TraceObjective:
                                   **{c: flat[:, i, :] for i, c in enumerate(self.names)})
         with warnings.catch_warnings():  # a model's trace may leave AGM's bounds
             warnings.simplefilter("ignore")
-            out = robustness(self.formula, trace, self.metric, **self.params)
+            out = robustness(self.formula, trace, metric, **params)
         return np.asarray(out, dtype=float).reshape(lead)
