@@ -171,6 +171,14 @@ F[6, 10] GOAL & G[0, 10] !OBS & G[0, 10] ARENA"""
                                                                ("B", "eventually")]),
     ("(!(0 < x < 1 & 0 < y < 1)) U[0, 8] (2 < x < 3 & 0 < y < 1)", [("A", "avoid"),
                                                                   ("B", "eventually")]),
+    # boxes joined by | and & under one operator, read one by one (stlpy's scenarios)
+    ("G1 := 7 < x < 8 & 8 < y < 9; G2 := 9 < x < 10 & 1 < y < 2; O1 := 2 < x < 5 & 4 < y < 6;"
+     "O2 := 5 < x < 9 & 3 < y < 5; F[0, 25] (G1 | G2) & G[0, 25] (!O1 & !O2)",
+     [("G1", "eventually"), ("G2", "eventually"), ("O1", "avoid"), ("O2", "avoid")]),
+    ("!F[0, 5] ((0 < x < 1 & 0 < y < 1) | (2 < x < 3 & 0 < y < 1))", [("A", "avoid"),
+                                                                    ("B", "avoid")]),
+    ("F[0, 9] (G[0, 2] (0 < x < 1 & 0 < y < 1) | F[1, 2] (2 < x < 3 & 0 < y < 1))",
+     [("A", "always"), ("B", "eventually")]),
 ])
 def test_targets_arenas_and_obstacles_are_told_apart(spec, expected):
     from stlopt.stl import parse
@@ -191,6 +199,37 @@ def test_a_path_that_leaves_an_arena_is_measured_by_how_far():
     assert box_excursion(trace, arena) == pytest.approx(0.05)
     inside = Trace.from_arrays(dt=1.0, x=[0.5] * 4, y=[0.0] * 4)
     assert box_excursion(inside, arena) == 0.0
+
+
+@pytest.mark.parametrize("written", [
+    "(x - 7.5) * (x - 7.5) + (y - 8.5) * (y - 8.5) < 0.5625",
+    "0.5625 > (y - 8.5) * (y - 8.5) + (x - 7.5) * (x - 7.5)",
+    "x * x - 15 * x + 56.25 + (8.5 - y) * (8.5 - y) <= 0.5625",
+])
+def test_a_round_goal_is_a_disc_however_its_square_is_written(written):
+    from stlopt.stl import parse
+
+    (goal,) = regions(parse(f"F[0, 2] {written}"))
+    assert goal.reach and goal.disc == pytest.approx(("x", "y", 7.5, 8.5, 0.75))
+    assert goal.box == {"x": pytest.approx((6.75, 8.25)), "y": pytest.approx((7.75, 9.25))}
+    # distance outside the disc, not its bounding box: the box's corner is 0.75 (sqrt 2 - 1) out
+    trace = Trace.from_arrays(dt=1.0, x=[7.5, 8.25, 7.5], y=[8.5, 9.25, 10.25])
+    assert box_excursion(trace, goal) == pytest.approx(1.0)
+    assert goal.outside({"x": [8.25], "y": [9.25]}) == pytest.approx(0.75 * (2**0.5 - 1))
+
+
+@pytest.mark.parametrize("written", [
+    "(x - 1) * (x - 1) + 2 * (y - 1) * (y - 1) < 1",  # an ellipse
+    "(x - 1) * (x - 1) + (y - 1) * (y - 1) > 1",  # outside a disc
+    "(x - 1) * (x - 1) < 1",  # one channel
+    "(x - 1) * (x - 1) + (y - 1) * (y - 1) < -1",  # empty
+    "(x - 1) * (x - 1) * 1e300 * 1e300 + (y - 1) * (y - 1) < 1",  # overflows: inf, nan
+    "(x - 1) * (x - 1) + (y - 1) * (y - 1) / (x - x) < 1",  # 0 / 0
+])
+def test_what_is_not_a_disc_is_not_drawn_as_one(written):
+    from stlopt.stl import parse
+
+    assert all(r.disc is None for r in regions(parse(f"F[0, 2] {written}")))
 
 
 class Patches:
@@ -270,18 +309,7 @@ def test_parameter_pairs_come_from_the_parameterisation_not_the_names(tmp_path):
                                                               ("x2", "x3", None)]
 
 
-# targets the region finder does not read yet, a known gap of the report: disjunctions of
-# boxes (stlpy's multitarget and narrow passage: F (T1a | T1b)) and a round goal
-# (stlpy's nonlinear reach-avoid)
-_NO_TARGET_YET = {"stlpy-multitarget", "stlpy-multitarget-waypoints", "stlpy-narrow-passage",
-                  "stlpy-narrow-passage-waypoints", "stlpy-nonlinear-reach-avoid",
-                  "stlpy-nonlinear-reach-avoid-waypoints"}
-
-
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="targets the region finder "
-                                             "does not read yet")) if n in _NO_TARGET_YET else n
-    for n in packaged_tasks()])
+@pytest.mark.parametrize("name", packaged_tasks())
 def test_every_suite_task_has_a_target_for_fig4_and_its_pairs(name):
     task = packaged_task(name)
     regs = regions(task.formula, task.spec)
@@ -305,12 +333,15 @@ optimizers = ["random"]
     with Texts() as texts:
         page = write_report(db, tmp_path / "out").read_text()
     text = html.unescape(page)
-    # one channel in its regions: no plane for paths, said so; its target is the flag
-    assert "<b>Fig. 1: paths per evaluation</b>: not drawn, the specification reads fewer " \
-        "than two channels" in text
+    # one channel in its regions: no plane for paths, so its course over time against
+    # the flag's window; its target is the flag
+    assert "<b>Fig. 1: position over time per evaluation.</b>" in text
+    assert "the specification reads one channel" in text
+    assert "position over time per evaluation (space + random, seed 0)" in texts.titles
+    assert "flag" in texts.labels and "t [s]" in texts.labels
     assert "Fig. 2: robustness against the pairs of parameters" in text
     assert "read off the task's identity parameterisation" in text
     assert "Fig. 4: distance to region flag" in text and "flag in [4, 10] s" in text
     assert any("over parameters u" in t for t in texts.titles)
     assert "waypoint" not in text.split("<h2>Figures</h2>")[1].split("<h2>Table I")[0]
-    assert page.count("<img ") == 5
+    assert page.count("<img ") == 6

@@ -37,11 +37,19 @@ def test_nominal_violates_satisfying_satisfies_and_tracking(task, env):
 
 
 def test_same_parameters_same_trace_and_batch(task, env):
-    a = env.run(task.nominal, seed=1)
-    b = env.run(task.nominal, seed=1)
-    np.testing.assert_array_equal(a["x"], b["x"])
-    batch = env.run_batch(np.stack([task.nominal, task.nominal]))
+    """The arm has no noise, so determinism means no state carried between episodes:
+    the nominal run after another episode, and from a new environment, is the first
+    one to the bit; in a batch beside other parameters it is too."""
+    good = task.params_from(SATISFYING)
+    a = env.run(task.nominal)
+    env.run(good)
+    b = task.make_env("panda").run(task.nominal)
+    for c in "xyz":
+        np.testing.assert_array_equal(env.run(task.nominal)[c], a[c])
+        np.testing.assert_array_equal(b[c], a[c])
+    batch = env.run_batch(np.stack([good, task.nominal]))
     np.testing.assert_array_equal(batch["y"][1], a["y"])
+    assert np.abs(batch["y"][0] - a["y"]).max() > 0.05  # the other episode differs
 
 
 def test_panda_agrees_with_planar_within_tracking(task, env):

@@ -163,3 +163,36 @@ def test_regions_with_a_z_extent_are_drawn_in_3d(tmp_path):
     r, g, b = (img[..., i].astype(int) for i in range(3))
     assert ((r > g + 60) & (r > b + 60)).sum() > 40  # O, to avoid (red), a tall box
     assert ((g > r + 40) & (g > b + 40)).sum() > 100  # T (green), a box down to the floor
+
+
+def test_an_arena_to_stay_in_is_drawn_as_edges_not_as_a_target():
+    """Issue 26: a ``G box`` constraint was filled in a target's colour and hid the goal
+    inside it. Now the goal is the first target colour, the obstacle red, and the arena
+    only the four edges of its slab at the plane's height, around both."""
+    from stlopt.envs.panda_render import _AVOID, _COLORS, _STAY, scene_items
+    from stlopt.stl import parse
+    from stlopt.tasks.regions import regions
+
+    f = parse("F[6,10] (x > 0.6 & x < 0.7 & y > 0.1 & y < 0.2) "
+              "& G[0,10] !(x > 0.3 & x < 0.4 & y > 0 & y < 0.1) "
+              "& G[0,10] (x > 0.2 & x < 0.9 & y > -0.3 & y < 0.3)")
+    items, tall = scene_items(regions(f), 0.4)
+    boxes = [(a, b, c) for k, a, b, c in items if k == "box"]
+    edges = [(a, b) for k, a, b, c in items if k == "edge" and c == _STAY]
+    assert [c for *_, c in boxes] == [_COLORS[0], _AVOID] and not tall
+    assert boxes[0][1] == pytest.approx([0.65, 0.15, 0.4])
+    assert len(edges) == len(items) - 2 == 4
+    corners = {tuple(np.round(p, 9)) for e in edges for p in e}
+    assert corners == {(x, y, 0.404) for x in (0.2, 0.9) for y in (-0.3, 0.3)}
+
+
+def test_a_round_goal_is_a_cylinder_of_its_radius():
+    from stlopt.envs.panda_render import _COLORS, scene_items
+    from stlopt.stl import parse
+    from stlopt.tasks.regions import regions
+
+    f = parse("F[0, 5] (x - 0.6) * (x - 0.6) + (y - 0.1) * (y - 0.1) < 0.0025")
+    (item,), tall = scene_items(regions(f), 0.4)
+    kind, size, mid, color = item
+    assert kind == "cylinder" and color == _COLORS[0] and not tall
+    assert size[:2] == pytest.approx([0.05, 0.004]) and mid == pytest.approx([0.6, 0.1, 0.4])

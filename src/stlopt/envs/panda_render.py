@@ -20,10 +20,11 @@ import numpy as np
 
 from .panda_model import PandaUnavailable
 
-__all__ = ["render_scene", "region_box"]
+__all__ = ["render_scene", "region_box", "scene_items"]
 
 _COLORS = [(0.2, 0.7, 0.3, 0.6), (1.0, 0.55, 0.1, 0.6), (0.55, 0.3, 0.8, 0.6)]
 _AVOID = (0.85, 0.15, 0.15, 0.45)
+_STAY = (0.35, 0.35, 0.35, 1.0)  # the edges of an arena to stay in: never filled
 _SLAB = 0.004  # half thickness of a region without z extent, m
 _CEILING = 1.0  # top of a region bounded below in z only, m
 # (lookat, distance, azimuth, elevation) for planar and for 3-D regions
@@ -65,22 +66,18 @@ def render_scene(model: Any, qpos: np.ndarray, path_xyz: np.ndarray, out: Path, 
         raise PandaUnavailable(
             f"offscreen rendering failed ({exc}); install Debian's libegl1 and "
             "libgl1-mesa-dri, or libosmesa6 with MUJOCO_GL=osmesa") from None
-    drawn = []
-    shown = 0
-    for reg in regions(formula) if formula is not None else []:
-        box = region_box(reg.box, plane_height)
-        if box is not None:
-            drawn.append((box, _AVOID if reg.avoid else _COLORS[shown % len(_COLORS)],
-                          "z" in reg.box))
-            shown += 0 if reg.avoid else 1
+    items, tall = scene_items(regions(formula) if formula is not None else [], plane_height)
     cam = mujoco.MjvCamera()
-    lookat, cam.distance, cam.azimuth, cam.elevation = (
-        _CAMERA_3D if any(tall for *_, tall in drawn) else _CAMERA_PLANAR)
+    lookat, cam.distance, cam.azimuth, cam.elevation = _CAMERA_3D if tall else _CAMERA_PLANAR
     cam.lookat[:] = lookat
     renderer.update_scene(data, camera=cam)
     scene = renderer.scene
-    for (size, pos), color, _ in drawn:
-        _add_geom(scene, mujoco.mjtGeom.mjGEOM_BOX, size, pos, color)
+    for kind, a, b, color in items:
+        if kind == "edge":
+            _add_segment(scene, np.asarray(a), np.asarray(b), color)
+        else:
+            geom = mujoco.mjtGeom.mjGEOM_BOX if kind == "box" else mujoco.mjtGeom.mjGEOM_CYLINDER
+            _add_geom(scene, geom, a, b, color)
     step = max(1, path_xyz.shape[1] // 400)
     pts = path_xyz[:, ::step]
     for a, b in zip(pts.T[:-1], pts.T[1:], strict=True):
@@ -88,6 +85,51 @@ def render_scene(model: Any, qpos: np.ndarray, path_xyz: np.ndarray, out: Path, 
     img = renderer.render()
     renderer.close()
     _write_png(img, out)
+    return out
+
+
+def scene_items(regs: Any, plane_height: float
+                ) -> tuple[list[tuple[str, list[float], list[float], tuple[float, ...]]], bool]:
+    """What the picture draws for each region, and whether any has a height (the side
+    camera): a target a translucent box in its own colour, a region to avoid a red
+    one, an arena to stay inside only its edges, so that it neither reads as a target
+    nor hides the targets inside it; a round region (``Region.disc`` in x and y) is a
+    cylinder. Items: ("box", half sizes, centre, rgba), ("cylinder", (radius, half
+    height, 0), centre, rgba) or ("edge", from, to, rgba)."""
+    items: list[tuple[str, list[float], list[float], tuple[float, ...]]] = []
+    shown, tall = 0, False
+    for reg in regs:
+        box = region_box(reg.box, plane_height)
+        if box is None:
+            continue
+        tall = tall or "z" in reg.box
+        half, mid = box
+        if reg.disc is not None and reg.disc[:2] == ("x", "y") and not reg.stay:
+            size = [reg.disc[4], half[2], 0.0]
+            color = _AVOID if reg.avoid else _COLORS[shown % len(_COLORS)]
+            items.append(("cylinder", size, mid, color))
+            shown += 0 if reg.avoid else 1
+        elif reg.stay:
+            items += [("edge", a, b, _STAY) for a, b in _edges(half, mid)]
+        elif reg.avoid:
+            items.append(("box", half, mid, _AVOID))
+        else:
+            items.append(("box", half, mid, _COLORS[shown % len(_COLORS)]))
+            shown += 1
+    return items, tall
+
+
+def _edges(half: list[float], mid: list[float]) -> list[tuple[list[float], list[float]]]:
+    """The 12 edges of a box (the 4 of its top face where it is a flat slab)."""
+    lo = [m - h for m, h in zip(mid, half, strict=True)]
+    hi = [m + h for m, h in zip(mid, half, strict=True)]
+    zs = (hi[2],) if half[2] <= _SLAB else (lo[2], hi[2])
+    out = []
+    for z in zs:
+        corners = [[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]]
+        out += list(zip(corners, corners[1:] + corners[:1], strict=True))
+    if len(zs) == 2:
+        out += [([x, y, lo[2]], [x, y, hi[2]]) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
     return out
 
 

@@ -13,10 +13,10 @@ import numpy as np
 from ..stl.transforms import channels as formula_channels
 from ..tasks.regions import plane, regions
 from ..trace import Trace
+from .figures import COLORS
 
 __all__ = ["plot_episode"]
 
-COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
 def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "",
@@ -31,9 +31,8 @@ def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
 
-    from .figures import draw_regions
+    from .figures import draw_regions, draw_windows
 
     regs = regions(formula, spec)
     pair = plane(formula, regs)
@@ -61,22 +60,7 @@ def plot_episode(trace: Trace, formula: Any, path: str | Path, *, title: str = "
     for row, ch in enumerate(shown):
         axc = fig.add_subplot(grid[row, 1] if pair else grid[row, 0])
         axc.plot(t, np.asarray(trace[ch]), color="tab:blue", lw=1.2)
-        mine = [(i, reg) for i, reg in enumerate(regs) if ch in reg.box]
-        ends = [v for _, reg in mine for v in reg.box[ch] if np.isfinite(v)]
-        bottom, top = axc.get_ylim()
-        bottom, top = min([bottom, *ends]), max([top, *ends])
-        pad = 0.05 * (top - bottom)
-        for i, reg in mine:  # a half-bounded side is drawn to the edge of the plot
-            (lo, hi), (a, b) = reg.box[ch], reg.window
-            lo, hi = max(lo, bottom - pad), min(hi, top + pad)
-            if reg.stay:  # an arena: outlined, as in the path's plane, so targets show
-                axc.add_patch(Rectangle((a, lo), b - a, hi - lo, fill=False, ls="--",
-                                        edgecolor=COLORS[i % len(COLORS)]))
-            else:
-                axc.add_patch(Rectangle((a, lo), b - a, hi - lo, alpha=0.35,
-                                        color="0.6" if reg.avoid else COLORS[i % len(COLORS)]))
-            axc.annotate(reg.label, (b, hi), fontsize=8)
-        axc.set_ylim(bottom - pad, top + pad)
+        draw_windows(axc, regs, ch)
         axc.set_ylabel(ch)
         if row == len(shown) - 1:
             axc.set_xlabel("t [s]")

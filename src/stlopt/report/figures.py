@@ -25,11 +25,12 @@ import numpy as np
 from ..tasks import Task
 from ..tasks.parameterization import Waypoints
 from ..tasks.regions import Region
-from .episode import COLORS
 
-__all__ = ["fig_paths", "fig_planes", "fig_surrogate", "fig_distance", "fig_convergence",
-           "fig_ts_ecdf", "box_distance", "box_excursion", "planes", "Plane", "draw_regions"]
+__all__ = ["fig_paths", "fig_channel_in_time", "fig_planes", "fig_surrogate", "fig_distance",
+           "fig_convergence", "fig_ts_ecdf", "box_distance", "box_excursion", "planes", "Plane",
+           "draw_regions", "draw_windows"]
 
+COLORS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 _MAX_PLANES = 6  # panels of Fig. 2 (and slices Fig. 3 compares)
 
 
@@ -91,7 +92,7 @@ def draw_regions(ax: Any, regs: Sequence[Region], channels: tuple[str, str], *,
     unless the box is also one to reach, as B in ``!B U A & F B``); each box once,
     labelled with its name and windows (``label="name"``: the name only; ``""``: no
     label)."""
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Circle, Rectangle
 
     boxes: dict[tuple[str, tuple[float, float], tuple[float, float]], list[Region]] = {}
     for reg in regs:
@@ -101,21 +102,48 @@ def draw_regions(ax: Any, regs: Sequence[Region], channels: tuple[str, str], *,
     for i, ((name, (x0, x1), (y0, y1)), same) in enumerate(boxes.items()):
         reach = [r for r in same if r.reach]
         color = COLORS[i % len(COLORS)]
+        disc = same[0].disc
+        round_ = disc is not None and tuple(disc[:2]) == tuple(channels)
+        shape = ((Circle, ((disc[2], disc[3]), disc[4])) if round_ and disc is not None
+                 else (Rectangle, ((x0, y0), x1 - x0, y1 - y0)))
+
+        def patch(shape: Any = shape, **kw: Any) -> Any:
+            return shape[0](*shape[1], **kw)
         if reach:
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=color, lw=0,
-                                   alpha=0.3))
+            ax.add_patch(patch(facecolor=color, lw=0, alpha=0.3))
         elif any(r.avoid for r in same):
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="0.6", lw=0,
-                                   alpha=0.45))
+            ax.add_patch(patch(facecolor="0.6", lw=0, alpha=0.45))
         if any(r.stay for r in same):
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", lw=1.2,
-                                   edgecolor=color))
+            ax.add_patch(patch(fill=False, ls="--", lw=1.2, edgecolor=color))
         if any(r.avoid for r in same):
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, hatch="xx",
-                                   edgecolor="0.25", lw=0.6))
+            ax.add_patch(patch(fill=False, hatch="xx", edgecolor="0.25", lw=0.6))
         if label:
             text = "; ".join(r.describe() for r in same) if label == "window" else name
             ax.annotate(text, (x1, y1), fontsize=7)
+
+
+def draw_windows(ax: Any, regs: Sequence[Region], channel: str) -> None:
+    """The regions that bound ``channel``, over time: each a box of its time window by
+    its bounds on the channel (a half-bounded side to the edge of the plot), a target
+    filled, an arena outlined (so that targets show), a region to avoid grey."""
+    from matplotlib.patches import Rectangle
+
+    mine = [(i, reg) for i, reg in enumerate(regs) if channel in reg.box]
+    ends = [v for _, reg in mine for v in reg.box[channel] if np.isfinite(v)]
+    bottom, top = ax.get_ylim()
+    bottom, top = min([bottom, *ends]), max([top, *ends])
+    pad = 0.05 * (top - bottom)
+    for i, reg in mine:
+        (lo, hi), (a, b) = reg.box[channel], reg.window
+        lo, hi = max(lo, bottom - pad), min(hi, top + pad)
+        if reg.stay:
+            ax.add_patch(Rectangle((a, lo), b - a, hi - lo, fill=False, ls="--",
+                                   edgecolor=COLORS[i % len(COLORS)]))
+        else:
+            ax.add_patch(Rectangle((a, lo), b - a, hi - lo, alpha=0.35,
+                                   color="0.6" if reg.avoid else COLORS[i % len(COLORS)]))
+        ax.annotate(reg.label, (b, hi), fontsize=8)
+    ax.set_ylim(bottom - pad, top + pad)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -143,6 +171,27 @@ def fig_paths(traces: list[Any], values: list[float], regs: Sequence[Region],
     ax.set_ylabel(cy)
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=8, loc="lower left")
+    ax.set_title(title, fontsize=9)
+    return _save(fig, path)
+
+
+def fig_channel_in_time(traces: list[Any], values: list[float], regs: Sequence[Region],
+                        channel: str, path: Path, title: str) -> Path:
+    """Fig. 1 for a specification of one channel: every evaluation's channel over time
+    against the regions' windows, darker = later, the best in red."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    cmap = plt.get_cmap("Blues")
+    n = len(traces)
+    best = int(np.argmax(values))
+    for i, tr in enumerate(traces):
+        ax.plot(tr.t, tr[channel], color=cmap(0.25 + 0.75 * i / max(1, n - 1)), lw=0.8)
+    ax.plot(traces[best].t, traces[best][channel], color="red", lw=2,
+            label=f"best (evaluation {best + 1})")
+    draw_windows(ax, regs, channel)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(channel)
+    ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=9)
     return _save(fig, path)
 
@@ -221,28 +270,25 @@ def fig_surrogate(task: Task, shown: Sequence[Plane], X: np.ndarray, Y: np.ndarr
     return pl
 
 
-def box_distance(trace: Any, region: Region) -> float:
-    """Smallest distance of the path to the region's box during its time window (in
-    the channels' units)."""
+def _in_window(trace: Any, region: Region) -> np.ndarray:
+    """Each sample's distance outside the region during its time window."""
     t = trace.t
     k = (t >= region.window[0] - 1e-9) & (t <= region.window[1] + 1e-9)
-    d2 = np.zeros(int(k.sum()))
-    for ch, (lo, hi) in region.box.items():
-        v = np.asarray(trace[ch])[k]
-        d2 += np.maximum(0.0, np.maximum(lo - v, v - hi)) ** 2
-    return float(np.sqrt(d2.min())) if d2.size else math.inf
+    return region.outside({ch: np.asarray(trace[ch])[k] for ch in region.box})
+
+
+def box_distance(trace: Any, region: Region) -> float:
+    """Smallest distance of the path to the region (box or disc) during its time
+    window (in the channels' units)."""
+    d = _in_window(trace, region)
+    return float(d.min()) if d.size else math.inf
 
 
 def box_excursion(trace: Any, region: Region) -> float:
-    """Largest distance of the path outside the region's box during its time window:
-    0 for a path that stayed inside (what a region to stay inside asks)."""
-    t = trace.t
-    k = (t >= region.window[0] - 1e-9) & (t <= region.window[1] + 1e-9)
-    d2 = np.zeros(int(k.sum()))
-    for ch, (lo, hi) in region.box.items():
-        v = np.asarray(trace[ch])[k]
-        d2 += np.maximum(0.0, np.maximum(lo - v, v - hi)) ** 2
-    return float(np.sqrt(d2.max())) if d2.size else math.inf
+    """Largest distance of the path outside the region during its time window: 0 for a
+    path that stayed inside (what a region to stay inside asks)."""
+    d = _in_window(trace, region)
+    return float(d.max()) if d.size else math.inf
 
 
 def fig_distance(series: dict[str, list[float]], path: Path, title: str, ylabel: str) -> Path:

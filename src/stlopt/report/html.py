@@ -20,11 +20,12 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import Error
+from ..stl.transforms import channels as formula_channels
 from ..study.codec import decode_trace
 from ..study.outcome import first_success, success_rate
 from ..study.store import Store
@@ -38,6 +39,11 @@ from ..study.summary import (
 )
 from ..tasks.regions import Region, plane, regions
 from . import figures
+
+if TYPE_CHECKING:
+    from ..study.run import Evaluation
+    from ..study.store import RunRow
+    from ..tasks.task import Task
 
 __all__ = ["write_report", "ReportError"]
 
@@ -156,7 +162,7 @@ def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)[:40] or "task"
 
 
-def _task(store: Store, runs: list[dict[str, Any]], study: str) -> Any:
+def _task(store: Store, runs: list[RunRow], study: str) -> Task:
     """The task of ``runs``, rebuilt from the text stored with them."""
     from ..tasks.task import task_from_toml
 
@@ -170,14 +176,14 @@ def _task(store: Store, runs: list[dict[str, Any]], study: str) -> Any:
         raise ReportError(f"its environment needs {exc.name or exc}") from None
 
 
-def _label(run: dict[str, Any]) -> str:
+def _label(run: RunRow) -> str:
     return f"{run['metric']} + {run['optimizer']}, seed {run['seed']}"
 
 
-def _choose(runs: list[dict[str, Any]], sr: dict[int, float]) -> tuple[dict[str, Any], str]:
+def _choose(runs: list[RunRow], sr: dict[int, float]) -> tuple[RunRow, str]:
     """The run the task's figures show: the run of highest SR in the cell of highest
     mean SR; ties go to the cell registered first and the lowest seed. With why."""
-    cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    cells: dict[tuple[str, str], list[RunRow]] = {}
     for r in sorted(runs, key=lambda r: r["id"]):
         cells.setdefault((r["metric"], r["optimizer"]), []).append(r)
     means = {k: float(np.mean([sr[r["id"]] for r in v])) for k, v in cells.items()}
@@ -192,7 +198,7 @@ def _choose(runs: list[dict[str, Any]], sr: dict[int, float]) -> tuple[dict[str,
     return run, why
 
 
-def _task_figures(store: Store, study: str, runs: list[dict[str, Any]], out: Path,
+def _task_figures(store: Store, study: str, runs: list[RunRow], out: Path,
                   prefix: str) -> tuple[list[_Figure], str]:
     """The figures of one task's finished runs, into ``out`` as ``prefix`` + name, and
     the task's specification."""
@@ -214,30 +220,71 @@ def _task_figures(store: Store, study: str, runs: list[dict[str, Any]], out: Pat
     return figs, spec
 
 
-def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict[int, float],
+def _paper_figures(store: Store, task: Task, runs: list[RunRow], sr: dict[int, float],
                    out: Path, prefix: str) -> list[_Figure]:
-    figs: list[_Figure] = []
+    """The paper's four figures of one task, each drawn or said why not."""
     regs = regions(task.formula, task.spec)
     run, why = _choose(runs, sr)
     label = _label(run)
     evs = store.evaluations(run["id"])
     values = [e.value for e in evs]
-
     pair = plane(task.formula, regs)
-    title = "Fig. 1: paths per evaluation"
-    if pair is None:
-        figs.append(_Figure(None, title, "the specification reads fewer than two channels: "
-                                         "there is no plane to draw paths in"))
-    else:
-        traces = [decode_trace(e.trace, where=f"run {run['key']!r}: a trace") for e in evs]
-        figures.fig_paths(traces, values, regs, pair, out / f"{prefix}fig1-paths.png",
-                          f"paths in ({pair[0]}, {pair[1]}) per evaluation ({label})")
-        del traces
-        drawn = _legend([r for r in regs if r.bounds(pair[0]) and r.bounds(pair[1])])
-        figs.append(_Figure(f"{prefix}fig1-paths.png", title,
-                            f"{label}, {why}: darker blue = later evaluation, red = the "
-                            f"highest-robustness evaluation{drawn}"))
+    figs = [_fig_paths(task, regs, pair, run, evs, values, label, why, out, prefix)]
+    figs += _fig_parameters(task, regs, pair, run, evs, values, label, out, prefix)
+    del evs  # Fig. 4 reads other runs' evaluations: one run's in memory at a time
 
+    reach = [r for r in regs if r.reach]
+    stay = [r for r in regs if r.stay]
+    if reach:
+        figs.append(_distance_figure(store, runs, run, reach[-1], out, prefix))
+    elif stay:
+        figs.append(_distance_figure(store, runs, run, stay[-1], out, prefix))
+    else:
+        figs.append(_Figure(None, "Fig. 4: distance to a region", "the specification has no "
+                            "region to reach or stay inside (channels compared with "
+                            "constants under F, G or U)"))
+    return figs
+
+
+def _fig_paths(task: Task, regs: list[Region], pair: tuple[str, str] | None, run: RunRow,
+               evs: list[Evaluation], values: list[float], label: str, why: str, out: Path,
+               prefix: str) -> _Figure:
+    """Fig. 1: the chosen run's paths in the plane of two channels, or one channel's
+    course over time when the specification reads one (the traces decoded for the
+    figure only: they are the store's bulk)."""
+    title = "Fig. 1: paths per evaluation"
+    chans = sorted(formula_channels(task.formula))
+    if pair is None and len(chans) == 1:  # one channel: its course over time instead
+        traces = [decode_trace(e.trace, where=f"run {run['key']!r}: a trace") for e in evs]
+        figures.fig_channel_in_time(traces, values, regs, chans[0],
+                                    out / f"{prefix}fig1-paths.png",
+                                    f"{chans[0]} over time per evaluation ({label})")
+        del traces
+        return _Figure(f"{prefix}fig1-paths.png", f"Fig. 1: {chans[0]} over time per "
+                       "evaluation", f"{label}, {why}: the specification reads one "
+                       "channel, so its course over time against the regions' windows; "
+                       "darker blue = later evaluation, red = the highest-robustness "
+                       "evaluation")
+    if pair is None:
+        return _Figure(None, title, "the specification reads no channel: there is "
+                                    "nothing to draw paths of")
+    traces = [decode_trace(e.trace, where=f"run {run['key']!r}: a trace") for e in evs]
+    figures.fig_paths(traces, values, regs, pair, out / f"{prefix}fig1-paths.png",
+                      f"paths in ({pair[0]}, {pair[1]}) per evaluation ({label})")
+    del traces
+    drawn = _legend([r for r in regs if r.bounds(pair[0]) and r.bounds(pair[1])])
+    return _Figure(f"{prefix}fig1-paths.png", title,
+                   f"{label}, {why}: darker blue = later evaluation, red = the "
+                   f"highest-robustness evaluation{drawn}")
+
+
+def _fig_parameters(task: Task, regs: list[Region], pair: tuple[str, str] | None,
+                    run: RunRow, evs: list[Evaluation], values: list[float], label: str,
+                    out: Path, prefix: str) -> list[_Figure]:
+    """Figs. 2 and 3, over the planes of parameters the task's parameterisation has:
+    the values at the points tried, and a GP surrogate fitted to them (a failed fit is
+    said, not raised: the rest of the report still stands)."""
+    figs: list[_Figure] = []
     shown = figures.planes(task, pair)
     title = "Fig. 2: robustness against the parameters"
     no_planes = ("the task has one parameter: no pair of parameters to plot against each "
@@ -260,35 +307,23 @@ def _paper_figures(store: Store, task: Any, runs: list[dict[str, Any]], sr: dict
     title = "Fig. 3: a GP surrogate"
     if not shown:
         figs.append(_Figure(None, title, no_planes))
+        return figs
+    try:
+        pl = figures.fig_surrogate(task, shown, np.array([e.x for e in evs]),
+                                   np.array(values), regs,
+                                   out / f"{prefix}fig3-surrogate.png",
+                                   f"GP surrogate after {len(evs)} evaluations ({label})")
+    except (Error, ArithmeticError, ValueError, RuntimeError) as exc:
+        figs.append(_Figure(None, title, f"the GP fit failed ({type(exc).__name__}: "
+                                         f"{exc})"))
     else:
-        try:
-            pl = figures.fig_surrogate(task, shown, np.array([e.x for e in evs]),
-                                       np.array(values), regs,
-                                       out / f"{prefix}fig3-surrogate.png",
-                                       f"GP surrogate after {len(evs)} evaluations ({label})")
-        except (Error, ArithmeticError, ValueError, RuntimeError) as exc:
-            figs.append(_Figure(None, title, f"the GP fit failed ({type(exc).__name__}: "
-                                             f"{exc})"))
-        else:
-            figs.append(_Figure(f"{prefix}fig3-surrogate.png", f"{title} over {pl.title}",
-                                f"a GP fitted, as BO fits one, to the {len(evs)} evaluations "
-                                f"of {label} (the run of Fig. 1): the mean of the cost and "
-                                f"its standard deviation over {pl.title} ({pl.a}, {pl.b}), "
-                                "the pair of Fig. 2 across which the mean varies most, the "
-                                "other parameters at the best evaluation; dots = "
-                                "evaluations"))
-    del evs
-
-    reach = [r for r in regs if r.reach]
-    stay = [r for r in regs if r.stay]
-    if reach:
-        figs.append(_distance_figure(store, runs, run, reach[-1], out, prefix))
-    elif stay:
-        figs.append(_distance_figure(store, runs, run, stay[-1], out, prefix))
-    else:
-        figs.append(_Figure(None, "Fig. 4: distance to a region", "the specification has no "
-                            "region to reach or stay inside (channels compared with "
-                            "constants under F, G or U)"))
+        figs.append(_Figure(f"{prefix}fig3-surrogate.png", f"{title} over {pl.title}",
+                            f"a GP fitted, as BO fits one, to the {len(evs)} evaluations "
+                            f"of {label} (the run of Fig. 1): the mean of the cost and "
+                            f"its standard deviation over {pl.title} ({pl.a}, {pl.b}), "
+                            "the pair of Fig. 2 across which the mean varies most, the "
+                            "other parameters at the best evaluation; dots = "
+                            "evaluations"))
     return figs
 
 
@@ -301,7 +336,7 @@ def _legend(shown: list[Region]) -> str:
         else ""
 
 
-def _distance_runs(runs: list[dict[str, Any]], opt: str) -> list[dict[str, Any]]:
+def _distance_runs(runs: list[RunRow], opt: str) -> list[RunRow]:
     """Fig. 4's runs: each metric's run of lowest seed under optimiser ``opt``."""
     out = []
     for metric in dict.fromkeys(r["metric"] for r in sorted(runs, key=lambda r: r["id"])):
@@ -325,7 +360,7 @@ def traced_runs(store: Store) -> set[int]:
     return keep
 
 
-def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str, Any],
+def _distance_figure(store: Store, runs: list[RunRow], chosen: RunRow,
                      target: Region, out: Path, prefix: str) -> _Figure:
     """Fig. 4, per evaluation of each metric's run (lowest seed) under the optimiser of
     ``chosen``: for a region to reach (the specification's last), the path's distance
@@ -355,7 +390,7 @@ def _distance_figure(store: Store, runs: list[dict[str, Any]], chosen: dict[str,
                    f"{opt} is the optimiser of Fig. 1); {zero}")
 
 
-def _run_figures(store: Store, runs: list[dict[str, Any]], out: Path,
+def _run_figures(store: Store, runs: list[RunRow], out: Path,
                  prefix: str) -> list[_Figure]:
     """Best so far and the ECDF of TS: figures every task has."""
     curves: dict[tuple[str, str], list[np.ndarray]] = {}
@@ -400,7 +435,7 @@ def _html_table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{th}</tr></thead><tbody>{trs}</tbody></table>"
 
 
-def _page(name: str, body: str, config: dict[str, Any], n_runs: int, table_one: str,
+def _page(name: str, body: str, config: dict[str, object], n_runs: int, table_one: str,
           registered: int) -> str:
     settings = config.get("identity", {k: v for k, v in config.items() if k != "study_toml"})
     partial = ("" if n_runs >= registered else
