@@ -43,7 +43,7 @@ from stlopt.stl.ast import (
 
 METRICS = tuple(stlopt.METRICS)
 SOUND = ("space", "time", "avg", "new")
-DIFFERENTIABLE = ("space", "lse", "smooth", "agm", "new")
+DIFFERENTIABLE = stlopt.METRICS.differentiable()
 CHANNELS = ("x", "y")
 CONSTANTS = (0.0, 1.0, -1.0, 0.5, 2.0, 0.25, 1e-12, -1e-12, 1e12, -1e12)
 VALUES = (0.0, 1.0, -1.0, 0.5, -0.5, 2.0, -2.5, 3.0, 1e-12, -1e-12, 1e12, -1e12)

@@ -24,7 +24,10 @@ from stlopt.study.runner import run_study
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 
-TEXT = TINY.replace("budget = 10", "budget = 60").replace("seeds = 2", "seeds = 3")
+# 2 metrics x 2 optimisers x 10 seeds x 60 = 2,400 evaluations: long enough for 20 stops
+TEXT = TINY.replace("budget = 10", "budget = 60").replace("seeds = 2", "seeds = 10")
+TOTAL = 2400
+STOPS = 20
 
 
 def _alive(pids: set[int]) -> list[int]:
@@ -39,11 +42,18 @@ def _alive(pids: set[int]) -> list[int]:
     return out
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C's default action, whatever the test runner inherited (a
+    shell's background job, `nohup`, starts with SIGINT ignored, and Python then keeps
+    ignoring it, as a detached study should)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(spec: Path, db: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db",
                              str(db), "--workers", "2", "--no-progress"],
                             start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
 
 
 def _wait_for_evaluations(proc: subprocess.Popen, db: Path, more_than: int) -> bool:
@@ -91,8 +101,8 @@ def test_ctrl_c_stops_the_study_at_once_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130, err
     assert gone < 1.5, f"the study took {gone:.2f} s to stop"
     assert "Traceback" not in err and "errored" not in err and "failed" not in err, err
-    found = re.search(r"interrupted: (\d+) of 720 evaluations stored, (\d+) of 12 runs "
-                      r"finished", err)
+    found = re.search(rf"interrupted: (\d+) of {TOTAL} evaluations stored, (\d+) of 40 "
+                      r"runs finished", err)
     assert found, err
     assert int(found.group(1)) == stored  # what it says is what is in the store
     assert f"run the same study on {db} again to resume" in err
@@ -103,17 +113,17 @@ def test_ctrl_c_stops_the_study_at_once_and_says_how_to_resume(tmp_path):
 def test_stopped_at_random_moments_nothing_is_written_after_and_the_resume_is_exact(
         tmp_path, clean):
     """SIGINT or SIGKILL, to the study process alone or to its whole group, at random
-    moments (some while it starts); after each stop nothing more is written, then the
-    resumed study equals an uninterrupted one, evaluation for evaluation. (The issue
-    asks for 20 stops; 6 keep the test at a few minutes on two loaded cores: the logic
-    is the same.) SIGKILL ends the process at once; the time a Ctrl-C takes is
-    measured."""
+    moments (some while it starts), 20 times; after each stop nothing more is written,
+    then the resumed study equals an uninterrupted one, evaluation for evaluation.
+    SIGKILL ends the process at once; the time a Ctrl-C takes is measured."""
     spec = tmp_path / "s.toml"
     spec.write_text(TEXT)
     db = tmp_path / "r.db"
     rng = random.Random(27)
     stops, slowest = 0, 0.0
-    for attempt in range(6):
+    for attempt in range(STOPS + 4):  # a few spare, should a start finish the study
+        if stops == STOPS:
+            break
         before = _evaluations(db) if db.exists() else 0
         proc = _start(spec, db)
         if attempt % 3 == 2:  # SIGKILL while it starts: imports, registering, spawning
@@ -122,7 +132,7 @@ def test_stopped_at_random_moments_nothing_is_written_after_and_the_resume_is_ex
             proc.communicate(timeout=300)
             break  # finished before it could be stopped
         else:
-            time.sleep(rng.uniform(0.0, 1.5))
+            time.sleep(rng.uniform(0.0, 0.5))
         if proc.poll() is not None:
             proc.communicate()
             break
@@ -132,13 +142,13 @@ def test_stopped_at_random_moments_nothing_is_written_after_and_the_resume_is_ex
         stored = _evaluations(db) if db.exists() else 0
         if how.startswith("int"):
             assert proc.returncode == 130 and "Traceback" not in err, (how, err)
-            assert f"interrupted: {stored} of 720 evaluations stored" in err, (how, err)
+            assert f"interrupted: {stored} of {TOTAL} evaluations stored" in err, (how, err)
             slowest = max(slowest, gone)
         time.sleep(0.5)
         assert (_evaluations(db) if db.exists() else 0) == stored, \
             f"written after the stop ({how})"
         stops += 1
-    assert stops >= 3, "the study finished before it could be stopped three times"
+    assert stops == STOPS, f"the study finished after {stops} stops, before {STOPS}"
     assert slowest < 1.5, f"a Ctrl-C took {slowest:.2f} s to end the study"
     final = subprocess.run([sys.executable, "-m", "stlopt.cli", "study", str(spec), "--db",
                             str(db), "--workers", "2", "--no-progress"],
