@@ -125,6 +125,21 @@ def test_optimize_with_db_and_resume(tmp_path, capsys):
     # another budget is another run: refused on the same study, never mixed into it
     assert main([*argv, "--budget", "20", "--json"]) == 1
     assert "budget: 8 -> 20" in capsys.readouterr().err
+    # stopped at its 7th evaluation (as by a crash), then resumed from the command line
+    import stlopt
+
+    def crash(ev):
+        if ev.index == 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        stlopt.optimize("src/stlopt/tasks/paper.toml", metric="smooth", optimizer="cma",
+                        seed=0, budget=20, db=db, study="longer", on_evaluation=crash)
+    from stlopt.study.store import Store
+
+    with Store(db) as store:
+        (stopped,) = store.runs(store.study_id("longer"))
+        assert len(store.evaluations(stopped["id"])) == 7
     assert main([*argv, "--budget", "20", "--json", "--study", "longer"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert len(data["values"]) == 20

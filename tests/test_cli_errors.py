@@ -218,3 +218,10 @@ def test_a_report_folder_is_made_only_inside_one_that_exists(tmp_path, capsys):
     fails(capsys, ["report", str(tmp_path / "r.db"), "-o", str(tmp_path / "no" / "such" / "rep")],
           "cannot make the folder", "does not exist")
     assert not (tmp_path / "no").exists()
+
+
+def test_an_integer_option_is_echoed_as_written(capsys):
+    err = fails(capsys, ["optimize", "obstacle", "--optimizer", "tbo", "--option", "blocks=0",
+                         "--budget", "3", "--no-progress"],
+                "parameter 'blocks' of optimizer 'tbo' must be an integer >= 1, got 0")
+    assert "got 0.0" not in err and err.count("\n") == 1

@@ -32,6 +32,17 @@ def test_a_mistyped_packaged_name_lists_the_packaged_tasks(capsys):
     assert "did you mean 'mountain-car'" in err and "packaged tasks: paper" in err
 
 
+def test_python_optimize_takes_a_packaged_name_as_the_cli_does(tmp_path):
+    by_name = stlopt.optimize("obstacle", optimizer="random", budget=3, seed=4)
+    by_task = stlopt.optimize(packaged_task("obstacle"), optimizer="random", budget=3, seed=4)
+    assert [e.params.tolist() for e in by_name.evaluations] == \
+        [e.params.tolist() for e in by_task.evaluations]
+    with pytest.raises(stlopt.Error, match="did you mean 'mountain-car'"):
+        stlopt.optimize("mountain-cat")
+    with pytest.raises(TypeError, match="got int"):
+        stlopt.optimize(3)
+
+
 def test_optimize_defaults_to_the_metric_of_eval_and_monitor():
     parser = build_parser()
     defaults = {c: parser.parse_args([c, *args]).metric for c, args in

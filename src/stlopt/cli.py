@@ -15,12 +15,19 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import METRICS, Error, Trace, parse, robustness, satisfied
 from .stl.transforms import horizon
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from .logs.csvlog import CsvRows
+    from .stl import Formula
+    from .study.run import Evaluation
 
 __all__ = ["main", "COMMANDS"]
 
@@ -86,15 +93,19 @@ def _output(path: str, *, folder: bool = False) -> Path:
     return out
 
 
-def _parse_params(items: Sequence[str]) -> dict[str, Any]:
-    params: dict[str, Any] = {}
+def _parse_params(items: Sequence[str]) -> dict[str, object]:
+    params: dict[str, object] = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise UsageError(f"--param takes NAME=VALUE, got {item!r}")
-        try:
-            params[key.strip()] = float(value)
-        except ValueError:
+        for kind in (int, float):  # "0" is an integer (an error then echoes 0, not 0.0)
+            try:
+                params[key.strip()] = kind(value)
+                break
+            except ValueError:
+                continue
+        else:
             params[key.strip()] = value.strip()
     return params
 
@@ -122,7 +133,7 @@ def _metric_names(metric: str) -> list[str]:
     return [metric]
 
 
-def _fmt(value: Any) -> str:
+def _fmt(value: object) -> str:
     if isinstance(value, bool | np.bool_):
         return "yes" if value else "no"
     if isinstance(value, float | np.floating):
@@ -130,13 +141,13 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     from .tables import render
 
     return render(headers, [[_fmt(c) for c in r] for r in rows])
 
 
-def _jsonable(value: Any) -> Any:
+def _jsonable(value: object) -> object:
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -191,7 +202,7 @@ def _eval_args(p: argparse.ArgumentParser) -> None:
                    "already there")
 
 
-def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
+def _eval_run(args: argparse.Namespace) -> dict[str, object]:
     import glob
 
     from .logs.bags import is_bag
@@ -215,6 +226,13 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         return _eval_log(args, formula, text, source)
     if args.channel or args.stamp != "log":
         raise UsageError("--channel and --stamp are for bags; the log is not a bag")
+    return _eval_csv(args, formula, text, source)
+
+
+def _eval_csv(args: argparse.Namespace, formula: Formula, text: str, source: str
+              ) -> dict[str, object]:
+    """One CSV log read whole into a `Trace`: the value at ``--at`` (default t0) under
+    each metric, or with ``--at all`` the robustness signal as CSV."""
     trace = Trace.from_csv(args.trace, time_column=args.time_column, resample=args.resample,
                            bounds=_parse_bounds(args.bounds))
     params = _parse_params(args.param)
@@ -225,20 +243,11 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
     if len(names) > 1 and stray:
         raise UsageError(f"no metric takes the parameter(s) {', '.join(stray)}"
                          f"; parameters: {', '.join(sorted(known)) or 'none'}")
-    single = len(names) == 1
-    at: float | str | None = args.at
-    if at is not None and at != "all":
-        try:
-            at = float(at)
-            if not math.isfinite(at):
-                raise ValueError
-        except ValueError:
-            raise UsageError(f"--at takes a finite time in seconds or 'all', got "
-                             f"{args.at!r}") from None
+    at = _parse_at(args.at)
     if args.out and at != "all":
         raise UsageError("--out writes the robustness signal: use it with --at all")
     out_path = _output(args.out) if args.out else None
-    result: dict[str, Any] = {
+    result: dict[str, object] = {
         "spec": source if source != "spec" else text,
         "trace": args.trace,
         "samples": trace.T,
@@ -247,42 +256,9 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
         "metrics": {},
     }
     if at == "all":
-        sat = satisfied(formula, trace, at="all")
-        columns = {"t": trace.t}
-        complete = None
-        for name in names:
-            try:
-                sig = robustness(formula, trace, name, at="all",
-                                 **_params_for(name, params, single))
-            except Error as exc:
-                if single:
-                    raise
-                result["metrics"][name] = {"min": None, "max": None, "n/a": _na(name, exc)}
-                continue
-            columns[name] = np.asarray(sig.values)
-            complete = sig.complete
-            result["metrics"][name] = {"min": float(np.min(sig.values)),
-                                       "max": float(np.max(sig.values))}
-        columns["satisfied"] = np.asarray(sat.values).astype(int)
-        if complete is None:
-            raise UsageError("no metric could score this trace")
-        columns["complete"] = complete.astype(int)
-        csv_text = _csv(columns, step=trace.dt)
-        if out_path is not None:
-            out_path.write_text(csv_text)
-            result["out"] = args.out
-        else:
-            result["csv"] = csv_text
-        result["complete_samples"] = int(complete.sum())
-        clipped = trace.T - result["complete_samples"]
-        if clipped and any(not np.all(np.isfinite(c)) for c in columns.values()):
-            result["note"] = (f"the last {clipped} samples have complete=0: their windows reach "
-                              "past the trace end and are cut there; -inf is the value of an "
-                              "empty F or U window, +inf of an empty G or R window")
-            if out_path is None and not args.json:  # stdout stays CSV
-                print(f"stlopt: note: {result['note']}", file=sys.stderr)
-        return result
+        return _eval_csv_signal(args, formula, trace, names, params, out_path, result)
     result["satisfied"] = bool(satisfied(formula, trace, at=at))
+    single = len(names) == 1
     for name in names:
         own = _params_for(name, params, single)
         try:
@@ -294,6 +270,65 @@ def _eval_run(args: argparse.Namespace) -> dict[str, Any]:
             continue
         result["metrics"][name] = {"robustness": float(value),
                                    "params": METRICS[name].resolve_params(own)}
+    return result
+
+
+def _parse_at(text: str | None) -> float | str | None:
+    """``--at``: None (the trace's t0), ``"all"`` (the signal) or a finite time; parsed
+    before any work so that a typo is the error, not a later evaluation's."""
+    if text is None or text == "all":
+        return text
+    try:
+        at = float(text)
+        if not math.isfinite(at):
+            raise ValueError
+    except ValueError:
+        raise UsageError(f"--at takes a finite time in seconds or 'all', got "
+                         f"{text!r}") from None
+    return at
+
+
+def _eval_csv_signal(args: argparse.Namespace, formula: Formula, trace: Trace,
+                     names: list[str], params: dict[str, object], out_path: Path | None,
+                     result: dict[str, object]) -> dict[str, object]:
+    """``--at all`` on a CSV log: one column per metric (with ``--metric all``, a metric
+    that cannot score is a note in the result, not an error), ``satisfied`` and
+    ``complete``, written to ``--out`` or returned as the result's ``csv``."""
+    single = len(names) == 1
+    sat = satisfied(formula, trace, at="all")
+    columns = {"t": trace.t}
+    complete = None
+    for name in names:
+        try:
+            sig = robustness(formula, trace, name, at="all",
+                             **_params_for(name, params, single))
+        except Error as exc:
+            if single:
+                raise
+            result["metrics"][name] = {"min": None, "max": None, "n/a": _na(name, exc)}
+            continue
+        columns[name] = np.asarray(sig.values)
+        complete = sig.complete
+        result["metrics"][name] = {"min": float(np.min(sig.values)),
+                                   "max": float(np.max(sig.values))}
+    columns["satisfied"] = np.asarray(sat.values).astype(int)
+    if complete is None:
+        raise UsageError("no metric could score this trace")
+    columns["complete"] = complete.astype(int)
+    csv_text = _csv(columns, step=trace.dt)
+    if out_path is not None:
+        out_path.write_text(csv_text)
+        result["out"] = args.out
+    else:
+        result["csv"] = csv_text
+    result["complete_samples"] = int(complete.sum())
+    clipped = trace.T - result["complete_samples"]
+    if clipped and any(not np.all(np.isfinite(c)) for c in columns.values()):
+        result["note"] = (f"the last {clipped} samples have complete=0: their windows reach "
+                          "past the trace end and are cut there; -inf is the value of an "
+                          "empty F or U window, +inf of an empty G or R window")
+        if out_path is None and not args.json:  # stdout stays CSV
+            print(f"stlopt: note: {result['note']}", file=sys.stderr)
     return result
 
 
@@ -323,9 +358,9 @@ def _interpolation(text: str | None) -> str | dict[str, str] | None:
     return out["*"] if list(out) == ["*"] else out
 
 
-def _log_options(args: argparse.Namespace) -> dict[str, Any]:
+def _log_options(args: argparse.Namespace) -> dict[str, object]:
     """`stlopt.logs.evaluate_file`'s options from the command line."""
-    opts: dict[str, Any] = {"interpolation": _interpolation(args.interpolation),
+    opts: dict[str, object] = {"interpolation": _interpolation(args.interpolation),
                             "time_column": args.time_column}
     if args.channel:
         opts["fields"] = _channel_map(args.channel)
@@ -340,8 +375,8 @@ def _log_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
-def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
-              ) -> dict[str, Any]:
+def _eval_log(args: argparse.Namespace, formula: Formula, text: str, source: str
+              ) -> dict[str, object]:
     """One log read by `stlopt.logs` (npy / Parquet in chunks, bags and ``--interpolation``
     in dense time): the JSON of a CSV's ``eval``, plus the extremes over the log."""
     from .logs import evaluate_file, evaluate_log
@@ -378,7 +413,7 @@ def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
         raise UsageError("--at on a .npy or Parquet log: the value is at the first sample, "
                          "with the extremes over the log; --at all --out FILE.npy writes "
                          "the signal")
-    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+    result: dict[str, object] = {"spec": source if source != "spec" else text,
                               "trace": args.trace, "metrics": {}}
     first = None
     for name in names:
@@ -404,8 +439,8 @@ def _eval_log(args: argparse.Namespace, formula: Any, text: str, source: str
     return result
 
 
-def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: str,
-                   names: list[str], opts: dict[str, Any]) -> dict[str, Any]:
+def _eval_dense_at(args: argparse.Namespace, formula: Formula, text: str, source: str,
+                   names: list[str], opts: dict[str, object]) -> dict[str, object]:
     """``--at T`` / ``--at all`` in dense time: the value at T, or the signal's breakpoints
     as CSV (held: the value from each time to the next; linear: the vertices)."""
     from .logs import Log
@@ -420,7 +455,7 @@ def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: st
     log = Log.read(args.trace, time_column=args.time_column,
                    names=sorted(channels(formula)), fields=opts.get("fields"),
                    stamp=opts.get("stamp", "log"))
-    result: dict[str, Any] = {"spec": source if source != "spec" else text,
+    result: dict[str, object] = {"spec": source if source != "spec" else text,
                               "trace": args.trace, "horizon": horizon(formula),
                               "interpolation": interpolation_text(kind)}
     if args.at != "all":
@@ -451,8 +486,8 @@ def _eval_dense_at(args: argparse.Namespace, formula: Any, text: str, source: st
     return result
 
 
-def _eval_many(args: argparse.Namespace, formula: Any, text: str, source: str
-               ) -> dict[str, Any]:
+def _eval_many(args: argparse.Namespace, formula: Formula, text: str, source: str
+               ) -> dict[str, object]:
     from .logs import evaluate_logs
 
     for flag, value in (("--at", args.at), ("--out", args.out),
@@ -483,7 +518,7 @@ def _na(metric: str, exc: Error) -> str:
     return f"n/a: {text}"
 
 
-def _params_for(name: str, params: dict[str, Any], single: bool) -> dict[str, Any]:
+def _params_for(name: str, params: dict[str, object], single: bool) -> dict[str, object]:
     """A single metric gets every parameter (so a wrong one is an error naming it);
     with --metric all, each metric takes only the parameters it knows."""
     if single:
@@ -510,7 +545,7 @@ def _when(t: float | None) -> str | None:
     return None if t is None else f"{t:.15g}"
 
 
-def _eval_show(result: dict[str, Any]) -> str:
+def _eval_show(result: dict[str, object]) -> str:
     if "logs" in result:
         rows = [[r["log"], r["samples"], r["robustness"], r["satisfied"], r["min"],
                  _when(r["t_min"]), r["error"] or ""] for r in result["logs"]]
@@ -579,7 +614,7 @@ _TASK_HELP = ("a packaged task by name (paper, obstacle, mountain-car, ...: "
               "stlopt.tasks.packaged_tasks()) or a task file (TOML)")
 
 
-def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
+def _simulate_run(args: argparse.Namespace) -> dict[str, object]:
     import time as _time
 
     from .scoring import score
@@ -607,7 +642,7 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     start = _time.perf_counter()
     trace = env.run(params, seed=args.seed)
     sim_seconds = _time.perf_counter() - start
-    result: dict[str, Any] = {
+    result: dict[str, object] = {
         "task": task.name, "environment": env.name,
         "params": dict(zip(task.param_names, map(float, params), strict=True)),
         "seed": args.seed, "samples": trace.T, "duration": trace.t_end,
@@ -641,7 +676,7 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-def _simulate_show(result: dict[str, Any]) -> str:
+def _simulate_show(result: dict[str, object]) -> str:
     params = ", ".join(f"{k}={v:g}" for k, v in result["params"].items())
     rows = [(m, v) for m, v in result["metrics"].items()]
     lines = [f"{result['task']} on {result['environment']}: {params}",
@@ -678,7 +713,7 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
+def _optimize_run(args: argparse.Namespace) -> dict[str, object]:
     from .study.run import RunConfig, check_config, check_seed, run_optimization
     from .study.runner import single_thread
     from .tasks import task_from_ref
@@ -697,16 +732,16 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--threads must be at least 1, got {args.threads}")
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
     check_config(spec)  # bad options, metric parameters: one line, before the progress bar
-    bars: list[Any] = []
+    bars: list[tqdm] = []
     state = {"best": -math.inf, "sat": False}
 
-    def before(done: list[Any]) -> None:  # the stored evaluations of a resumed run
+    def before(done: list[Evaluation]) -> None:  # the stored evaluations of a resumed run
         state["best"] = max((e.value for e in done), default=-math.inf)
         state["sat"] = any(e.satisfied for e in done)
         bars.append(_progress(args.budget, initial=len(done),
                               disable=args.no_progress or args.json))
 
-    def seen(ev: Any) -> None:
+    def seen(ev: Evaluation) -> None:
         state["best"] = max(state["best"], ev.value)
         state["sat"] = state["sat"] or ev.satisfied
         sat = "yes" if state["sat"] else "no"
@@ -741,14 +776,14 @@ def _optimize_run(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _progress(total: int, *, initial: int, disable: bool) -> Any:
+def _progress(total: int, *, initial: int, disable: bool) -> tqdm:
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, disable=disable, unit="eval", file=sys.stderr,
                 dynamic_ncols=True, desc="optimize")
 
 
-def _optimize_show(r: dict[str, Any]) -> str:
+def _optimize_show(r: dict[str, object]) -> str:
     params = ", ".join(f"{k}={v:.4g}" for k, v in r["best_params"].items())
     ts = r["TS"] if r["TS"] is not None else "fail"
     choice = r["optimizer_choice"]
@@ -779,7 +814,7 @@ def _study_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _study_run(args: argparse.Namespace) -> dict[str, Any]:
+def _study_run(args: argparse.Namespace) -> dict[str, object]:
     from .study.config import load_study
     from .study.runner import run_study
     from .study.store import Store
@@ -805,7 +840,7 @@ def _study_run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-def _study_show(r: dict[str, Any]) -> str:
+def _study_show(r: dict[str, object]) -> str:
     lines = [f"study {r['study']}: {r['runs']} runs ({r['resumed_from']} already done) in "
              f"{r['wall_time']:.1f} s, stored in {r['db']}", "", r["table"]]
     if r["failed"]:
@@ -832,7 +867,7 @@ def _summary_args(p: argparse.ArgumentParser) -> None:
                    "optimiser), a column per metric, each cell 'SR (median TS)'")
 
 
-def _summary_run(args: argparse.Namespace) -> dict[str, Any]:
+def _summary_run(args: argparse.Namespace) -> dict[str, object]:
     from .study.store import Store
     from .study.summary import format_cross_task, format_summary, summarize
 
@@ -881,7 +916,7 @@ def _report_args(p: argparse.ArgumentParser) -> None:
                    help="the measured Table I (stlopt properties --out FILE)")
 
 
-def _report_run(args: argparse.Namespace) -> dict[str, Any]:
+def _report_run(args: argparse.Namespace) -> dict[str, object]:
     from .report.html import write_report
 
     out = _output(args.out, folder=True)
@@ -895,7 +930,7 @@ def _report_run(args: argparse.Namespace) -> dict[str, Any]:
             "left_out": [{"figure": f, "why": why} for f, why in left_out]}
 
 
-def _report_show(r: dict[str, Any]) -> str:
+def _report_show(r: dict[str, object]) -> str:
     """The files written, and each figure left out with why (the page says it too)."""
     return "\n".join([f"wrote {r['index']} ({len(r['files'])} files)",
                       *(f"not drawn: {x['figure']}: {x['why']}" for x in r["left_out"])])
@@ -913,7 +948,7 @@ def _properties_args(p: argparse.ArgumentParser) -> None:
                    "(stlopt report --properties reads it)")
 
 
-def _properties_run(args: argparse.Namespace) -> dict[str, Any]:
+def _properties_run(args: argparse.Namespace) -> dict[str, object]:
     from .properties.audit import audit
     from .properties.table import counterexamples, format_table
 
@@ -953,7 +988,7 @@ def _export_args(p: argparse.ArgumentParser) -> None:
                    "not to resume")
 
 
-def _export_run(args: argparse.Namespace) -> dict[str, Any]:
+def _export_run(args: argparse.Namespace) -> dict[str, object]:
     from .study.store import Store
 
     with Store(args.db, readonly=True) as store:
@@ -972,7 +1007,7 @@ def _export_run(args: argparse.Namespace) -> dict[str, Any]:
         {"name": s["name"], "runs": s.get("states", {})} for s in studies]}
 
 
-def _export_show(r: dict[str, Any]) -> str:
+def _export_show(r: dict[str, object]) -> str:
     lines = [f"wrote {r['out']}"]
     for s in r["studies"]:
         states = ", ".join(f"{n} {k}" for k, n in sorted(s["runs"].items())) or "no runs"
@@ -1002,7 +1037,7 @@ def _monitor_args(p: argparse.ArgumentParser) -> None:
                    help="read samples from this file instead of standard input")
 
 
-def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
+def _monitor_run(args: argparse.Namespace) -> dict[str, object]:
     """Reads CSV lines (a header first) and writes ``t,value`` lines as each value
     becomes known, flushing each: usable at the end of a pipe from a running robot.
     The rows are read by `logs.csvlog.CsvRows`, the reader of ``eval``; the monitor gets
@@ -1025,8 +1060,9 @@ def _monitor_run(args: argparse.Namespace) -> dict[str, Any]:
             stream.close()
 
 
-def _monitor_rows(rows: Any, args: argparse.Namespace, formula: Any, params: dict[str, Any],
-                  bounds: dict[str, tuple[float, float]]) -> dict[str, Any]:
+def _monitor_rows(rows: CsvRows, args: argparse.Namespace, formula: Formula,
+                  params: dict[str, object],
+                  bounds: dict[str, tuple[float, float]]) -> dict[str, object]:
     from .logs.csvlog import time_text
     from .monitor import Monitor, MonitorError
 
@@ -1088,7 +1124,7 @@ def _episodes_args(p: argparse.ArgumentParser) -> None:
     pass
 
 
-def _episodes_run(args: argparse.Namespace) -> dict[str, Any]:
+def _episodes_run(args: argparse.Namespace) -> dict[str, object]:
     from .episodes import paper_episodes
 
     if args.command == "demo":
@@ -1097,7 +1133,7 @@ def _episodes_run(args: argparse.Namespace) -> dict[str, Any]:
     return paper_episodes()
 
 
-def _episodes_show(result: dict[str, Any]) -> str:
+def _episodes_show(result: dict[str, object]) -> str:
     headers = ["metric", *result["traces"]]
     rows = [(m, *vals) for m, vals in result["table"].items()]
     rows.append(("satisfied", *result["satisfied"]))
@@ -1107,8 +1143,8 @@ def _episodes_show(result: dict[str, Any]) -> str:
 
 # ------------------------------------------------------------------- table
 Command = tuple[str, Callable[[argparse.ArgumentParser], None],
-                Callable[[argparse.Namespace], dict[str, Any]],
-                Callable[[dict[str, Any]], str]]
+                Callable[[argparse.Namespace], dict[str, object]],
+                Callable[[dict[str, object]], str]]
 
 COMMANDS: dict[str, Command] = {
     "eval": ("evaluate a specification on a trace", _eval_args, _eval_run, _eval_show),
@@ -1172,7 +1208,7 @@ def _warning_once() -> Callable[..., None]:
     left: a monitor re-evaluates every chunk, and printed it hundreds of times)."""
     seen: set[tuple[str, str]] = set()
 
-    def show(message: Any, category: type, *_: Any, **__: Any) -> None:
+    def show(message: Warning | str, category: type, *_: object, **__: object) -> None:
         keys = {(category.__name__, k) for k in getattr(message, "keys", (str(message),))}
         if keys - seen:
             seen.update(keys)

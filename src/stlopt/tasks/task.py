@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from functools import partial
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,12 +29,21 @@ from ..stl import ast as _ast
 from ..stl.transforms import channels as formula_channels
 from ..trace import Trace
 from .parameterization import (
+    PARAMETERIZATIONS,
     Identity,
     Parameterization,
     ParameterizationError,
     default_parameterization,
     parameterization_from_table,
 )
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..envs.base import Environment
+    from ..envs.registry import EnvInfo
+    from ..semantics.backend import Array
+    from .parameterization import EnvInputs
 
 __all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "load_task", "paper_task",
            "packaged_task", "packaged_tasks", "task_from_ref",
@@ -94,31 +103,31 @@ class Task:
     upper: np.ndarray
     nominal: np.ndarray
     environment: str
-    env_settings: Mapping[str, Mapping[str, Any]]
+    env_settings: Mapping[str, Mapping[str, object]]
     channel_bounds: Mapping[str, tuple[float, float]]
-    metric_params: Mapping[str, Mapping[str, Any]]
+    metric_params: Mapping[str, Mapping[str, object]]
     description: str
     source: str
     text: str | None  # the task file's text: part of every run's identity
     parameterization: Parameterization
     satisfying: Mapping[str, float] | None  # a parameter set known to satisfy the spec
-    simulator: Any  # the EnvInfo of a Python task's own simulator (None: the registry's)
+    simulator: EnvInfo | None  # the EnvInfo of a Python task's own simulator (None: the registry's)
 
     def __init__(
         self,
         spec: str | Formula,
-        parameters: Sequence[Any],
-        simulate: Callable[..., Any] | None = None,
+        parameters: Sequence[Parameter | Sequence[object] | Mapping[str, object]],
+        simulate: Callable[..., object] | None = None,
         *,
-        simulate_batch: Callable[..., Any] | None = None,
+        simulate_batch: Callable[..., object] | None = None,
         dt: float | None = None,
         channels: Sequence[str] | None = None,
         name: str | None = None,
         environment: str | None = None,
-        parameterization: Parameterization | Mapping[str, Any] | None = None,
+        parameterization: Parameterization | Mapping[str, object] | None = None,
         channel_bounds: Mapping[str, Sequence[float]] | None = None,
-        env_settings: Mapping[str, Mapping[str, Any]] | None = None,
-        metric_params: Mapping[str, Mapping[str, Any]] | None = None,
+        env_settings: Mapping[str, Mapping[str, object]] | None = None,
+        metric_params: Mapping[str, Mapping[str, object]] | None = None,
         satisfying: Mapping[str, float] | None = None,
         description: str = "",
         source: str = "<python>",
@@ -136,18 +145,8 @@ class Task:
                     and name.lower() not in _GENERIC_NAMES else "task")
         put("name", _text(name, "name", fail))
         put("description", description)
-        if isinstance(spec, str):
-            try:
-                formula = parse(spec, source=f"{source}: task.spec")
-            except SpecError as exc:
-                raise TaskError(str(exc)) from None
-            put("spec", spec)
-        elif isinstance(spec, _FORMULA_TYPES):
-            formula = spec
-            put("spec", str(spec))
-        else:
-            raise fail("spec", f"expected specification text or a parsed formula, got "
-                               f"{type(spec).__name__}")
+        spec_text, formula = _formula(spec, source, fail)
+        put("spec", spec_text)
         put("formula", formula)
         names, lower, upper, nominal = _parameters(parameters, fail)
         put("param_names", names)
@@ -174,65 +173,11 @@ class Task:
             environment = "planar" if environment is None else environment
         put("simulator", info)
         put("environment", _text(environment, "environment", fail))
-        detached = info is None and environment.startswith(PYTHON_ENV)
-        env_info = info
-        if env_info is None and not detached:
-            if ":" not in environment and environment not in ENVIRONMENTS:
-                hint = did_you_mean(environment, ENVIRONMENTS)
-                raise fail("task.environment", f"unknown environment {environment!r}{hint}; "
-                                               f"expected one of {', '.join(ENVIRONMENTS)}")
-            try:
-                env_info = ENVIRONMENTS[environment]
-            except Error as exc:
-                raise fail("task.environment", str(exc)) from None
-
-        settings = {k: dict(v) for k, v in (env_settings or {}).items()}
-        for k, table in settings.items():
-            if k == environment and info is not None:
-                raise fail(f"environments.{k}", "a simulate= function takes no settings")
-            if k not in ENVIRONMENTS:
-                raise fail("environments", f"{k}: unknown environment"
-                                           f"{did_you_mean(k, ENVIRONMENTS)}; expected one of "
-                                           f"{', '.join(ENVIRONMENTS)}")
-            try:
-                ENVIRONMENTS[k].resolve_settings(table)
-            except Error as exc:
-                raise fail(f"environments.{k}", str(exc)) from None
-        put("env_settings", settings)
-
-        if parameterization is None and env_info is not None:
-            try:
-                parameterization = default_parameterization(env_info.inputs, names)
-            except ParameterizationError as exc:
-                raise fail("parameter", str(exc)) from None
-        elif isinstance(parameterization, Mapping):
-            try:
-                parameterization = parameterization_from_table(parameterization, names)
-            except ParameterizationError as exc:
-                raise fail("parameterization", str(exc)) from None
-        if parameterization is None:  # a detached Python task read back from a store
-            parameterization = Identity(names)
-        try:
-            parameterization.check(names)
-        except ParameterizationError as exc:
-            raise fail("parameterization", str(exc)) from None
-        put("parameterization", parameterization)
-
-        from ..semantics.registry import METRICS
-
-        params: dict[str, dict[str, Any]] = {}
-        for m, table in (metric_params or {}).items():
-            if m not in METRICS:
-                raise fail(f"metrics.{m}", f"unknown metric{did_you_mean(m, METRICS)}; "
-                                           f"metrics: {', '.join(METRICS)}")
-            if not isinstance(table, Mapping):
-                raise fail(f"metrics.{m}", "expected a table of parameters")
-            try:
-                METRICS[m].resolve_params(table)
-            except Error as exc:
-                raise fail(f"metrics.{m}", str(exc)) from None
-            params[m] = dict(table)
-        put("metric_params", params)
+        env_info = info if info is not None else _registered_env(environment, fail)
+        put("env_settings", _env_settings(env_settings or {}, environment, info, fail))
+        put("parameterization", _resolve_parameterization(parameterization, env_info,
+                                                          names, fail))
+        put("metric_params", _metric_params(metric_params or {}, fail))
         put("text", text if text is not None else
             (_python_text(self, simulate, simulate_batch, dt, version) if info is not None
              else None))
@@ -267,11 +212,11 @@ class Task:
         """The environments the task is made for: its own and those it has settings for."""
         return tuple(dict.fromkeys((self.environment, *self.env_settings)))
 
-    def from_unit(self, u: Any) -> np.ndarray:
+    def from_unit(self, u: ArrayLike) -> np.ndarray:
         """Unit-box points (``... x P``) to physical parameters."""
         return self.lower + np.asarray(u, dtype=float) * (self.upper - self.lower)
 
-    def to_unit(self, params: Any) -> np.ndarray:
+    def to_unit(self, params: ArrayLike) -> np.ndarray:
         return (np.asarray(params, dtype=float) - self.lower) / (self.upper - self.lower)
 
     def params_from(self, values: Mapping[str, float]) -> np.ndarray:
@@ -307,7 +252,7 @@ class Task:
             raise TaskError(f"{self.source}: environments.{name}: {exc}") from None
         return TaskEnv(env, self, info)
 
-    def env_info(self, name: str | None = None) -> Any:
+    def env_info(self, name: str | None = None) -> EnvInfo:
         """The registry entry of environment ``name`` (default: the task's), checked
         against the task: it must take the task's inputs and produce its channels."""
         name = name or self.environment
@@ -326,7 +271,7 @@ class Task:
             raise TaskError(f"{self.source}: {problem[1]}")
         return info
 
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> dict[str, object]:
         """Parameters and parameterisation, by name (for summaries and exports)."""
         return {"name": self.name, "spec": self.spec, "environment": self.environment,
                 "parameters": [{"name": n, "lower": float(lo), "upper": float(hi),
@@ -341,21 +286,21 @@ class TaskEnv:
     parameterisation turns it into the environment's input. Other attributes are the
     environment's."""
 
-    def __init__(self, env: Any, task: Task, info: Any) -> None:
+    def __init__(self, env: Environment, task: Task, info: EnvInfo) -> None:
         self.env, self.task, self.info = env, task, info
         self.name = info.name  # the registry's name: a plug-in need not carry one
         self.channels = info.channels_with(task.env_settings.get(info.name, {}))
 
-    def __getattr__(self, name: str) -> Any:
+    def __getattr__(self, name: str) -> Any:  # whatever the environment has
         return getattr(self.env, name)
 
     def __repr__(self) -> str:
         return f"TaskEnv({self.env!r}, task={self.task.name!r})"
 
-    def inputs(self, params: Any) -> Any:
+    def inputs(self, params: Array) -> EnvInputs:
         return self.task.parameterization(params, self.task.param_names)
 
-    def run(self, params: Any, seed: int | None = None) -> Trace:
+    def run(self, params: Array, seed: int | None = None) -> Trace:
         try:
             out = self.env.run(self.inputs(params), seed=seed)
         except Exception as exc:  # the plug-in's own error: say whose (the CLI's message)
@@ -373,7 +318,7 @@ class TaskEnv:
             trace.bounds = {**trace.bounds, **missing}
         return trace
 
-    def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+    def run_batch(self, params: Array, seed: int | None = None) -> Trace:
         run_batch = getattr(self.env, "run_batch", None)
         if run_batch is None:  # a plug-in without batching: its episodes one by one
             from ..trace import stack_traces
@@ -381,26 +326,124 @@ class TaskEnv:
             return stack_traces([self.run(p, seed=seed) for p in params])
         return self._bounded(_as_trace(run_batch(self.inputs(params), seed=seed), self.info))
 
-    def render(self, params: Any, path: Any, **kwargs: Any) -> Any:
+    def render(self, params: Array, path: str | Path, **kwargs: object) -> object:
         return self.env.render(self.inputs(params), path, **kwargs)
 
-    def tracking_error(self, params: Any) -> float:
+    def tracking_error(self, params: Array) -> float:
         return self.env.tracking_error(self.inputs(params))
 
 
-def _as_trace(out: Any, info: Any) -> Trace:
+# The steps of `Task.__init__`, each checking one part of the task and raising through
+# ``fail`` (the task's source and the key, so that a bad task file names where it is).
+Fail = Callable[[str, str], TaskError]
+
+
+def _formula(spec: object, source: str, fail: Fail) -> tuple[str, Formula]:
+    """The specification's text and formula, from text (parsed, a syntax error naming
+    the task's source) or from a formula already parsed."""
+    if isinstance(spec, str):
+        try:
+            formula = parse(spec, source=f"{source}: task.spec")
+        except SpecError as exc:
+            raise TaskError(str(exc)) from None
+        return spec, formula
+    if isinstance(spec, _FORMULA_TYPES):
+        return str(spec), spec
+    raise fail("spec", f"expected specification text or a parsed formula, got "
+                       f"{type(spec).__name__}")
+
+
+def _registered_env(environment: str, fail: Fail) -> EnvInfo | None:
+    """The registry entry of the task's environment; None for a Python task read back
+    from a store (its simulator, a function, is not registered: the task is detached)."""
+    if environment.startswith(PYTHON_ENV):
+        return None
+    if ":" not in environment and environment not in ENVIRONMENTS:
+        hint = did_you_mean(environment, ENVIRONMENTS)
+        raise fail("task.environment", f"unknown environment {environment!r}{hint}; "
+                                       f"expected one of {', '.join(ENVIRONMENTS)}")
+    try:
+        return ENVIRONMENTS[environment]
+    except Error as exc:
+        raise fail("task.environment", str(exc)) from None
+
+
+def _env_settings(env_settings: Mapping[str, Mapping[str, object]], environment: str,
+                  info: EnvInfo | None, fail: Fail) -> dict[str, dict[str, object]]:
+    """Each environment's settings table, checked now by its entry (a typo in a task
+    file is an error at load, not at the first run on that environment)."""
+    settings = {k: dict(v) for k, v in env_settings.items()}
+    for k, table in settings.items():
+        if k == environment and info is not None:
+            raise fail(f"environments.{k}", "a simulate= function takes no settings")
+        if k not in ENVIRONMENTS:
+            raise fail("environments", f"{k}: unknown environment"
+                                       f"{did_you_mean(k, ENVIRONMENTS)}; expected one of "
+                                       f"{', '.join(ENVIRONMENTS)}")
+        try:
+            ENVIRONMENTS[k].resolve_settings(table)
+        except Error as exc:
+            raise fail(f"environments.{k}", str(exc)) from None
+    return settings
+
+
+def _resolve_parameterization(parameterization: Parameterization | Mapping[str, object] | None,
+                              env_info: EnvInfo | None, names: tuple[str, ...],
+                              fail: Fail) -> Parameterization:
+    """The task's parameterisation: as given, read from its table, or the default of
+    the environment's inputs; checked against the parameter names."""
+    if parameterization is None and env_info is not None:
+        try:
+            parameterization = default_parameterization(env_info.inputs, names)
+        except ParameterizationError as exc:
+            raise fail("parameter", str(exc)) from None
+    elif isinstance(parameterization, Mapping):
+        try:
+            parameterization = parameterization_from_table(parameterization, names)
+        except ParameterizationError as exc:
+            raise fail("parameterization", str(exc)) from None
+    if parameterization is None:  # a detached Python task read back from a store
+        parameterization = Identity(names)
+    try:
+        parameterization.check(names)
+    except ParameterizationError as exc:
+        raise fail("parameterization", str(exc)) from None
+    return parameterization
+
+
+def _metric_params(metric_params: Mapping[str, Mapping[str, object]], fail: Fail
+                   ) -> dict[str, dict[str, object]]:
+    """Each metric's parameter table, checked by the metric's entry at load."""
+    from ..semantics.registry import METRICS
+
+    params: dict[str, dict[str, object]] = {}
+    for m, table in metric_params.items():
+        if m not in METRICS:
+            raise fail(f"metrics.{m}", f"unknown metric{did_you_mean(m, METRICS)}; "
+                                       f"metrics: {', '.join(METRICS)}")
+        if not isinstance(table, Mapping):
+            raise fail(f"metrics.{m}", "expected a table of parameters")
+        try:
+            METRICS[m].resolve_params(table)
+        except Error as exc:
+            raise fail(f"metrics.{m}", str(exc)) from None
+        params[m] = dict(table)
+    return params
+
+
+def _as_trace(out: object, info: EnvInfo) -> Trace:
     if isinstance(out, Trace):
         return out
     raise TaskError(f"environment {info.name!r} returned {type(out).__name__}, not a Trace")
 
 
-def _text(value: Any, key: str, fail: Callable[[str, str], TaskError]) -> str:
+def _text(value: object, key: str, fail: Fail) -> str:
     if not isinstance(value, str) or not value:
         raise fail(key, f"expected a non-empty string, got {value!r}")
     return value
 
 
-def _parameters(parameters: Sequence[Any], fail: Callable[[str, str], TaskError]
+def _parameters(parameters: Sequence[object], fail: Fail
                 ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     """Parameters as `Parameter`, ``(name, lower, upper[, nominal])`` or a mapping."""
     if isinstance(parameters, str | Mapping) or not isinstance(parameters, Sequence) \
@@ -450,7 +493,7 @@ def _parameters(parameters: Sequence[Any], fail: Callable[[str, str], TaskError]
     return tuple(names), np.array(lower), np.array(upper), np.array(nominal)
 
 
-def _channel_bounds(bounds: Mapping[str, Any], fail: Callable[[str, str], TaskError]
+def _channel_bounds(bounds: Mapping[str, object], fail: Fail
                     ) -> dict[str, tuple[float, float]]:
     out = {}
     for ch, rng in bounds.items():
@@ -464,34 +507,40 @@ def _channel_bounds(bounds: Mapping[str, Any], fail: Callable[[str, str], TaskEr
     return out
 
 
-def _mismatch(info: Any, task: Task) -> tuple[str, str] | None:
+def _mismatch(info: EnvInfo, task: Task) -> tuple[str, str] | None:
     """(key, why) a task cannot run on ``info``, or None."""
     p = task.parameterization
+    if p.kind not in PARAMETERIZATIONS:
+        return ("parameterization", f"kind {p.kind!r} is not a registered parameterization "
+                                    f"({', '.join(PARAMETERIZATIONS)}): register a "
+                                    "ParameterizationInfo for it")
+    feeds = PARAMETERIZATIONS[p.kind].feeds
+    if feeds != info.inputs:
+        able = [k for k, e in PARAMETERIZATIONS.items() if e.feeds == info.inputs]
+        what = "follows waypoints" if info.inputs == "waypoints" else \
+            "takes the parameters themselves"
+        return ("parameterization", f"environment {info.name!r} {what}; the task's "
+                                    f"parameterization is {p.kind!r}, which feeds {feeds} "
+                                    f"(use kind = {' or '.join(map(repr, able))})")
     if info.inputs == "waypoints":
-        if p.kind != "waypoints":
-            return ("parameterization", f"environment {info.name!r} follows waypoints; the "
-                                        f"task's parameterization is {p.kind!r}")
-        axes = tuple(p.axes)
+        axes = tuple(getattr(p, "axes", ()))
         if axes != tuple(info.axes[: len(axes)]) or len(axes) < 2:
             return ("parameterization", f"environment {info.name!r} follows waypoints along "
                                         f"{', '.join(info.axes)}; the task's are along "
                                         f"{', '.join(axes)}")
     else:
-        if p.kind != "identity":
-            return ("parameterization", f"environment {info.name!r} takes the parameters "
-                                        f"themselves; the task's parameterization is "
-                                        f"{p.kind!r} (use kind = \"identity\")")
-        if info.n_params is not None and task.dim != info.n_params:
+        outputs = p.outputs(task.param_names)
+        if info.n_params is not None and len(outputs) != info.n_params:
             return ("parameter", f"environment {info.name!r} takes {info.n_params} parameters, "
-                                 f"the task declares {task.dim}")
+                                 f"the task declares {len(outputs)}")
         if info.param_names_for is not None:
             want = tuple(info.param_names_for(info.resolve_settings(
                 task.env_settings.get(info.name, {}))))
-            if tuple(task.param_names) != want:
+            if tuple(outputs) != want:
                 shown = ", ".join(want) if len(want) <= 12 else f"{', '.join(want[:10])}, .."
                 return ("parameter", f"environment {info.name!r} with these settings takes "
                                      f"the parameters {shown} ({len(want)}, in this order); "
-                                     f"the task declares {', '.join(task.param_names)}")
+                                     f"the task declares {', '.join(outputs)}")
     produced = info.channels_with(task.env_settings.get(info.name, {}))
     missing = sorted(formula_channels(task.formula) - set(produced))
     if missing:
@@ -572,7 +621,7 @@ class FunctionEnv:
 
     inputs = "parameters"
 
-    def __init__(self, fn: Callable[..., Any], fn_batch: Callable[..., Any] | None, *,
+    def __init__(self, fn: Callable[..., object], fn_batch: Callable[..., object] | None, *,
                  name: str, names: tuple[str, ...], channels: tuple[str, ...],
                  dt: float | None, bounds: Mapping[str, tuple[float, float]] | None = None
                  ) -> None:
@@ -580,12 +629,12 @@ class FunctionEnv:
         self.channels, self.dt, self.bounds = channels, dt, dict(bounds or {})
         self.where = f"simulate function {name.removeprefix(PYTHON_ENV)}"
 
-    def run(self, params: Any, seed: int | None = None) -> Trace:
+    def run(self, params: ArrayLike, seed: int | None = None) -> Trace:
         values = {n: float(v) for n, v in zip(self.names, np.asarray(params, dtype=float),
                                                strict=True)}
         return self._trace(self.fn(values), batched=False)
 
-    def run_batch(self, params: Any, seed: int | None = None) -> Trace:
+    def run_batch(self, params: ArrayLike, seed: int | None = None) -> Trace:
         P = np.asarray(params, dtype=float)
         if self.fn_batch is None:
             from ..trace import stack_traces
@@ -598,7 +647,7 @@ class FunctionEnv:
                             f"{tr.batch_shape} for {P.shape[0]} parameter sets")
         return tr
 
-    def _trace(self, out: Any, *, batched: bool) -> Trace:
+    def _trace(self, out: object, *, batched: bool) -> Trace:
         from ..errors import TraceError
 
         bounds = self.bounds
@@ -625,9 +674,9 @@ class FunctionEnv:
         return tr
 
 
-def function_env_info(fn: Callable[..., Any], fn_batch: Callable[..., Any] | None, *,
+def function_env_info(fn: Callable[..., object], fn_batch: Callable[..., object] | None, *,
                       dt: float | None, names: tuple[str, ...], channels: tuple[str, ...]
-                      ) -> Any:
+                      ) -> EnvInfo:
     """The registry-shaped entry of a Python task's simulator (not registered: it
     belongs to its task)."""
     from ..envs.registry import EnvInfo
@@ -648,12 +697,13 @@ def function_env_info(fn: Callable[..., Any], fn_batch: Callable[..., Any] | Non
                    batched=fn_batch is not None)
 
 
-def _qualified(fn: Callable[..., Any]) -> str:
+def _qualified(fn: Callable[..., object]) -> str:
     module = getattr(fn, "__module__", None) or "?"
     return f"{module}:{getattr(fn, '__qualname__', type(fn).__name__)}"
 
 
-def _python_text(task: Task, fn: Any, fn_batch: Any, dt: float | None,
+def _python_text(task: Task, fn: Callable[..., object],
+                 fn_batch: Callable[..., object] | None, dt: float | None,
                  version: str | None = None) -> str:
     """A task file for a Python task, so that its runs have an identity like a file's:
     it names the function and describes what decides its results, its code and the
