@@ -145,3 +145,17 @@ def test_the_chance_constraint_ranks_sure_candidates_by_ei_then_the_rest_by_prob
 def test_a_bool_is_no_number_and_a_word_is_no_bool(options, needle):
     with pytest.raises(stlopt.Error, match=re.escape(needle)):
         stlopt.optimize("paper", optimizer="tbo", budget=2, options=options)
+
+
+def test_before_a_success_each_choice_of_a_disjunction_is_searched():
+    """either-or: the nominal starts in A, from which O blocks the way to C; searching
+    only the whole specification improves towards O's edge and never tries B (tuning
+    seeds 100 and 104: first success at evaluations 50 and 52), searching each choice
+    too finds B (11 and 12; bench/tasks.py, `--option branches=...`)."""
+    task = packaged_task("either-or")
+    for seed in (100, 104):
+        found = run_optimization(RunConfig(task, "space", "tbo", seed=seed, budget=20))
+        assert found.first_success is not None and found.first_success <= 20
+        stuck = run_optimization(RunConfig(task, "space", "tbo", seed=seed, budget=20,
+                                           options={"branches": False}))
+        assert stuck.first_success is None

@@ -64,6 +64,9 @@ OPTIMIZERS.register(OptimizerInfo(
            _bool),
      Param("confidence", 0.8, lambda v: 0 <= v <= 1, "a number in [0, 1]", "with feasible: "
            "first the candidates that satisfy with at least this probability", float),
+     Param("branches", True, lambda v: True, "true or false", "before the first success "
+           "of a specification with a choice (A | B), search each choice as well",
+           _bool),
      integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
      Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
            "the previous hyperparameters", _bool)),

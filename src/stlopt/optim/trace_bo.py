@@ -34,11 +34,14 @@ composed with the run's `TraceObjective` (``compose_trace``).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.stats import qmc
 
+from ..stl import Formula
+from ..stl.transforms import branches
 from .acquisition import candidates, log_mean_softplus, log_sigmoid, normal_base_samples
 from .bo import BayesOpt
 from .gp import SharedGP, fit_gp_shared
@@ -47,6 +50,9 @@ from .trace_objective import TraceObjective
 __all__ = ["TraceBO"]
 
 _VARIANCE_KEPT = 1.0 - 1e-6  # the share of the traces' variance the components keep
+# a candidate scorer: (candidates, base samples) -> log EI, and the probability each
+# satisfies (None where the EI is not chance-constrained)
+_Score = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
 
 
 class _TraceGP:
@@ -76,7 +82,7 @@ class TraceBO(BayesOpt):
                  mc_samples: int = 64, finalists: int = 32, components: int = 32,
                  blocks: int = 4, trend: bool = False, prior_share: float = 0.0,
                  prior_time: float = 1.0, feasible: bool = True, confidence: float = 0.8,
-                 batch: int = 1,
+                 branches: bool = True, batch: int = 1,
                  warm_start: bool = True) -> None:
         super().__init__(dim, seed=seed, x0=x0, n_init=n_init, num_restarts=0,
                          raw_samples=raw_samples, local_samples=local_samples, batch=batch,
@@ -84,7 +90,8 @@ class TraceBO(BayesOpt):
         self.screen_samples, self.mc_samples = screen_samples, mc_samples
         self.finalists, self.components, self.blocks = finalists, components, blocks
         self.prior_share, self.prior_time, self.trend = prior_share, prior_time, trend
-        self.feasible, self.confidence = feasible, confidence
+        self.feasible, self.confidence, self.branches = feasible, confidence, branches
+        self._branches: list[Formula] | None = None  # the specification and its choices
         self.V: list[np.ndarray] = []  # the reduced traces told
         self.ok: list[bool] = []  # whether each told trace satisfies (full resolution)
         self.objective: TraceObjective | None = None
@@ -209,6 +216,10 @@ class TraceBO(BayesOpt):
             mode, ranked = "feasible", np.where(seen.ok, seen.values, -np.inf)
         else:  # no execution satisfies yet: find one by the space robustness's EI
             mode, ranked = "find", seen.rho
+        if not seen.ok.any() and (mode == "find" or obj.metric == "space"):
+            alternatives = self._alternatives()
+            if len(alternatives) > 1:
+                return self._suggest_branch(gp, root, seen, alternatives, rng)
         best = float(ranked.max())
         spread = seen.values if mode == "feasible" else ranked
         tau = 1e-3 * max(float(np.std(spread)), 1e-9)
@@ -232,15 +243,55 @@ class TraceBO(BayesOpt):
                 out = log_mean_softplus(obj(traces), best, tau)
             return np.where(np.isfinite(out), out, -np.inf), p
 
-        cand = candidates(self.dim, rng=rng, X=seen.X, Y=ranked, n_raw=self.raw_samples,
+        return self._search(score, seen.X, ranked, root.shape[0], rng)[0]
+
+    def _search(self, score: _Score, X: np.ndarray, ranked: np.ndarray, k: int,
+                rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """The best candidate by ``score`` and its score: Sobol points and perturbations
+        of the best rows of ``X`` by ``ranked``, screened with few trace samples, the
+        ``finalists`` scored with many (under a chance constraint, `_chance` orders)."""
+        cand = candidates(self.dim, rng=rng, X=X, Y=ranked, n_raw=self.raw_samples,
                           n_local=self.local_samples)
-        k = root.shape[0]
         seed = int(rng.integers(2**31))
         rough, p = score(cand, normal_base_samples(self.screen_samples, k, seed))
         top = (np.argsort(-rough) if p is None else self._chance(rough, p))[: self.finalists]
         fine, p = score(cand[top], normal_base_samples(self.mc_samples, k, seed + 1))
         i = int(np.argmax(fine)) if p is None else int(self._chance(fine, p)[0])
-        return np.asarray(cand[top[i]], dtype=float)
+        return np.asarray(cand[top[i]], dtype=float), float(fine[i])
+
+    def _alternatives(self) -> list[Formula]:
+        """The specification and, where it holds by a choice among disjuncts, each
+        choice (`stl.transforms.branches`); just the specification otherwise."""
+        if self._branches is None:
+            formula = self._objective().formula
+            found = branches(formula) if self.branches else [formula]
+            self._branches = [formula, *found] if len(found) > 1 else [formula]
+        return self._branches
+
+    def _suggest_branch(self, gp: _TraceGP, root: np.ndarray, seen: _Seen,
+                        alternatives: list[Formula], rng: np.random.Generator
+                        ) -> np.ndarray:
+        """Before the first success of a specification with a choice (``A | B``): the
+        space robustness's EI of the whole and of each choice as a problem of its own
+        (its own best so far, candidates around its own best executions); the greatest
+        EI wins. The whole's EI alone stays in the basin it found first: a branch that
+        an obstacle blocks keeps improving by ever less while the other, never tried,
+        has the room (either-or, where O blocks the way from A to C)."""
+        obj = self._objective()
+        picks = []
+        for formula in alternatives:
+            ranked = obj.value(seen.V, "space", {}, formula=formula)
+            best = float(ranked.max())
+            tau = 1e-3 * max(float(np.std(ranked)), 1e-9)
+
+            def score(Xc: np.ndarray, base: np.ndarray, formula: Formula = formula,
+                      best: float = best, tau: float = tau) -> tuple[np.ndarray, None]:
+                rho = obj.value(self._traces(gp, root, Xc, base), "space", {}, formula=formula)
+                out = log_mean_softplus(rho, best, tau)
+                return np.where(np.isfinite(out), out, -np.inf), None
+
+            picks.append(self._search(score, seen.X, ranked, root.shape[0], rng))
+        return max(picks, key=lambda pick: pick[1])[0]
 
     def _chance(self, log_ei: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The candidates' order under a chance constraint, best first: those that

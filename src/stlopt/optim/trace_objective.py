@@ -93,8 +93,9 @@ class TraceObjective:
         coarse grid (the Boolean semantics' sign, whatever the run's metric)."""
         return self.value(vectors, "space", {})
 
-    def value(self, vectors: np.ndarray, metric: str, params: Mapping[str, Any]
-              ) -> np.ndarray:
+    def value(self, vectors: np.ndarray, metric: str, params: Mapping[str, Any],
+              formula: Formula | None = None) -> np.ndarray:
+        """``metric``'s robustness of ``formula`` (default: the run's) on each row."""
         from ..semantics import robustness
 
         v = np.asarray(vectors, dtype=float)
@@ -104,5 +105,6 @@ class TraceObjective:
                                   **{c: flat[:, i, :] for i, c in enumerate(self.names)})
         with warnings.catch_warnings():  # a model's trace may leave AGM's bounds
             warnings.simplefilter("ignore")
-            out = robustness(self.formula, trace, metric, **params)
+            out = robustness(self.formula if formula is None else formula, trace, metric,
+                             **params)
         return np.asarray(out, dtype=float).reshape(lead)

@@ -4,7 +4,9 @@
 already does this for unparenthesised chains); `nnf` pushes negations onto the
 predicates, which the smooth metric needs for soundness; `horizon` is the span of
 future time a formula reads (docs/semantics.md section 1.4); `depth` is the nesting that
-`parse` limits to `MAX_DEPTH` (the recursive walks here and in the evaluator rely on it).
+`parse` limits to `MAX_DEPTH` (the recursive walks here and in the evaluator rely on it);
+`branches` lists the ways a formula can hold by its disjunctions' choices (what an
+optimiser explores one by one).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from .ast import (
     with_children,
 )
 
-__all__ = ["flatten", "nnf", "horizon", "channels", "predicates", "negate_predicate",
+__all__ = ["flatten", "nnf", "branches", "horizon", "channels", "predicates", "negate_predicate",
            "children", "with_children", "map_children", "fold", "is_temporal", "is_past",
            "has_past", "depth"]
 
@@ -152,6 +154,32 @@ def nnf(f: Formula, *, negated: bool = False) -> Formula:
     if negated:
         kind = _DUAL[kind]
     return kind(f.interval, nnf(f.left, negated=negated), nnf(f.right, negated=negated))
+
+
+def branches(f: Formula, *, limit: int = 8) -> list[Formula]:
+    """The formulas ``f`` holds by, one per choice of a disjunct at every ``Or`` reached
+    from the root through ``And``, ``Or`` and ``F`` only: ``(F A | F B) & F C`` gives
+    ``F A & F C`` and ``F B & F C``. Each implies ``f``, and ``f``'s space robustness
+    is the greatest of theirs (``&`` and ``F`` distribute over ``|``), so a search stuck
+    on one choice (a branch an obstacle blocks) can try another as a problem of its
+    own. An ``Or`` under ``G`` or until is not a choice: it may choose differently at
+    each time. ``[f]`` where there is no choice, or more than ``limit``."""
+    def alternatives(g: Formula) -> list[Formula]:
+        if isinstance(g, Or):
+            return [a for c in g.children for a in alternatives(c)]
+        if isinstance(g, And):
+            out: list[tuple[Formula, ...]] = [()]
+            for c in g.children:
+                out = [(*head, a) for head in out for a in alternatives(c)]
+                if len(out) > limit:
+                    return [g]
+            return [flatten(And(combo)) for combo in out]
+        if isinstance(g, Eventually):
+            return [Eventually(g.interval, a) for a in alternatives(g.child)]
+        return [g]
+
+    found = alternatives(nnf(f))
+    return found if 1 < len(found) <= limit else [f]
 
 
 def horizon(f: Formula) -> float:
