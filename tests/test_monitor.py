@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import stlopt
-from stlopt.monitor import UNSUPPORTED, Monitor, MonitorError
+from stlopt.monitor import Monitor, MonitorError
 from stlopt.properties.generate import random_formula, random_trace_arrays
 from stlopt.semantics import METRICS
 
@@ -33,7 +33,7 @@ def test_hand_computed_values_arrive_when_their_window_is_complete():
     assert mon.memory == 4
 
 
-@pytest.mark.parametrize("metric", [m for m in METRICS if m not in UNSUPPORTED])
+@pytest.mark.parametrize("metric", [m for m in METRICS if METRICS[m].online is None])
 def test_online_values_equal_the_offline_signal(metric):
     rng, nrng = random.Random(11), np.random.default_rng(11)
     checked = 0
@@ -65,7 +65,7 @@ def test_online_values_equal_the_offline_signal(metric):
     assert checked >= 20
 
 
-@pytest.mark.parametrize("metric", [m for m in METRICS if m not in UNSUPPORTED])
+@pytest.mark.parametrize("metric", [m for m in METRICS if METRICS[m].online is None])
 def test_held_is_the_value_if_the_signal_held_its_last_sample(metric):
     """Before a value is known, `held` is the offline value on the samples so far padded
     by their last one to the horizon; after, it moves to the next pending sample."""

@@ -448,7 +448,7 @@ def _eval_dense_at(args: argparse.Namespace, formula: Formula, text: str, source
     from .logs.csvlog import time_text
     from .stl.transforms import channels
 
-    if names != ["space"]:
+    if len(names) != 1 or not METRICS[names[0]].min_max:
         raise UsageError("dense time (--interpolation, bags) evaluates space robustness "
                          "only: give --metric space")
     kind = opts.get("interpolation") or "hold"
@@ -512,7 +512,7 @@ def _eval_many(args: argparse.Namespace, formula: Formula, text: str, source: st
 def _na(metric: str, exc: Error) -> str:
     """Why a metric of ``--metric all`` cannot score, said in the CLI's own terms."""
     text = str(exc)
-    if metric == "agm" and ("bound" in text or "scale" in text):
+    if METRICS[metric].needs_bounds and ("bound" in text or "scale" in text):
         return ("n/a: AGM needs each channel's range: give --bounds CHANNEL=LO:HI for every "
                 "channel (or --param scale=S)")
     return f"n/a: {text}"

@@ -64,13 +64,9 @@ from .trace import Trace, hold_last
 
 gymnasium = gymnasium_module("stlopt.gym_reward (STLReward)")
 
-__all__ = ["STLReward", "STLRewardError", "UnmappedChannelError", "ObservationError", "MODES",
-           "WINDOW_LOCAL"]
+__all__ = ["STLReward", "STLRewardError", "UnmappedChannelError", "ObservationError", "MODES"]
 
 MODES = ("terminal", "step")
-# metrics whose value at a sample reads only the samples of its horizon (README: "time
-# robustness reads each predicate to the end of its run")
-WINDOW_LOCAL = frozenset({"space", "lse", "smooth", "agm", "avg", "new"})
 
 
 class STLRewardError(Error, ValueError):
@@ -126,7 +122,7 @@ class STLReward(gymnasium.Wrapper):
         _check_intervals(self.formula, self.dt)
         self.horizon = horizon_samples(self.formula, self.dt)  # H: the value reads 0 .. H
         self.bounds = self._bounds(bounds)
-        self._local = metric in WINDOW_LOCAL
+        self._local = METRICS[metric].window_local
         self._index = [(n, s) for n, s in self.sources.items() if isinstance(s, int)]
         self._idx = np.array([s for _, s in self._index], dtype=int)
         self._info = [(n, s[len(INFO):]) for n, s in self.sources.items() if isinstance(s, str)]
@@ -242,7 +238,7 @@ class STLReward(gymnasium.Wrapper):
         from .monitor import HELD_LIMIT, held_formula
 
         formula, horizon = self.formula, self.horizon
-        if self.metric == "space":
+        if METRICS[self.metric].min_max:
             formula = held_formula(formula, n - 1, self.dt)
             horizon = horizon_samples(formula, self.dt)
         if horizon + 1 > HELD_LIMIT:

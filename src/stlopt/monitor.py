@@ -37,16 +37,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .errors import Error
+from .semantics import METRICS
 from .semantics.evaluator import horizon_samples, past_samples, robustness
 from .semantics.kernels.streaming import build, streamable
 from .stl import Formula
 from .stl.transforms import channels as formula_channels
 from .trace import Trace, hold_last
 
-__all__ = ["Monitor", "MonitorError", "Verdict", "UNSUPPORTED"]
+__all__ = ["Monitor", "MonitorError", "Verdict"]
 
-UNSUPPORTED = {"time": "time robustness reads to the end of the current run of equal truth "
-                       "values, arbitrarily far ahead: no bounded window determines it"}
 _TIME_RTOL = 1e-6  # of dt: a sample time off the grid by more is an error
 
 
@@ -79,7 +78,6 @@ class Monitor:
     def __init__(self, spec: str | Formula, metric: str = "space", *, dt: float,
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  route: str = "auto", **params: Any) -> None:
-        from .semantics import METRICS
         from .semantics.evaluator import _check_intervals, _formula
 
         if not isinstance(spec, (str, Formula)):
@@ -90,9 +88,9 @@ class Monitor:
             raise MonitorError(f"metric must be a metric's name, got {metric!r}")
         if metric not in METRICS:
             METRICS[metric]  # raises with suggestions
-        if metric in UNSUPPORTED:
+        if METRICS[metric].online is not None:
             raise MonitorError(f"metric {metric!r} cannot be monitored online: "
-                               f"{UNSUPPORTED[metric]}")
+                               f"{METRICS[metric].online}")
         METRICS[metric].resolve_params(params)
         if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
                 or dt <= 0:
@@ -125,10 +123,10 @@ class Monitor:
         self._first = 0  # sample index of _buf's first entry
         if route not in ("auto", "window", "streaming"):
             raise MonitorError(f"route must be 'auto', 'window' or 'streaming', got {route!r}")
-        can_stream = metric == "space" and streamable(self.formula)
+        can_stream = METRICS[metric].min_max and streamable(self.formula)
         if route == "streaming" and not can_stream:
-            raise MonitorError("the streaming route serves space robustness only; use "
-                               "route='auto'")
+            raise MonitorError("the streaming route serves space robustness (a min / max "
+                               "metric) only; use route='auto'")
         self.route = "window"
         if can_stream and route != "window":
             self.route = "streaming"
@@ -293,7 +291,7 @@ class Monitor:
         else:
             window = {c: b[start - self._first:] for c, b in self._buf.items()}
         formula, horizon = self.formula, self.horizon
-        if self.metric == "space":
+        if METRICS[self.metric].min_max:
             formula = held_formula(formula, self.n - 1 - start, self.dt)
             horizon = horizon_samples(formula, self.dt)
         length = (e - start) + horizon + 1

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Error, EvaluationError, TraceError
+from ..semantics import METRICS
 from ..semantics.dense import Jumpy
 from ..stl import ast
 from ..stl.printer import to_text
@@ -67,7 +68,7 @@ def _dense(f: ast.Formula, path: Path, metric: str, interpolation: str | Mapping
            stamp: str) -> LogResult:
     from .log import Log
 
-    if metric != "space":
+    if not METRICS[metric].min_max:
         raise EvaluationError(f"{path}: dense time (interpolation "
                               f"{interpolation_text(interpolation)!r}) "
                               f"evaluates space robustness only, not {metric!r}; resample "

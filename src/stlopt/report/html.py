@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import Error
+from ..semantics import METRICS
 from ..stl.transforms import channels as formula_channels
 from ..study.codec import decode_trace
 from ..study.outcome import first_success, success_rate
@@ -398,8 +399,8 @@ def _run_figures(store: Store, runs: list[RunRow], out: Path,
     budget = max(int(r["budget"]) for r in runs)
     for r in runs:
         ev = store.evaluations(r["id"])
-        space = np.array([e.values.get("space", np.nan) for e in ev], dtype=float)
-        best = np.maximum.accumulate(np.nan_to_num(space, nan=-np.inf))
+        common = np.array([e.values.get(METRICS.common, np.nan) for e in ev], dtype=float)
+        best = np.maximum.accumulate(np.nan_to_num(common, nan=-np.inf))
         if len(best) == budget:
             curves.setdefault((r["metric"], r["optimizer"]), []).append(best)
         ts.setdefault((r["metric"], r["optimizer"]), []).append(

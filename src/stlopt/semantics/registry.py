@@ -70,7 +70,16 @@ class MetricInfo:
     # the algebraic laws its values obey (names of `LAWS`; tests/semantics/test_algebra.py
     # and stlopt.testing check each declared one); a plug-in that declares none claims none
     laws: frozenset[str] = frozenset()
-
+    # where it can go beyond scoring a whole sampled trace offline:
+    # a value reads only its horizon's samples, so a step reward re-reads only the recent
+    # window (time robustness reads each predicate to the end of its run of equal truth)
+    window_local: bool = True
+    online: str | None = None  # why the online monitor cannot compute it (None: it can)
+    # AND / OR are min / max of the predicates' margins (space robustness): a held sample
+    # changes no value, so a padded trace's windows shrink to what it holds, and the
+    # compiled streaming monitor and dense time's algorithms compute it
+    min_max: bool = False
+    needs_bounds: bool = False  # reads each channel's range (or a scale) from the trace
 
     @property
     def audited(self) -> bool:
@@ -130,6 +139,10 @@ class MetricRegistry(Registry[MetricInfo]):
     group = "stlopt.metrics"
     entry_type = MetricInfo
 
+    # the metric every evaluation is also scored by: its sign is the Boolean verdict, so
+    # its values are one scale across runs that optimised different metrics
+    common = "space"
+
     def differentiable(self) -> tuple[str, ...]:
         return tuple(n for n, m in self.items() if m.differentiable)
 
@@ -169,6 +182,7 @@ METRICS.register(
         claims=_claims("space"),
         reference="stlopt.semantics.reference:MinMax",
         laws=ALL_LAWS,
+        min_max=True,
     )
 )
 METRICS.register(
@@ -183,6 +197,9 @@ METRICS.register(
         differentiable=False,
         reference="stlopt.semantics.reference:Time",
         laws=ALL_LAWS,
+        window_local=False,
+        online="time robustness reads to the end of the current run of equal truth values, "
+               "arbitrarily far ahead: no bounded window determines it",
     )
 )
 METRICS.register(
@@ -231,6 +248,7 @@ METRICS.register(
         # OR is not -AND(-r) where an argument is exactly 0 (docs/semantics.md 5.5): no
         # De Morgan, dualities or NNF there; release is until's dual by definition
         laws=frozenset({"negation", "double_negation", "release_dual"}),
+        needs_bounds=True,
     )
 )
 METRICS.register(

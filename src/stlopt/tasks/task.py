@@ -319,12 +319,14 @@ class TaskEnv:
         return trace
 
     def run_batch(self, params: Array, seed: int | None = None) -> Trace:
-        run_batch = getattr(self.env, "run_batch", None)
-        if run_batch is None:  # a plug-in without batching: its episodes one by one
+        """Many episodes: by the environment's ``run_batch`` where its entry declares
+        ``batched`` (the conformance suite checks the two agree), else one by one."""
+        if not self.info.batched:
             from ..trace import stack_traces
 
             return stack_traces([self.run(p, seed=seed) for p in params])
-        return self._bounded(_as_trace(run_batch(self.inputs(params), seed=seed), self.info))
+        return self._bounded(_as_trace(self.env.run_batch(self.inputs(params), seed=seed),
+                                       self.info))
 
     def render(self, params: Array, path: str | Path, **kwargs: object) -> object:
         return self.env.render(self.inputs(params), path, **kwargs)

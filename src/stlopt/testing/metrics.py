@@ -194,14 +194,9 @@ def _torch(m: _Metric) -> None:
 
 
 def monitorable(info: MetricInfo) -> str | None:
-    """None if the metric can be monitored online, else why not (an entry's own
-    ``monitorable`` field where it has one, else the monitor's list)."""
-    declared = getattr(info, "monitorable", None)
-    if isinstance(declared, bool):
-        return None if declared else "the entry declares it not monitorable"
-    from ..monitor import UNSUPPORTED
-
-    return UNSUPPORTED.get(info.name)
+    """None if the metric can be monitored online, else why not (its entry's
+    ``online``)."""
+    return info.online
 
 
 def _monitor(m: _Metric) -> None:
