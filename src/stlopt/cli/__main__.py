@@ -1,0 +1,7 @@
+"""``python -m stlopt.cli``: the ``stlopt`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
