@@ -38,7 +38,7 @@ down to 1e-12, sometimes a batch axis, channel bounds or AGM scales). Checks per
   `stlopt.Error`, files that must fail but load, files that must load but differ;
 - toml: mutated copies of ``src/stlopt/tasks/paper.toml`` (keys deleted, types changed,
   out-of-range numbers, nan / inf, the case's formula as the spec, lines dropped or
-  truncated) through `stlopt.tasks.task.task_from_toml` (and, when accepted, the planar
+  truncated) through `stlopt.tasks.files.task_from_toml` (and, when accepted, the planar
   environment built from it): exceptions other than `stlopt.Error`;
 - cli: `stlopt.cli.main` in-process on every ``--cli-every``-th case (``eval`` with
   ``--metric all``, ``--at all``, ``--at T``, ``--json``, ``--out``, bad arguments;
@@ -101,7 +101,7 @@ from stlopt.stl.ast import (  # noqa: E402
     Until,
     Var,
 )
-from stlopt.tasks.task import task_from_toml  # noqa: E402
+from stlopt.tasks.files import task_from_toml  # noqa: E402
 
 try:
     import torch

@@ -9,7 +9,8 @@ import torch
 import stlopt
 from stlopt.stl.ast import BinOp, Const, Predicate, Var
 from stlopt.tasks import paper_task
-from stlopt.tasks.task import TaskError, task_from_toml
+from stlopt.tasks.files import task_from_toml
+from stlopt.tasks.task import TaskError
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float16])

@@ -26,7 +26,7 @@ from stlopt.study.config import study_from_toml
 from stlopt.study.runner import run_study
 from stlopt.study.store import Store
 from stlopt.study.summary import summarize
-from stlopt.tasks.task import task_from_toml
+from stlopt.tasks.files import task_from_toml
 
 from naive import naive_signal
 

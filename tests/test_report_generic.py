@@ -18,8 +18,8 @@ from stlopt.study.config import study_from_toml
 from stlopt.study.runner import run_study
 from stlopt.study.store import Store
 from stlopt.tasks import Task, packaged_task, packaged_tasks
+from stlopt.tasks.files import task_from_toml
 from stlopt.tasks.regions import plane, regions
-from stlopt.tasks.task import task_from_toml
 from stlopt.trace import Trace
 from study.test_multitask import task_file
 from test_report import chromium_dom

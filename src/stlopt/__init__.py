@@ -23,7 +23,7 @@ __version__ = "0.2.0"
 _LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost only
     "Task": ("stlopt.tasks.task", "Task"),
     "Parameter": ("stlopt.tasks.task", "Parameter"),
-    "load_task": ("stlopt.tasks.task", "load_task"),
+    "load_task": ("stlopt.tasks.files", "load_task"),
     "optimize": ("stlopt.api", "optimize"),
     "Waypoints": ("stlopt.tasks.parameterization", "Waypoints"),
     "Identity": ("stlopt.tasks.parameterization", "Identity"),

@@ -56,7 +56,7 @@ def optimize(
 
         raise RunError(f"threads must be an integer >= 1, got {threads!r}")
     if isinstance(task, (str, Path)):
-        from .tasks.task import task_from_ref
+        from .tasks.files import task_from_ref
 
         task = task_from_ref(str(task))  # a packaged name or a task file, as the CLI takes
     if not isinstance(task, Task):

@@ -14,6 +14,7 @@ __all__ = [
     "did_you_mean",
     "Error",
     "SpecError",
+    "TaskError",
     "TraceError",
     "EvaluationError",
     "HorizonError",
@@ -94,6 +95,10 @@ def _one_of(items: tuple[str, ...]) -> str:
     if len(items) == 1:
         return items[0]
     return "one of " + ", ".join(items)
+
+
+class TaskError(Error, ValueError):
+    """A task file that cannot be used: names the file, the key and what was expected."""
 
 
 class TraceError(Error, ValueError):

@@ -8,7 +8,7 @@ import pytest
 
 import stlopt
 from stlopt.envs import ENVIRONMENTS, EnvInfo, number
-from stlopt.tasks.task import task_from_toml
+from stlopt.tasks.files import task_from_toml
 from stlopt.testing import ENV_CHECKS, ContractError, check_env, check_one
 from stlopt.testing.envs import task_for
 

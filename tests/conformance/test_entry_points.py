@@ -71,7 +71,7 @@ def test_a_broken_plugin_fails_alone(broken, group, name, why):
 
 
 def test_a_task_file_naming_a_broken_kind_says_why(broken, tmp_path):
-    from stlopt.tasks.task import task_from_toml
+    from stlopt.tasks.files import task_from_toml
 
     with pytest.raises(stlopt.Error, match=r"parameterization: kind: parameterization plug-in "
                        r"'ep-missing' .*failed to load: ModuleNotFoundError"):

@@ -17,7 +17,7 @@ import pytest
 from plugin_site import ENTRY_POINTS, install, registries
 
 import stlopt
-from stlopt.tasks.task import load_task
+from stlopt.tasks.files import load_task
 from stlopt.testing import (
     METRIC_CHECKS,
     check_env,

@@ -18,7 +18,8 @@ import stlopt  # noqa: E402
 from stlopt.envs import ENVIRONMENTS  # noqa: E402
 from stlopt.envs import gym as gym_env  # noqa: E402
 from stlopt.tasks import packaged_task  # noqa: E402
-from stlopt.tasks.task import TaskError, task_from_toml  # noqa: E402
+from stlopt.tasks.files import task_from_toml  # noqa: E402
+from stlopt.tasks.task import TaskError  # noqa: E402
 
 INFO = ENVIRONMENTS["gymnasium"]
 CAR = {"id": "MountainCarContinuous-v0", "knots": 2, "steps": 300,

@@ -17,7 +17,7 @@ from stlopt.cli import main
 from stlopt.envs import ENVIRONMENTS
 from stlopt.envs.registry import EnvSettingsError
 from stlopt.tasks import packaged_task
-from stlopt.tasks.task import task_from_toml
+from stlopt.tasks.files import task_from_toml
 
 GOOD = '''
 import numpy as np

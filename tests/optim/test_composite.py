@@ -12,7 +12,7 @@ from stlopt.episodes import SATISFYING
 from stlopt.semantics.evaluator import combine_parts, robustness_parts
 from stlopt.study.run import RunConfig, RunError, run_optimization
 from stlopt.tasks import paper_task
-from stlopt.tasks.task import task_from_toml
+from stlopt.tasks.files import task_from_toml
 
 pytest.importorskip("botorch")
 

@@ -125,7 +125,7 @@ def test_task_files_with_the_old_names_still_work(tmp_path):
     """A task's metric table may say k1 / k2 (validated by the task loader)."""
     from pathlib import Path
 
-    from stlopt.tasks.task import load_task
+    from stlopt.tasks.files import load_task
 
     text = (Path(stlopt.__path__[0]) / "tasks" / "paper.toml").read_text()
     if "[metrics.smooth]" in text:

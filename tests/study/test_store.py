@@ -67,7 +67,7 @@ def test_a_run_made_with_another_configuration_is_refused(tmp_path):
     sid = store.create_study("s", {})
     store.register_run(sid, "k", spec)
     changed_text = task.text.replace("F[13, 15] C", "F[12, 15] C")
-    changed_task = stlopt.tasks.task.task_from_toml(changed_text)
+    changed_task = stlopt.tasks.files.task_from_toml(changed_text)
     for other, expect in [
         (RunConfig(task, "lse", "random", seed=0, budget=6, metric_params={"k": 1}),
          "budget: 3 -> 6"),

@@ -279,7 +279,7 @@ def test_gradient_runs_draw_their_noise_from_the_run_seed(tmp_path):
     every time the same run was made."""
     from stlopt.study import RunConfig, run_optimization
     from stlopt.tasks import paper_task
-    from stlopt.tasks.task import task_from_toml
+    from stlopt.tasks.files import task_from_toml
 
     noisy = task_from_toml(paper_task().text.replace("noise = 0.0", "noise = 0.5"))
     runs = [run_optimization(RunConfig(noisy, "smooth", "gradient", seed=s, budget=3))

@@ -17,7 +17,8 @@ from stlopt.envs import ENVIRONMENTS
 from stlopt.semantics import robustness, satisfied
 from stlopt.study.store import Store
 from stlopt.tasks import paper_task
-from stlopt.tasks.task import TaskError, task_from_toml
+from stlopt.tasks.files import task_from_toml
+from stlopt.tasks.task import TaskError
 
 SPEC = "F[1, 2] x > 1.2 & G[0, 5] x < 2"
 PARAMS = [("gain", 0.0, 2.0, 0.1), ("offset", -1.0, 1.0, 0.0)]

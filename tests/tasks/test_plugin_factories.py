@@ -12,7 +12,8 @@ import pytest
 
 import stlopt
 from stlopt.envs import ENVIRONMENTS
-from stlopt.tasks.task import TaskError, task_from_toml
+from stlopt.tasks.files import task_from_toml
+from stlopt.tasks.task import TaskError
 
 MODULE = '''
 import numpy as np

@@ -103,8 +103,8 @@ def test_space_robustness_is_stlpys(name):
     if tn in packaged_tasks():
         task = packaged_task(tn)
     else:  # a scenario without a packaged task: its text, loaded
+        from stlopt.tasks.files import task_from_toml
         from stlopt.tasks.stlpy import _controls_text
-        from stlopt.tasks.task import task_from_toml
 
         task = task_from_toml(_controls_text(s), source=tn)
     env = task.make_env()

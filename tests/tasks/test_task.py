@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from stlopt.tasks import TaskError, load_task, paper_task
+from stlopt.tasks.files import task_from_toml
 from stlopt.tasks.regions import regions
-from stlopt.tasks.task import task_from_toml
 
 _REST = "".join(f"""
 [[parameter]]

@@ -165,7 +165,7 @@ def _slug(name: str) -> str:
 
 def _task(store: Store, runs: list[RunRow], study: str) -> Task:
     """The task of ``runs``, rebuilt from the text stored with them."""
-    from ..tasks.task import task_from_toml
+    from ..tasks.files import task_from_toml
 
     text = store.task_toml(runs[0]["id"])
     if not text:

@@ -1,9 +1,9 @@
 """`Task`: a specification, its parameter space, its parameterisation and simulator.
 
 Made in Python (``stlopt.Task(spec=..., parameters=[...], simulate=fn)``) or loaded
-from TOML (`load_task`); both go through one constructor that checks everything, so
-a broken task file is a `TaskError` that names the file, the key and what was
-expected (an unknown key gets a "did you mean"). The task owns the map between an
+from TOML (`stlopt.tasks.files.load_task`); both go through one constructor that checks
+everything, so a broken task file is a `TaskError` that names the file, the key and what
+was expected (an unknown key gets a "did you mean"). The task owns the map between an
 optimiser's unit box and the physical parameters, and binds environments to its
 parameterisation (`TaskEnv`), so that every caller passes parameter vectors.
 """
@@ -15,19 +15,18 @@ import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..checked_toml import TomlReader, read_text
 from ..envs import ENVIRONMENTS
-from ..errors import Error, SpecError, did_you_mean
+from ..errors import Error, SpecError, TaskError, did_you_mean
 from ..stl import Formula, parse
 from ..stl import ast as _ast
 from ..stl.transforms import channels as formula_channels
 from ..trace import Trace
+from .function_env import PYTHON_ENV, function_env_info, python_task_text
 from .parameterization import (
     PARAMETERIZATIONS,
     Identity,
@@ -45,25 +44,16 @@ if TYPE_CHECKING:
     from ..semantics.backend import Array
     from .parameterization import EnvInputs
 
-__all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "load_task", "paper_task",
-           "packaged_task", "packaged_tasks", "task_from_ref",
-           "ENVIRONMENTS", "PYTHON_ENV"]
+__all__ = ["Task", "Parameter", "TaskEnv", "TaskError", "ENVIRONMENTS"]
 
-_TOP_KEYS = ("task", "parameter", "parameterization", "channels", "environments", "metrics",
-             "satisfying")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _FORMULA_TYPES = (_ast.Predicate, _ast.Not, _ast.And, _ast.Or, _ast.Always, _ast.Eventually,
                   _ast.Until, _ast.Release)
-_TASK_KEYS = ("name", "description", "environment", "spec")
 _PARAM_KEYS = ("name", "lower", "upper", "nominal")
 # a simulator function's name that says what it does, not which task it is: a task
 # made from ``def simulate(p)`` is called "task", not "simulate"
 _GENERIC_NAMES = frozenset({"simulate", "simulator", "sim", "run", "rollout", "episode",
                             "step", "env", "model", "f", "fn", "func", "function", "main"})
-
-
-class TaskError(Error, ValueError):
-    """A task file that cannot be used: names the file, the key and what was expected."""
 
 
 @dataclass(frozen=True)
@@ -179,7 +169,7 @@ class Task:
                                                           names, fail))
         put("metric_params", _metric_params(metric_params or {}, fail))
         put("text", text if text is not None else
-            (_python_text(self, simulate, simulate_batch, dt, version) if info is not None
+            (python_task_text(self, simulate, simulate_batch, dt, version) if info is not None
              else None))
         if env_info is not None:
             problem = _mismatch(env_info, self)
@@ -550,215 +540,3 @@ def _mismatch(info: EnvInfo, task: Task) -> tuple[str, str] | None:
                              f"environment {info.name!r} does not produce "
                              f"({', '.join(produced)})")
     return None
-
-
-def load_task(path: str | Path) -> Task:
-    """Read and check a task file (see ``src/stlopt/tasks/paper.toml`` for the format)."""
-    text = read_text(path, TaskError, "task file")
-    return task_from_toml(text, source=str(path))
-
-
-def task_from_ref(ref: str, base: Path | None = None) -> Task:
-    """A packaged task by name (``paper``, ``mountain-car``, ...) or a task file
-    (relative to ``base``), as every command and study file takes them: a packaged
-    name wins; a bare name that is no file is read as a mistyped packaged name (so
-    the error lists the packaged tasks instead of "cannot read the file")."""
-    path = Path(ref) if base is None else base / ref
-    if ref in packaged_tasks() or (not path.exists() and "/" not in ref
-                                   and not ref.endswith(".toml")):
-        return packaged_task(ref)
-    return load_task(path)
-
-
-def task_from_toml(text: str, *, source: str = "<task>") -> Task:
-    r = TomlReader(source, TaskError)
-    data = r.load(text)
-    r.keys(data, _TOP_KEYS, "")
-    head = r.table(data, "task")
-    if not head:
-        raise r.fail("task", "missing table [task] (name, spec, environment)")
-    r.keys(head, _TASK_KEYS, "task")
-    name = r.string(head, "name", "task")
-    spec = r.string(head, "spec", "task")
-    env = r.string(head, "environment", "task", default="planar")
-    params = data.get("parameter")
-    if not isinstance(params, list) or not params:
-        raise r.fail("parameter", "expected one or more [[parameter]] tables "
-                                  "(name, lower, upper, nominal)")
-    checked = []
-    for i, p in enumerate(params):
-        where = f"parameter[{i}]"
-        if not isinstance(p, Mapping):
-            raise r.fail(where, "expected a table")
-        r.keys(p, _PARAM_KEYS, where)
-        n = r.string(p, "name", where)
-        lo, hi = r.number(p, "lower", where), r.number(p, "upper", where)
-        if not lo < hi:
-            raise r.fail(where, f"lower ({lo:g}) must be below upper ({hi:g})")
-        checked.append(Parameter(n, lo, hi, r.number(p, "nominal", where)))
-    if ":" not in env and not env.startswith(PYTHON_ENV) and env not in ENVIRONMENTS:
-        raise r.fail("task.environment", f"unknown environment {env!r}"
-                                         f"{did_you_mean(env, ENVIRONMENTS)}; expected one of "
-                                         f"{', '.join(ENVIRONMENTS)}")
-    envs = r.table(data, "environments")
-    r.keys(envs, (*ENVIRONMENTS, *([env] if ":" in env else [])), "environments")
-    satisfying = data.get("satisfying")
-    if satisfying is not None and not isinstance(satisfying, Mapping):
-        raise r.fail("satisfying", "expected a table of parameter values")
-    return Task(spec, checked, name=name, environment=env,
-                parameterization=dict(r.table(data, "parameterization")) or None,
-                channel_bounds=r.table(data, "channels"),
-                env_settings={k: dict(r.table(envs, k, "environments.")) for k in envs},
-                metric_params=r.table(data, "metrics"), satisfying=satisfying,
-                description=r.string(head, "description", "task", default=""),
-                source=source, text=text)
-
-
-# ---------------------------------------------------------------- Python simulators
-PYTHON_ENV = "python:"  # the environment name of a task made with simulate=
-
-
-class FunctionEnv:
-    """A user's ``simulate(params: dict[str, float])`` as an environment."""
-
-    inputs = "parameters"
-
-    def __init__(self, fn: Callable[..., object], fn_batch: Callable[..., object] | None, *,
-                 name: str, names: tuple[str, ...], channels: tuple[str, ...],
-                 dt: float | None, bounds: Mapping[str, tuple[float, float]] | None = None
-                 ) -> None:
-        self.fn, self.fn_batch, self.name, self.names = fn, fn_batch, name, names
-        self.channels, self.dt, self.bounds = channels, dt, dict(bounds or {})
-        self.where = f"simulate function {name.removeprefix(PYTHON_ENV)}"
-
-    def run(self, params: ArrayLike, seed: int | None = None) -> Trace:
-        values = {n: float(v) for n, v in zip(self.names, np.asarray(params, dtype=float),
-                                               strict=True)}
-        return self._trace(self.fn(values), batched=False)
-
-    def run_batch(self, params: ArrayLike, seed: int | None = None) -> Trace:
-        P = np.asarray(params, dtype=float)
-        if self.fn_batch is None:
-            from ..trace import stack_traces
-
-            return stack_traces([self.run(p, seed) for p in P])
-        values = {n: P[:, i] for i, n in enumerate(self.names)}
-        tr = self._trace(self.fn_batch(values), batched=True)
-        if tr.batch_shape != (P.shape[0],):
-            raise TaskError(f"{self.where}: the batched form returned batch shape "
-                            f"{tr.batch_shape} for {P.shape[0]} parameter sets")
-        return tr
-
-    def _trace(self, out: object, *, batched: bool) -> Trace:
-        from ..errors import TraceError
-
-        bounds = self.bounds
-        try:
-            if isinstance(out, Trace):
-                tr = out
-            elif isinstance(out, Mapping):
-                if "t" in out:
-                    tr = Trace.from_dict(out, bounds=bounds)
-                elif self.dt is None:
-                    raise TaskError(f"{self.where} returned channels without a time entry "
-                                    "'t': return {'t': ..., 'x': ...}, a Trace, or give "
-                                    "stlopt.Task(..., dt=STEP)")
-                else:
-                    tr = Trace(dict(out), dt=self.dt, bounds=bounds)
-            else:
-                raise TaskError(f"{self.where} returned {type(out).__name__}: expected a "
-                                "Trace or a dict of channel arrays")
-        except TraceError as exc:
-            raise TaskError(f"{self.where} returned a bad trace: {exc}") from None
-        if not batched and tr.batch_shape:
-            raise TaskError(f"{self.where} returned a batch (shape {tr.batch_shape}) for one "
-                            "parameter set")
-        return tr
-
-
-def function_env_info(fn: Callable[..., object], fn_batch: Callable[..., object] | None, *,
-                      dt: float | None, names: tuple[str, ...], channels: tuple[str, ...]
-                      ) -> EnvInfo:
-    """The registry-shaped entry of a Python task's simulator (not registered: it
-    belongs to its task)."""
-    from ..envs.registry import EnvInfo
-
-    if not callable(fn) or (fn_batch is not None and not callable(fn_batch)):
-        raise TaskError("simulate= (and simulate_batch=) must be functions of a dict of "
-                        "parameter values")
-    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, int | float)
-                           or not math.isfinite(dt) or dt <= 0):
-        raise TaskError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-    name = PYTHON_ENV + _qualified(fn)
-
-    def make(*, bounds: Mapping[str, tuple[float, float]]) -> FunctionEnv:
-        return FunctionEnv(fn, fn_batch, name=name, names=names, channels=channels,
-                           dt=None if dt is None else float(dt), bounds=bounds)
-
-    return EnvInfo(name, make, f"the Python function {_qualified(fn)}", channels=channels,
-                   batched=fn_batch is not None)
-
-
-def _qualified(fn: Callable[..., object]) -> str:
-    module = getattr(fn, "__module__", None) or "?"
-    return f"{module}:{getattr(fn, '__qualname__', type(fn).__name__)}"
-
-
-def _python_text(task: Task, fn: Callable[..., object],
-                 fn_batch: Callable[..., object] | None, dt: float | None,
-                 version: str | None = None) -> str:
-    """A task file for a Python task, so that its runs have an identity like a file's:
-    it names the function and describes what decides its results, its code and the
-    values it closes over (`stlopt.study.fingerprint`), one comment line each (a
-    refusal to resume shows the line that changed), and reads back (detached from the
-    function) for summaries and reports."""
-    import json
-
-    from ..study.fingerprint import identity_lines
-
-    if version is not None and (not isinstance(version, str) or not version.strip()
-                                or "\n" in version):
-        raise TaskError(f"{task.source}: version: expected a one-line name of the "
-                        f"simulator's version, got {version!r}")
-    q = json.dumps
-    lines = [f"# made in Python by stlopt.Task(simulate={_qualified(fn)})",
-             *identity_lines(fn, fn_batch, dt, version),
-             "[task]", f"name = {q(task.name)}",
-             *([f"description = {q(task.description)}"] if task.description else []),
-             f"environment = {q(PYTHON_ENV + _qualified(fn))}", f"spec = {q(task.spec)}", "",
-             "[parameterization]", f"kind = {q(task.parameterization.kind)}"]
-    for n, lo, hi, v in zip(task.param_names, task.lower, task.upper, task.nominal, strict=True):
-        lines += ["", "[[parameter]]", f"name = {q(n)}", f"lower = {float(lo)!r}",
-                  f"upper = {float(hi)!r}", f"nominal = {float(v)!r}"]
-    lines += ["", "[channels]"]
-    lines += [f"{q(k)} = [{float(lo)!r}, {float(hi)!r}]"
-              for k, (lo, hi) in task.channel_bounds.items()]
-    for m, table in task.metric_params.items():
-        lines += ["", f"[metrics.{m}]"] + [f"{k} = {q(v)}" for k, v in table.items()]
-    return "\n".join(lines) + "\n"
-
-
-def paper_task() -> Task:
-    """The seed paper's task, shipped with the package."""
-    ref = resources.files("stlopt.tasks").joinpath("paper.toml")
-    return task_from_toml(ref.read_text(), source="paper.toml")
-
-
-def packaged_tasks() -> tuple[str, ...]:
-    """Names of the tasks shipped with stlopt: ``paper`` and the suite's."""
-    suite = resources.files("stlopt.tasks").joinpath("suite")
-    names = sorted(p.name.removesuffix(".toml") for p in suite.iterdir()
-                   if p.name.endswith(".toml"))
-    return ("paper", *names)
-
-
-def packaged_task(name: str) -> Task:
-    """A shipped task by name (``paper``, ``obstacle``, ...; see `packaged_tasks`)."""
-    if name == "paper":
-        return paper_task()
-    names = packaged_tasks()
-    if name not in names:
-        raise TaskError(f"no packaged task {name!r}{did_you_mean(name, names)}; packaged "
-                        f"tasks: {', '.join(names)}")
-    ref = resources.files("stlopt.tasks").joinpath("suite", f"{name}.toml")
-    return task_from_toml(ref.read_text(), source=f"suite/{name}.toml")

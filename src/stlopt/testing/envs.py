@@ -205,7 +205,7 @@ def check_env(env: str | EnvInfo, *, checks: Iterable[str] | None = None, task: 
 
 def _task(name: str, task: Any, settings: Mapping[str, Any] | None) -> Any:
     from ..tasks import Task
-    from ..tasks.task import task_from_ref
+    from ..tasks.files import task_from_ref
 
     if task is None:
         task = task_for(name)
