@@ -159,3 +159,18 @@ def test_before_a_success_each_choice_of_a_disjunction_is_searched():
         stuck = run_optimization(RunConfig(task, "space", "tbo", seed=seed, budget=20,
                                            options={"branches": False}))
         assert stuck.first_success is None
+
+
+def test_the_chance_constraint_asks_the_margin_the_grid_overestimated():
+    """patrol under smooth robustness: its path satisfies by a hair (space robustness
+    0.004), and the coarse grid the model reads says "satisfied" of executions that are
+    not; trusting it, the run after its first success (evaluation 10) spends itself just
+    outside the satisfying set (tuning seed 104: 6 of 30 satisfy); asking a sampled
+    trace to clear the most the grid has overestimated any evaluation keeps it inside."""
+    task = packaged_task("patrol")
+    calibrated = run_optimization(RunConfig(task, "smooth", "tbo", seed=104, budget=30))
+    trusting = run_optimization(RunConfig(task, "smooth", "tbo", seed=104, budget=30,
+                                          options={"calibrate": False}))
+    assert trusting.first_success == calibrated.first_success == 10
+    assert sum(e.satisfied for e in trusting.evaluations) == 6
+    assert sum(e.satisfied for e in calibrated.evaluations) >= 15

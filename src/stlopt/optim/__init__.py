@@ -67,6 +67,9 @@ OPTIMIZERS.register(OptimizerInfo(
      Param("branches", True, lambda v: True, "true or false", "before the first success "
            "of a specification with a choice (A | B), search each choice as well",
            _bool),
+     Param("calibrate", True, lambda v: True, "true or false", "with feasible: a sampled "
+           "trace satisfies only above the most the grid has overestimated an evaluation's "
+           "space robustness", _bool),
      integer("batch", 1, 1, "points per ask_batch (kriging believer): parallel evaluations"),
      Param("warm_start", True, lambda v: True, "true or false", "start each GP fit from "
            "the previous hyperparameters", _bool)),

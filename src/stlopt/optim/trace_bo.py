@@ -82,7 +82,7 @@ class TraceBO(BayesOpt):
                  mc_samples: int = 64, finalists: int = 32, components: int = 32,
                  blocks: int = 4, trend: bool = False, prior_share: float = 0.0,
                  prior_time: float = 1.0, feasible: bool = True, confidence: float = 0.8,
-                 branches: bool = True, batch: int = 1,
+                 branches: bool = True, calibrate: bool = True, batch: int = 1,
                  warm_start: bool = True) -> None:
         super().__init__(dim, seed=seed, x0=x0, n_init=n_init, num_restarts=0,
                          raw_samples=raw_samples, local_samples=local_samples, batch=batch,
@@ -91,9 +91,11 @@ class TraceBO(BayesOpt):
         self.finalists, self.components, self.blocks = finalists, components, blocks
         self.prior_share, self.prior_time, self.trend = prior_share, prior_time, trend
         self.feasible, self.confidence, self.branches = feasible, confidence, branches
+        self.calibrate = calibrate
         self._branches: list[Formula] | None = None  # the specification and its choices
         self.V: list[np.ndarray] = []  # the reduced traces told
         self.ok: list[bool] = []  # whether each told trace satisfies (full resolution)
+        self.full: list[float] = []  # constrained: each told trace's space robustness
         self.objective: TraceObjective | None = None
         self._theta: list[np.ndarray] | None = None
 
@@ -109,6 +111,10 @@ class TraceBO(BayesOpt):
         obj = self._objective()
         self.V.append(obj.reduce(trace))
         self.ok.append(bool(satisfied(obj.formula, trace)))
+        if self._constrained():
+            from ..semantics import robustness
+
+            self.full.append(float(robustness(obj.formula, trace, "space")))
 
     def _objective(self) -> TraceObjective:
         if self.objective is None:
@@ -224,6 +230,7 @@ class TraceBO(BayesOpt):
         spread = seen.values if mode == "feasible" else ranked
         tau = 1e-3 * max(float(np.std(spread)), 1e-9)
         tau_rho = 1e-2 * max(float(np.std(seen.rho)), 1e-9) if seen.rho is not None else 1.0
+        margin = self._margin(seen) if mode == "feasible" else 0.0
 
         def score(Xc: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
             """Each candidate's log EI, and (constrained) its probability to satisfy."""
@@ -232,7 +239,7 @@ class TraceBO(BayesOpt):
             if mode == "find":
                 out = log_mean_softplus(obj.space(traces), best, tau)
             elif mode == "feasible":  # the metric only where `_chance` reads its EI
-                rho = obj.space(traces)
+                rho = obj.space(traces) - margin
                 p = (rho > 0).mean(axis=1)
                 sure = p >= self.confidence
                 out = np.full(len(Xc), -np.inf)
@@ -292,6 +299,18 @@ class TraceBO(BayesOpt):
 
             picks.append(self._search(score, seen.X, ranked, root.shape[0], rng))
         return max(picks, key=lambda pick: pick[1])[0]
+
+    def _margin(self, seen: _Seen) -> float:
+        """How far the coarse grid's space robustness exceeded the full trace's on the
+        evaluations so far (0 if never): a sampled trace counts as satisfying only
+        above it. The grid's windows read fewer samples, so where a specification
+        holds by a hair (patrol's path grazing its regions' edges) the grid says
+        "satisfied" of executions that are not, and the chance constraint, trusting
+        it, spends the run just outside the satisfying set."""
+        if not self.calibrate or not self.full or seen.rho is None:
+            return 0.0
+        n = len(self.full)
+        return max(0.0, float(np.max(seen.rho[:n] - np.asarray(self.full))))
 
     def _chance(self, log_ei: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The candidates' order under a chance constraint, best first: those that
