@@ -14,7 +14,7 @@ without a success and the wall seconds per run (CPU seconds beside it: the machi
 may be shared; with ``--jobs`` > 1 the runs share its cores, so read the CPU column).
 With more than five seeds TS is summarised: median and worst, and the worst seed's SR.
 Deterministic apart from the times: a seeded run gives the same
-evaluations on the same machine (one BLAS thread, `stlopt.study.run.one_thread`).
+evaluations on the same machine (one BLAS thread, `stlopt.study.loop.one_thread`).
 """
 
 from __future__ import annotations

@@ -90,7 +90,7 @@ def test_negative_seeds_are_refused_everywhere(capsys):
 
 def test_summary_into_a_closed_pipe_is_quiet(tmp_path):
     from stlopt.study.config import study_from_toml
-    from stlopt.study.runner import run_study
+    from stlopt.study.execute import run_study
 
     db = tmp_path / "r.db"
     run_study(study_from_toml('[study]\nname = "p"\nbudget = 2\nseeds = 3\nmetrics = ["space",'

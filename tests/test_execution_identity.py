@@ -12,7 +12,7 @@ import pytest
 
 import stlopt
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store
 from stlopt.tasks import packaged_task
 

@@ -23,7 +23,7 @@ from stlopt.semantics.reference import MinMax
 from stlopt.semantics.registry import MetricInfo
 from stlopt.study import RunConfig, run_optimization
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store
 from stlopt.study.summary import summarize
 from stlopt.tasks.files import task_from_toml

@@ -9,7 +9,7 @@ import pytest
 from stlopt.cli import main
 from stlopt.report.html import ReportError, write_report
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store
 
 STUDY = """

@@ -15,7 +15,7 @@ from stlopt.report import html as report_html
 from stlopt.report.figures import Plane, box_excursion, planes
 from stlopt.report.html import write_report
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store
 from stlopt.tasks import Task, packaged_task, packaged_tasks
 from stlopt.tasks.files import task_from_toml

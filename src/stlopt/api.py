@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .study.run import Evaluation, RunConfig, RunResult, run_optimization
+from .study.loop import Evaluation, RunConfig, RunResult, run_optimization
 from .tasks import Task
 
 __all__ = ["optimize", "run_stored"]
@@ -52,7 +52,7 @@ def optimize(
     GIL, q = 4 saves only 6-8%). The results do not depend on it.
     """
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
-        from .study.run import RunError
+        from .study.loop import RunError
 
         raise RunError(f"threads must be an integer >= 1, got {threads!r}")
     if isinstance(task, (str, Path)):
@@ -68,7 +68,7 @@ def optimize(
     task.env_info(spec.env_name)  # an unknown or unsuitable environment, before any work
     if db is None:
         if study is not None:
-            from .study.run import RunError
+            from .study.loop import RunError
 
             raise RunError("study= names where db= stores the run: give db= too")
         return run_optimization(spec, on_evaluation=on_evaluation, threads=threads)
@@ -82,7 +82,7 @@ def run_stored(spec: RunConfig, db: str | Path, *, study: str | None = None,
     """Register ``spec`` in ``db`` (checked against what is stored), then carry it out
     or resume it; ``before`` sees the evaluations already stored."""
     from .study.config import run_key
-    from .study.runner import execute_run
+    from .study.execute import execute_run
     from .study.store import Store, StoreLock
 
     store = Store(db)

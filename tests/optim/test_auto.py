@@ -8,7 +8,7 @@ import stlopt
 from stlopt.optim import make_optimizer
 from stlopt.optim.auto import MAX_BO_BUDGET, MAX_BO_DIM, choose
 from stlopt.study import RunConfig, run_optimization
-from stlopt.study.run import RunError
+from stlopt.study.loop import RunError
 from stlopt.tasks import packaged_task
 
 

@@ -10,7 +10,7 @@ import pytest
 import stlopt
 from stlopt.episodes import SATISFYING
 from stlopt.semantics.evaluator import combine_parts, robustness_parts
-from stlopt.study.run import RunConfig, RunError, run_optimization
+from stlopt.study.loop import RunConfig, RunError, run_optimization
 from stlopt.tasks import paper_task
 from stlopt.tasks.files import task_from_toml
 

@@ -9,7 +9,7 @@ from stlopt.optim.peers import MODULES, installed
 from stlopt.optim.trace_objective import TraceObjective
 from stlopt.stl import parse
 from stlopt.study import RunConfig, run_optimization
-from stlopt.study.run import RunError, first_success, success_rate
+from stlopt.study.loop import RunError, first_success, success_rate
 from stlopt.tasks import paper_task
 from stlopt.trace import Trace
 
@@ -109,7 +109,7 @@ def test_small_run_on_the_planar_paper_task_beats_nominal(name):
     assert set(stlopt.METRICS) <= set(evs[0].values) <= {*stlopt.METRICS, "agm_clipped", *parts}
     assert all(e.values["new"] == e.value for e in evs)
     # satisfaction is the Boolean semantics, not the metric's sign
-    from stlopt.study.run import decode_trace
+    from stlopt.study.loop import decode_trace
 
     for e in evs[:3]:
         assert e.satisfied == bool(stlopt.satisfied(task.formula, decode_trace(e.trace)))
@@ -122,7 +122,7 @@ def test_run_reproducible_and_trace_round_trip():
     spec = RunConfig(task, "smooth", "cma", seed=3, budget=12)
     a, b = run_optimization(spec), run_optimization(spec)
     assert [e.value for e in a.evaluations] == [e.value for e in b.evaluations]
-    from stlopt.study.run import decode_trace
+    from stlopt.study.loop import decode_trace
 
     tr = decode_trace(a.evaluations[0].trace)
     direct = task.make_env("planar").run(a.evaluations[0].params)

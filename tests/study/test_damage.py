@@ -11,7 +11,7 @@ from test_study import TINY
 
 from stlopt.cli import main
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store, StoreError
 
 ONE = TINY.replace("seeds = 2", "seeds = 1").replace('["space", "new"]', '["space"]') \

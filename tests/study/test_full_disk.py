@@ -20,7 +20,7 @@ import pytest
 from test_study import TINY, dump
 
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store, StoreError
 
 TEXT = TINY.replace("budget = 10", "budget = 40")

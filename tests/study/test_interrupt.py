@@ -20,7 +20,7 @@ import pytest
 from test_study import TINY, _children, _evaluations, dump
 
 from stlopt.study.config import study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 

@@ -10,8 +10,8 @@ import pytest
 
 from stlopt.cli import main
 from stlopt.study.config import StudyError, load_study, study_from_toml
+from stlopt.study.execute import run_study
 from stlopt.study.identity import StudyChangedError
-from stlopt.study.runner import run_study
 from stlopt.study.store import Store
 from stlopt.study.summary import Cell, cross_task, format_summary, summarize
 

@@ -8,8 +8,8 @@ import stlopt
 from stlopt.cli import main
 from stlopt.study import RunConfig, run_optimization
 from stlopt.study.config import study_from_toml
+from stlopt.study.execute import run_study
 from stlopt.study.identity import StudyChangedError, compare_studies, run_config
-from stlopt.study.runner import run_study
 from stlopt.study.store import Store, StoreError, StoreLock
 from stlopt.study.summary import summarize
 from stlopt.tasks import paper_task
@@ -285,7 +285,7 @@ def test_optimizer_diagnostics_are_stored_and_shown(tmp_path):
 
 
 def test_a_non_finite_value_never_reaches_the_optimizer(monkeypatch):
-    from stlopt.study import run as run_module
+    from stlopt.study import loop as run_module
 
     spec = RunConfig(paper_task(), "space", "bo", seed=0, budget=3)
     monkeypatch.setattr(run_module, "_score", lambda spec, trace: (float("inf"), {}, False))

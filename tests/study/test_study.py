@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from stlopt.study.config import StudyError, load_study, study_from_toml
-from stlopt.study.runner import run_study
+from stlopt.study.execute import run_study
 from stlopt.study.store import Store
 from stlopt.study.summary import format_summary, summarize
 
@@ -240,7 +240,7 @@ def test_study_workers_run_with_one_thread_each(tmp_path):
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    from stlopt.study import runner
+    from stlopt.study import execute as runner
 
     runner.single_thread()  # as run_study does before it starts its pool
     with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"),

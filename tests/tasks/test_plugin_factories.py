@@ -125,7 +125,7 @@ def test_a_report_without_the_plugin_on_the_path_says_what_it_left_out(plugin, t
     """Issue 26, point 8: the terminal said only "wrote ... (4 files)"."""
     from stlopt.cli import main
     from stlopt.study.config import study_from_toml
-    from stlopt.study.runner import run_study
+    from stlopt.study.execute import run_study
 
     (tmp_path / "uni.toml").write_text(task_text(f"{plugin}:make_fixed"))
     study = study_from_toml('[study]\nname = "uni"\ntask = "uni.toml"\nbudget = 3\nseeds = 1\n'

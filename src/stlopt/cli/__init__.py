@@ -171,14 +171,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RecursionError:
         return _fail("the specification is nested too deeply to evaluate", as_json)
     except Exception as exc:  # raised by a user's plug-in or simulator: one message
-        from ..study.runner import describe_error
+        from ..study.execute import describe_error
 
         text = describe_error(exc)
         if "raised outside stlopt" not in text or os.environ.get("STLOPT_DEBUG"):
             raise  # stlopt's own bug (or STLOPT_DEBUG=1): the traceback is the report
         return _fail(f"{text} (STLOPT_DEBUG=1 shows the traceback)", as_json)
     except KeyboardInterrupt as exc:
-        from ..study.runner import StudyInterrupted
+        from ..study.execute import StudyInterrupted
 
         if isinstance(exc, StudyInterrupted):  # says how far the study got
             print(f"stlopt: {exc}", file=sys.stderr)

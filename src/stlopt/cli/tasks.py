@@ -24,7 +24,7 @@ from .common import (
 if TYPE_CHECKING:
     from tqdm import tqdm
 
-    from ..study.run import Evaluation
+    from ..study.loop import Evaluation
 
 
 # ------------------------------------------------------------------- simulate
@@ -53,7 +53,7 @@ def _simulate_run(args: argparse.Namespace) -> dict[str, object]:
     task = task_from_ref(args.task)
     params = task.params_from(_parse_assignments(args.params) if args.params else {})
     if args.seed is not None:
-        from ..study.run import check_seed
+        from ..study.loop import check_seed
 
         check_seed(args.seed)
     outputs = {k: _output(getattr(args, k)) for k in ("plot", "render", "out")
@@ -144,8 +144,8 @@ def _optimize_args(p: argparse.ArgumentParser) -> None:
 
 
 def _optimize_run(args: argparse.Namespace) -> dict[str, object]:
-    from ..study.run import RunConfig, check_config, check_seed, run_optimization
-    from ..study.runner import single_thread
+    from ..study.execute import single_thread
+    from ..study.loop import RunConfig, check_config, check_seed, run_optimization
     from ..tasks import task_from_ref
 
     single_thread()  # one BLAS / torch thread, as in study workers
@@ -239,7 +239,7 @@ def _study_args(p: argparse.ArgumentParser) -> None:
 
 def _study_run(args: argparse.Namespace) -> dict[str, object]:
     from ..study.config import load_study
-    from ..study.runner import run_study
+    from ..study.execute import run_study
     from ..study.store import Store
     from ..study.summary import cell_records, format_summary, summarize
 

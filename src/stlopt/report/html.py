@@ -42,7 +42,7 @@ from ..tasks.regions import Region, plane, regions
 from . import figures
 
 if TYPE_CHECKING:
-    from ..study.run import Evaluation
+    from ..study.loop import Evaluation
     from ..study.store import RunRow
     from ..tasks.task import Task
 

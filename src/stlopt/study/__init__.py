@@ -1,5 +1,5 @@
 """Runs and studies: optimisation runs, grids of them, storage and summaries."""
 
-from .run import Evaluation, RunConfig, RunResult, RunSpec, run_optimization
+from .loop import Evaluation, RunConfig, RunResult, RunSpec, run_optimization
 
 __all__ = ["Evaluation", "RunConfig", "RunResult", "RunSpec", "run_optimization"]

@@ -35,7 +35,7 @@ from ..optim import OPTIMIZERS
 from ..semantics import METRICS
 from ..tasks import ENVIRONMENTS, Task, task_from_ref
 from ..tasks.task import TaskError
-from .run import RunConfig, RunError, check_seed
+from .loop import RunConfig, RunError, check_seed
 
 if TYPE_CHECKING:
     from ..optim.base import OptimizerInfo

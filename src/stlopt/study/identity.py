@@ -23,7 +23,7 @@ from ..errors import Error
 
 if TYPE_CHECKING:
     from .config import Study
-    from .run import RunConfig
+    from .loop import RunConfig
 
 __all__ = ["run_config", "config_hash", "differences", "study_identity", "StudyChangedError",
            "compare_studies"]

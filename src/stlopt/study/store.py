@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import StoreError
 from .identity import StudyChangedError, config_hash, differences, run_config
-from .run import Evaluation, RunConfig
+from .loop import Evaluation, RunConfig
 
 __all__ = ["Store", "StoreError", "SCHEMA_VERSION", "StoreLock"]
 

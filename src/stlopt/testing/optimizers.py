@@ -1,6 +1,6 @@
 """`check_optimizer`: the contracts every optimiser is held to, through the run loop.
 
-Each check runs the optimiser as a study does (`stlopt.study.run.run_optimization`):
+Each check runs the optimiser as a study does (`stlopt.study.loop.run_optimization`):
 on a cheap packaged task (``reach-stay``: 6 parameters, the planar environment),
 with a small budget, so that what the run loop gives an optimiser its registry entry
 asks for (gradients, sub-formula values, traces; ``auto`` chooses) is what it gets.
@@ -48,13 +48,13 @@ class _Optimizer:
         self._runs: dict[tuple[int, int], Any] = {}
 
     def config(self, seed: int, budget: int | None = None) -> Any:
-        from ..study.run import RunConfig
+        from ..study.loop import RunConfig
 
         return RunConfig(self.task, self.metric, self.name, seed=seed,
                          budget=budget or self.budget, options=self.options)
 
     def run(self, seed: int, **kw: Any) -> Any:
-        from ..study.run import run_optimization
+        from ..study.loop import run_optimization
 
         try:
             return run_optimization(self.config(seed), **kw)

@@ -38,7 +38,7 @@ from ..errors import Error
 from .config import Study, study_from_toml
 from .errors import StoreError
 from .identity import StudyChangedError, compare_studies, study_identity
-from .run import RunConfig, RunResult, run_optimization
+from .loop import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
 
 if TYPE_CHECKING:
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 
     from tqdm import tqdm
 
-    from .run import Evaluation
+    from .loop import Evaluation
 
 __all__ = ["run_study", "EXECUTORS", "register_study", "execute_run", "single_thread",
            "worker_threads", "stored_identity", "compare_identities",
