@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 from ..errors import Error
 from .config import Study, study_from_toml
 from .errors import StoreError
-from .identity import StudyChangedError, compare_studies, study_identity
+from .identity import StudyChangedError, compare_studies, removed_added, study_identity
 from .loop import RunConfig, RunResult, run_optimization
 from .store import Store, StoreLock, hold_worker_lock
 
@@ -233,13 +233,8 @@ def compare_identities(old: dict[str, object], new: dict[str, object]
             if per[n][0]:
                 changes += [f"task {n}:", *(f"  {c}" for c in per[n][0])]
     additions = list(dict.fromkeys(a for n in common for a in per[n][1]))
-    gone = [n for n in before if n not in after]
-    more = [n for n in after if n not in before]
-    if gone:
-        changes.append(f"tasks: removed {', '.join(gone)}")
-    if more:
-        additions.append(f"tasks: added {', '.join(more)}")
-    return changes, additions
+    removed, added = removed_added(before, after, "tasks")
+    return changes + removed, additions + added
 
 
 def register_study(store: Store, study: Study, *, extend: bool = False) -> int:

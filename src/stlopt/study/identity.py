@@ -16,7 +16,7 @@ import difflib
 import hashlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING
 
 from ..errors import Error
@@ -146,6 +146,17 @@ def differences(old: object, new: object, where: str = "") -> list[str]:
     return [f"{where}: {_show(old)} -> {_show(new)}"]
 
 
+def removed_added(old: Iterable[object], new: Iterable[object], what: str
+                  ) -> tuple[list[str], list[str]]:
+    """``what: removed ...`` and ``what: added ...`` lines (each empty where nothing was)
+    for two lists: a removal changes a study, an addition extends it."""
+    old, new = list(old), list(new)
+    gone = [x for x in old if x not in new]
+    more = [x for x in new if x not in old]
+    return ([f"{what}: removed {', '.join(map(str, gone))}"] if gone else [],
+            [f"{what}: added {', '.join(map(str, more))}"] if more else [])
+
+
 def compare_studies(old: Mapping[str, object], new: Mapping[str, object]
                     ) -> tuple[list[str], list[str]]:
     """(changes, additions) of ``new`` against the stored ``old``. Changes (anything
@@ -157,13 +168,10 @@ def compare_studies(old: Mapping[str, object], new: Mapping[str, object]
         if key in ("seeds", "metrics", "optimizers"):
             continue
         changes += differences(old.get(key), new.get(key), key)
-    old_seeds, new_seeds = list(old.get("seeds", [])), list(new.get("seeds", []))
-    gone = [s for s in old_seeds if s not in new_seeds]
-    more = [s for s in new_seeds if s not in old_seeds]
-    if gone:
-        changes.append(f"seeds: removed {', '.join(map(str, gone))}")
-    if more:
-        additions.append(f"seeds: added {', '.join(map(str, more))}")
+    removed, added = removed_added(list(old.get("seeds", [])), list(new.get("seeds", [])),
+                                   "seeds")
+    changes += removed
+    additions += added
     for group in ("metrics", "optimizers"):
         before, after = old.get(group, {}), new.get(group, {})
         for name in before:

@@ -107,13 +107,19 @@ def _box(o: _Optimizer) -> None:
                        f"{float(x[k])!r}, outside [0, 1] by {out[k]:.3g}")
 
 
+def _first_difference(a: np.ndarray, b: np.ndarray) -> int:
+    """The index of the first point two runs ask differently (the shorter run's length
+    where one is a prefix of the other)."""
+    n = min(len(a), len(b))
+    return next((i for i in range(n) if not np.array_equal(a[i], b[i])), n)
+
+
 def _seeded(o: _Optimizer) -> None:
     a = o.cached(o.seed)
     b = o.run(o.seed)
     xa, xb = _points(a), _points(b)
     if xa.shape != xb.shape or not np.array_equal(xa, xb):
-        k = next((i for i in range(min(len(xa), len(xb))) if not np.array_equal(xa[i], xb[i])),
-                 min(len(xa), len(xb)))
+        k = _first_difference(xa, xb)
         d = float(np.abs(xa[k] - xb[k]).max()) if k < min(len(xa), len(xb)) else float("nan")
         raise fail(f"two runs with seed {o.seed} ask different points from evaluation {k + 1} "
                    f"on (largest coordinate difference {d:.3g})")
@@ -149,8 +155,7 @@ def _resume(o: _Optimizer) -> None:
     resumed = o.run(o.seed, done=stored)
     xf, xr = _points(full), _points(resumed)
     if xf.shape != xr.shape or not np.array_equal(xf, xr):
-        k = next((i for i in range(min(len(xf), len(xr))) if not np.array_equal(xf[i], xr[i])),
-                 min(len(xf), len(xr)))
+        k = _first_difference(xf, xr)
         raise fail(f"killed after {kill_at} evaluations and resumed, the run asks a different "
                    f"point at evaluation {k + 1} than the uninterrupted run")
     vf, vr = [e.value for e in full.evaluations], [e.value for e in resumed.evaluations]
