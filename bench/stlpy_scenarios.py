@@ -56,6 +56,7 @@ import numpy as np
 
 import stlopt
 from stlopt.optim import OPTIMIZERS
+from stlopt.optim.multistart import multistart_adam, start_point
 from stlopt.tasks import packaged_task, packaged_tasks
 from stlopt.tasks.stlpy import SCENARIOS
 
@@ -93,8 +94,9 @@ class _Satisfied(Exception):
 
 
 def start_unit(i: int, dim: int) -> np.ndarray:
-    """Start ``i``: a point of the unit box, the same for every solver of a task."""
-    return np.random.default_rng(i).uniform(size=dim)
+    """Start ``i``: a point of the unit box, the same for every solver of a task (the
+    library's multi-start Adam starts there too)."""
+    return start_point(i, dim)
 
 
 def task_from(task: Any, x_unit: np.ndarray) -> Any:
@@ -137,51 +139,11 @@ def run_stlopt(task: Any, optimizer: str, metric: str, budget: int, i: int,
 
 def batched_adam(task: Any, metric: str, starts: int, steps: int, lr: float, early: bool
                  ) -> tuple[list[tuple[float, bool]], float]:
-    """Every start in one torch batch: Adam (the ``gradient`` optimiser's update) on the
-    unit box of the controls task, METRIC's gradient through the batched environment,
-    steps projected back into the box; a start leaves the batch at its first satisfying
-    iterate (space robustness > 0). Returns each start's (space robustness, satisfied)
-    and the batch's wall time. The run loop's ``gradient`` does the same one start at a
-    time and scores every metric at every step; this is what a batched multi-start
-    trajectory optimiser costs."""
-    import torch
-
-    env = task.make_env()
-    params = task.metric_params.get(metric, {})
-    lo = torch.tensor(task.lower)
-    span = torch.tensor(task.upper - task.lower)
-    X = torch.tensor(np.stack([start_unit(i, task.dim) for i in range(starts)]))
-    m, v = torch.zeros_like(X), torch.zeros_like(X)
-    active = np.ones(starts, dtype=bool)
-    best = np.full(starts, -np.inf)
-    best_x = X.clone()
-    b1, b2 = 0.9, 0.999
-    st = time.perf_counter()
-    for k in range(1, steps + 1):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        x = X[idx].clone().requires_grad_(True)
-        tr = env.run_batch(lo + x * span)
-        val = stlopt.robustness(task.formula, tr, metric, **params)
-        val.sum().backward()
-        with torch.no_grad():
-            rows = {c: a.detach().numpy() for c, a in tr.channels.items()}
-            space = np.asarray(stlopt.robustness(
-                task.formula, stlopt.Trace(rows, dt=tr.dt, bounds=tr.bounds), "space"))
-            better = space > best[idx]
-            best[idx[better]] = space[better]
-            best_x[idx[better]] = x.detach()[better]
-            if early:
-                active[idx[space > 0]] = False
-            g = x.grad
-            m[idx] = b1 * m[idx] + (1 - b1) * g
-            v[idx] = b2 * v[idx] + (1 - b2) * g * g
-            mhat, vhat = m[idx] / (1 - b1**k), v[idx] / (1 - b2**k)
-            X[idx] = torch.clamp(x.detach() + lr * mhat / (vhat.sqrt() + 1e-8), 0.0, 1.0)
-    secs = time.perf_counter() - st
-    out = [judge(task, task.from_unit(best_x[i].numpy())) for i in range(starts)]
-    return out, secs
+    """Every start in one torch batch (`stlopt.optim.multistart.multistart_adam`): each
+    start's (space robustness, satisfied) and the batch's wall time."""
+    r = multistart_adam(task, metric, starts=starts, steps=steps, lr=lr,
+                        stop_at_success=early)
+    return [judge(task, p) for p in r.params], r.wall_time
 
 
 # ---------------------------------------------------------------- stlpy's side
