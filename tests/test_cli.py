@@ -149,3 +149,20 @@ def test_optimize_with_db_and_resume(tmp_path, capsys):
     assert fresh["values"] == data["values"]  # resumed = uninterrupted
     assert main([*argv, "--option", "sigma=1"]) == 1
     assert "unknown parameter 'sigma' for optimizer 'cma'" in capsys.readouterr().err
+
+
+def test_a_true_or_false_option_is_given_in_words(capsys):
+    """`--option warm_start=false` reaches the optimiser as False (it was refused: the
+    command line gives text, and only a bool was accepted); other words are refused."""
+    from stlopt.optim import OPTIMIZERS
+
+    spec = OPTIMIZERS["tbo"]
+    argv = ["optimize", "paper", "--optimizer", "tbo", "--budget", "2", "--seed", "0",
+            "--no-progress", "--json"]
+    assert main([*argv, "--option", "calibrate=false", "--option", "branches=True"]) == 0
+    assert json.loads(capsys.readouterr().out)["optimizer"] == "tbo"
+    assert main([*argv, "--option", "calibrate=1"]) == 1
+    assert "'calibrate' of optimizer 'tbo' must be true or false, got 1" in \
+        capsys.readouterr().err
+    resolved = spec.resolve_options({"calibrate": "false", "trend": " TRUE "})
+    assert resolved["calibrate"] is False and resolved["trend"] is True

@@ -7,6 +7,10 @@ from .base import OPTIMIZERS, Optimizer, OptimizerInfo, make_optimizer
 
 
 def _bool(v: Any) -> bool:
+    """A true-or-false option: a bool, or the words the command line gives
+    (``--option warm_start=false``); anything else (1, "yes") is refused."""
+    if isinstance(v, str) and v.strip().lower() in ("true", "false"):
+        return v.strip().lower() == "true"
     if not isinstance(v, bool):
         raise TypeError(v)
     return v
