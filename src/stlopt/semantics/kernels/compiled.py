@@ -36,6 +36,9 @@ def _compiled(fn):  # numba is imported (and the kernel compiled or loaded) on f
     if fn.__name__ not in _kernels:
         from numba import njit
 
+        if not _kernels:  # the kernels' helpers first: kernels call them by global name
+            for helper in (_bz_add, _bz_meet):
+                globals()[helper.__name__] = njit(cache=True, nogil=True)(helper)
         _kernels[fn.__name__] = njit(cache=True, nogil=True)(fn)
     return _kernels[fn.__name__]
 
@@ -145,6 +148,52 @@ def boltzmann_windows(x: np.ndarray, k: float, w: int, n: int) -> np.ndarray:
     return out.reshape(*x.shape[:-1], n)
 
 
+def _bz_add(M, S, D, lo, fl, v, k):  # pragma: no cover - compiled by numba
+    """The state (max, sum, weighted sum, min, flags) with sample ``v`` added."""
+    if v != v:
+        fl |= 1
+    elif v == np.inf:
+        fl |= 2
+    elif v > -np.inf:
+        if v <= M:
+            d = v - M
+            f = np.exp(k * d)
+            if f > 0.0:
+                S += f
+                D += d * f
+        else:  # a new maximum: the state moves to it
+            d = M - v
+            f = np.exp(k * d)
+            if f > 0.0:
+                D = f * (D + d * S)
+                S = f * S + 1.0
+            else:
+                D = 0.0
+                S = 1.0
+            M = v
+        if v < lo:
+            lo = v
+    return M, S, D, lo, fl
+
+
+def _bz_meet(M, S, D, PM, PS, PD, k):  # pragma: no cover - compiled by numba
+    """Two states met at the larger maximum (``PS > 0``)."""
+    if S == 0.0:
+        return PM, PS, PD
+    if PM <= M:
+        d = PM - M
+        f = np.exp(k * d)
+        if f > 0.0:
+            S += f * PS
+            D += f * (PD + d * PS)
+        return M, S, D
+    d = M - PM
+    f = np.exp(k * d)
+    if f > 0.0:
+        return PM, PS + f * S, PD + f * (D + d * S)
+    return PM, PS, PD
+
+
 def _boltzmann_windows(rows, k, w, out):  # pragma: no cover - compiled by numba
     T = rows.shape[1]
     n = out.shape[1]
@@ -160,30 +209,7 @@ def _boltzmann_windows(rows, k, w, out):  # pragma: no cover - compiled by numba
             e = min(b + w, T)  # block [b, e); windows from b to min(b + w, n)
             M, S, D, lo, fl = -np.inf, 0.0, 0.0, np.inf, 0
             for p in range(e - 1, b - 1, -1):
-                v = x[p]
-                if v != v:
-                    fl |= 1
-                elif v == np.inf:
-                    fl |= 2
-                elif v > -np.inf:
-                    if v <= M:
-                        d = v - M
-                        f = np.exp(k * d)
-                        if f > 0.0:
-                            S += f
-                            D += d * f
-                    else:  # a new maximum: the state moves to it
-                        d = M - v
-                        f = np.exp(k * d)
-                        if f > 0.0:
-                            D = f * (D + d * S)
-                            S = f * S + 1.0
-                        else:
-                            D = 0.0
-                            S = 1.0
-                        M = v
-                    if v < lo:
-                        lo = v
+                M, S, D, lo, fl = _bz_add(M, S, D, lo, fl, x[p], k)
                 q = p - b
                 sM[q], sS[q], sD[q], sL[q], sF[q] = M, S, D, lo, fl
             # the prefix of the next block [e, e + q), grown one sample per window
@@ -194,30 +220,7 @@ def _boltzmann_windows(rows, k, w, out):  # pragma: no cover - compiled by numba
                     out[r, i] = -np.inf
                     continue
                 if q > 0 and e + q - 1 < T:
-                    v = x[e + q - 1]
-                    if v != v:
-                        Pfl |= 1
-                    elif v == np.inf:
-                        Pfl |= 2
-                    elif v > -np.inf:
-                        if v <= PM:
-                            d = v - PM
-                            f = np.exp(k * d)
-                            if f > 0.0:
-                                PS += f
-                                PD += d * f
-                        else:
-                            d = PM - v
-                            f = np.exp(k * d)
-                            if f > 0.0:
-                                PD = f * (PD + d * PS)
-                                PS = f * PS + 1.0
-                            else:
-                                PD = 0.0
-                                PS = 1.0
-                            PM = v
-                        if v < Plo:
-                            Plo = v
+                    PM, PS, PD, Plo, Pfl = _bz_add(PM, PS, PD, Plo, Pfl, x[e + q - 1], k)
                 M, S, D, lo, fl = sM[q], sS[q], sD[q], sL[q], sF[q] | Pfl
                 if fl & 1:
                     out[r, i] = np.nan
@@ -225,24 +228,8 @@ def _boltzmann_windows(rows, k, w, out):  # pragma: no cover - compiled by numba
                 if fl & 2:
                     out[r, i] = np.inf
                     continue
-                if PS > 0.0:  # meet at the larger maximum
-                    if S == 0.0:
-                        M, S, D = PM, PS, PD
-                    elif PM <= M:
-                        d = PM - M
-                        f = np.exp(k * d)
-                        if f > 0.0:
-                            S += f * PS
-                            D += f * (PD + d * PS)
-                    else:
-                        d = M - PM
-                        f = np.exp(k * d)
-                        if f > 0.0:
-                            D = PD + f * (D + d * S)
-                            S = PS + f * S
-                        else:
-                            D, S = PD, PS
-                        M = PM
+                if PS > 0.0:
+                    M, S, D = _bz_meet(M, S, D, PM, PS, PD, k)
                     if Plo < lo:
                         lo = Plo
                 if S == 0.0:

@@ -22,7 +22,7 @@ refused leaves the monitor as it was. Ring capacities are powers of two (an inde
 """
 
 # numba compiles these loops: plain comparisons, no tuple membership
-# ruff: noqa: SIM102, SIM108, SIM109
+# ruff: noqa: SIM108, SIM109
 from __future__ import annotations
 
 import numpy as np
@@ -156,6 +156,156 @@ def step(nodes, kids, eops, eargs, econst, stack, X, pv, s0, buf, nvals, widx, w
     return run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out), -1, -1, 0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _emit(nodes, n, buf, k, v, out, count):  # pragma: no cover
+    """Node ``n``'s value ``v`` at sample ``k`` into its ring (and ``out`` for the root):
+    the new count of root values."""
+    buf[nodes[n, BOFF] + (k & (nodes[n, CAP] - 1))] = v
+    if n == nodes.shape[0] - 1:
+        out[count] = v
+        return count + 1
+    return count
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _child(nodes, buf, c, k):  # pragma: no cover
+    """Node ``c``'s value at sample ``k`` (its ring holds it: the reads' lags)."""
+    return buf[nodes[c, BOFF] + (k & (nodes[c, CAP] - 1))]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pick(v, x, lower):  # pragma: no cover
+    """``min(v, x)`` (``lower``) or ``max(v, x)``, ``v`` kept on ties: one operand."""
+    if lower:
+        return x if x < v else v
+    return x if x > v else v
+
+
+@njit(cache=True, nogil=True)
+def _local(nodes, kids, s0, m, buf, out, count, n):  # pragma: no cover
+    """Negation, and / or, prev / sprev: no window (predicates are `run`'s)."""
+    op, d, c0 = nodes[n, OP], nodes[n, D], nodes[n, C0]
+    ko, nk = nodes[n, KOFF], nodes[n, NK]
+    for j in range(m):
+        k = s0 + j - d
+        if k < 0:
+            continue
+        elif op == NOT:
+            v = -_child(nodes, buf, c0, k)
+        elif op == PREV or op == SPREV:
+            if k >= 1:
+                v = _child(nodes, buf, c0, k - 1)
+            else:
+                v = INF if op == PREV else -INF
+        else:  # AND or OR
+            v = _child(nodes, buf, kids[ko], k)
+            for q in range(1, nk):
+                v = _pick(v, _child(nodes, buf, kids[ko + q], k), op == AND)
+        count = _emit(nodes, n, buf, k, v, out, count)
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _window(nodes, s0, m, buf, widx, wval, ws, out, count, n):  # pragma: no cover
+    """Eventually / always (the child's newest value enters the wedge) and once /
+    historically (the value ``a`` samples back enters it)."""
+    op, d, c0, a, b = nodes[n, OP], nodes[n, D], nodes[n, C0], nodes[n, A], nodes[n, B]
+    w1, m1 = nodes[n, W1], nodes[n, W1CAP] - 1
+    future = op == EVENTUALLY or op == ALWAYS
+    keep_max = op == EVENTUALLY or op == ONCE
+    empty = -INF if keep_max else INF
+    for j in range(m):
+        s = s0 + j
+        k = s - d
+        if future:
+            i = s - nodes[c0, D]  # the child's value at this sample
+            if i < 0:
+                continue
+            _push(widx, wval, w1, m1, ws, n, 0, i, _child(nodes, buf, c0, i), keep_max)
+            if k < 0:
+                continue
+            v = _front(widx, wval, w1, m1, ws, n, 0, k + a, empty)
+        else:
+            if k < 0:
+                continue
+            if k - a >= 0:
+                _push(widx, wval, w1, m1, ws, n, 0, k - a, _child(nodes, buf, c0, k - a),
+                      keep_max)
+            v = _front(widx, wval, w1, m1, ws, n, 0, k - b, empty)
+        count = _emit(nodes, n, buf, k, v, out, count)
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _since(nodes, s0, m, buf, widx, wval, ws, sstate, out, count, n):  # pragma: no cover
+    """Since / trigger: ``min(H[0,a) phi, O[a,b] psi, S(k - a))`` (module docstring)."""
+    d, c0, c1, a, b = nodes[n, D], nodes[n, C0], nodes[n, C1], nodes[n, A], nodes[n, B]
+    w1, m1 = nodes[n, W1], nodes[n, W1CAP] - 1
+    w2, m2 = nodes[n, W2], nodes[n, W2CAP] - 1
+    since = nodes[n, OP] == SINCE
+    big = INF if since else -INF  # the inner (AND) identity
+    for j in range(m):
+        k = s0 + j - d
+        if k < 0:
+            continue
+        g = big
+        if a > 0:  # phi on (k - a, k]
+            _push(widx, wval, w1, m1, ws, n, 0, k, _child(nodes, buf, c0, k), not since)
+            g = _front(widx, wval, w1, m1, ws, n, 0, k - a + 1, big)
+        f = -big
+        sv = -big
+        if k - a >= 0:
+            mm = k - a
+            y = _child(nodes, buf, c1, mm)
+            _push(widx, wval, w2, m2, ws, n, 2, mm, y, since)
+            f = _front(widx, wval, w2, m2, ws, n, 2, k - b, -big)
+            x = _child(nodes, buf, c0, mm)
+            prev = sstate[n]
+            if since:
+                inner = x if x < prev else prev
+                sv = y if y > inner else inner
+            else:
+                inner = x if x > prev else prev
+                sv = y if y < inner else inner
+            sstate[n] = sv
+        if since:
+            v = g if g < f else f
+            v = v if v < sv else sv
+        else:
+            v = g if g > f else f
+            v = v if v > sv else sv
+        count = _emit(nodes, n, buf, k, v, out, count)
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _until(nodes, s0, m, buf, out, count, n):  # pragma: no cover
+    """Until / release: each output scans its window, O(b)."""
+    d, c0, c1, a, b = nodes[n, D], nodes[n, C0], nodes[n, C1], nodes[n, A], nodes[n, B]
+    until = nodes[n, OP] == UNTIL
+    for j in range(m):
+        k = s0 + j - d
+        if k < 0:
+            continue
+        best = -INF if until else INF
+        run_ = INF if until else -INF
+        for jj in range(b + 1):
+            if jj >= a:
+                y = _child(nodes, buf, c1, k + jj)
+                if until:
+                    t = y if y < run_ else run_
+                    if t > best:
+                        best = t
+                else:
+                    t = y if y > run_ else run_
+                    if t < best:
+                        best = t
+            if jj < b:
+                run_ = _pick(run_, _child(nodes, buf, c0, k + jj), until)
+        count = _emit(nodes, n, buf, k, best, out, count)
+    return count
+
+
 @njit(cache=True, nogil=True)
 def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma: no cover
     """The temporal program over the chunk whose predicate values are ``pv``, starting
@@ -163,133 +313,21 @@ def run(nodes, kids, pv, s0, buf, nvals, widx, wval, ws, sstate, out):  # pragma
     Node by node over the whole chunk (children first), so each node's loop is tight;
     the rings hold a chunk more than the reads' lags."""
     m = pv.shape[1]
-    nn = nodes.shape[0]
     count = 0
-    for n in range(nn):
+    for n in range(nodes.shape[0]):
         op = nodes[n, OP]
-        d = nodes[n, D]
-        c0 = nodes[n, C0]
-        c1 = nodes[n, C1]
-        a = nodes[n, A]
-        b = nodes[n, B]
-        bo, mk = nodes[n, BOFF], nodes[n, CAP] - 1
-        bo0, mk0, d0 = nodes[c0, BOFF], nodes[c0, CAP] - 1, nodes[c0, D]
-        bo1, mk1 = nodes[c1, BOFF], nodes[c1, CAP] - 1
-        w1, m1 = nodes[n, W1], nodes[n, W1CAP] - 1
-        w2, m2 = nodes[n, W2], nodes[n, W2CAP] - 1
-        root = n == nn - 1
-        ko, nk = nodes[n, KOFF], nodes[n, NK]
-        for j in range(m):
-            s = s0 + j
-            k = s - d
-            done = False
-            v = 0.0
-            if op == PRED:
-                v = pv[n, j]
-                done = True
-            elif op == NOT:
-                if k >= 0:
-                    v = -buf[bo0 + (k & mk0)]
-                    done = True
-            elif op == AND or op == OR:
-                if k >= 0:
-                    for q in range(nk):
-                        c = kids[ko + q]
-                        x = buf[nodes[c, BOFF] + (k & (nodes[c, CAP] - 1))]
-                        if q == 0:
-                            v = x
-                        elif op == AND:
-                            if x < v:
-                                v = x
-                        elif x > v:
-                            v = x
-                    done = True
-            elif op == EVENTUALLY or op == ALWAYS:
-                i = s - d0  # the child's value at this sample
-                if i >= 0:
-                    x = buf[bo0 + (i & mk0)]
-                    _push(widx, wval, w1, m1, ws, n, 0, i, x, op == EVENTUALLY)
-                    if k >= 0:
-                        v = _front(widx, wval, w1, m1, ws, n, 0, k + a,
-                                   -INF if op == EVENTUALLY else INF)
-                        done = True
-            elif op == ONCE or op == HISTORICALLY:
-                if k >= 0:
-                    if k - a >= 0:
-                        x = buf[bo0 + ((k - a) & mk0)]
-                        _push(widx, wval, w1, m1, ws, n, 0, k - a, x, op == ONCE)
-                    v = _front(widx, wval, w1, m1, ws, n, 0, k - b, -INF if op == ONCE else INF)
-                    done = True
-            elif op == PREV or op == SPREV:
-                if k >= 0:
-                    if k >= 1:
-                        v = buf[bo0 + ((k - 1) & mk0)]
-                    else:
-                        v = INF if op == PREV else -INF
-                    done = True
-            elif op == SINCE or op == TRIGGER:
-                if k >= 0:
-                    since = op == SINCE
-                    big = INF if since else -INF  # the inner (AND) identity
-                    g = big
-                    if a > 0:  # phi on (k - a, k]
-                        x = buf[bo0 + (k & mk0)]
-                        _push(widx, wval, w1, m1, ws, n, 0, k, x, not since)
-                        g = _front(widx, wval, w1, m1, ws, n, 0, k - a + 1, big)
-                    f = -big
-                    sv = -big
-                    if k - a >= 0:
-                        mm = k - a
-                        y = buf[bo1 + (mm & mk1)]
-                        _push(widx, wval, w2, m2, ws, n, 2, mm, y, since)
-                        f = _front(widx, wval, w2, m2, ws, n, 2, k - b, -big)
-                        x = buf[bo0 + (mm & mk0)]
-                        prev = sstate[n]
-                        if since:
-                            inner = x if x < prev else prev
-                            sv = y if y > inner else inner
-                        else:
-                            inner = x if x > prev else prev
-                            sv = y if y < inner else inner
-                        sstate[n] = sv
-                    if since:
-                        v = g if g < f else f
-                        v = v if v < sv else sv
-                    else:
-                        v = g if g > f else f
-                        v = v if v > sv else sv
-                    done = True
-            elif op == UNTIL or op == RELEASE:
-                if k >= 0:
-                    until = op == UNTIL
-                    best = -INF if until else INF
-                    run_ = INF if until else -INF
-                    for jj in range(b + 1):
-                        if jj >= a:
-                            y = buf[bo1 + ((k + jj) & mk1)]
-                            if until:
-                                t = y if y < run_ else run_
-                                if t > best:
-                                    best = t
-                            else:
-                                t = y if y > run_ else run_
-                                if t < best:
-                                    best = t
-                        if jj < b:
-                            x = buf[bo0 + ((k + jj) & mk0)]
-                            if until:
-                                if x < run_:
-                                    run_ = x
-                            elif x > run_:
-                                run_ = x
-                    v = best
-                    done = True
-            if done:
-                buf[bo + (k & mk)] = v
-                if root:
-                    out[count] = v
-                    count += 1
-        produced = s0 + m - d
+        if op == EVENTUALLY or op == ALWAYS or op == ONCE or op == HISTORICALLY:
+            count = _window(nodes, s0, m, buf, widx, wval, ws, out, count, n)
+        elif op == SINCE or op == TRIGGER:
+            count = _since(nodes, s0, m, buf, widx, wval, ws, sstate, out, count, n)
+        elif op == UNTIL or op == RELEASE:
+            count = _until(nodes, s0, m, buf, out, count, n)
+        elif op == PRED:  # most nodes: no call
+            for j in range(m):
+                count = _emit(nodes, n, buf, s0 + j, pv[n, j], out, count)
+        else:
+            count = _local(nodes, kids, s0, m, buf, out, count, n)
+        produced = s0 + m - nodes[n, D]
         if produced > 0:
             nvals[n] = produced
     return count

@@ -163,6 +163,23 @@ def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float
     terms = []
     if a == 0:
         terms.append(np.broadcast_to(R[..., :1, :], (*shape, 1, n)))  # offset 0: psi alone
+    inner = _inner_ands(left, first, width, n, nu, exact)  # ... x offsets x n
+    r = R[..., K - (width + 1 - first) :, :]
+    rb, ib = np.broadcast_arrays(r, inner)
+    terms.append(np.broadcast_to(and_list(np, [np.ascontiguousarray(rb),
+                                               np.ascontiguousarray(ib)], nu, exact),
+                                 (*shape, *ib.shape[-2:])))
+    term = terms[0] if len(terms) == 1 else np.concatenate(terms, axis=-2)  # ... x K x n
+    outside = (np.arange(K)[:, None] + np.arange(n)[None, :]) >= valid_right
+    neg = np.where(outside, math.inf, -term)  # the loop's -inf padding, negated
+    stacked = np.moveaxis(neg, -2, 0).reshape(K, -1)  # K x (batch n)
+    return -_and_stacked(stacked, nu, exact).reshape(*shape, n)
+
+
+def _inner_ands(left: np.ndarray, first: int, width: int, n: int, nu: float,
+                exact: Exact) -> np.ndarray:
+    """The inner ANDs of `_until_offsets_axis` (its docstring): output i's windows
+    ``left[i .. i + j - 1]`` for offsets ``j = first .. width``, ``... x offsets x n``."""
     V = window_view(np, left, width, n, math.inf)  # ... x n x width, +inf past the end
     lbatch = math.prod(left.shape[:-1])
     step = max(1, _UNTIL_BLOCK // (lbatch * n * width))
@@ -191,17 +208,7 @@ def _until_offsets_axis(left: Any, right: Any, a: int, b: int, n: int, nu: float
             value = _and_finite(X, rf, nu, 1, exact)
         value[empty] = math.inf
         blocks.append(value.reshape(r.shape))
-    inner = np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)  # ... x offsets x n
-    r = R[..., K - (width + 1 - first) :, :]
-    rb, ib = np.broadcast_arrays(r, inner)
-    terms.append(np.broadcast_to(and_list(np, [np.ascontiguousarray(rb),
-                                               np.ascontiguousarray(ib)], nu, exact),
-                                 (*shape, *ib.shape[-2:])))
-    term = terms[0] if len(terms) == 1 else np.concatenate(terms, axis=-2)  # ... x K x n
-    outside = (np.arange(K)[:, None] + np.arange(n)[None, :]) >= valid_right
-    neg = np.where(outside, math.inf, -term)  # the loop's -inf padding, negated
-    stacked = np.moveaxis(neg, -2, 0).reshape(K, -1)  # K x (batch n)
-    return -_and_stacked(stacked, nu, exact).reshape(*shape, n)
+    return np.swapaxes(np.concatenate(blocks, axis=-1), -1, -2)
 
 
 def _until_offsets_loop(xp: Any, left: Any, right: Any, a: int, b: int, n: int, nu: float,

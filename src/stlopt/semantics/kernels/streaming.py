@@ -45,9 +45,11 @@ from ...stl.ast import (
     Trigger,
     Until,
     Var,
+    fold,
 )
 from ...stl.printer import to_text
 from ...stl.transforms import channels as formula_channels
+from ..evaluator import sample_offsets
 
 __all__ = ["streamable", "build", "Program"]
 
@@ -74,128 +76,143 @@ def streamable(f: Formula) -> bool:
     return isinstance(f, Formula)
 
 
+class _Compiler:
+    """The node table of a formula, built by `fold` (the traversal every transform
+    uses), children first: a node's row comes after its children's, so the kernel runs
+    rows in order. Equal sub-formulas share one row (``memo``)."""
+
+    def __init__(self, where: dict[str, int], dt: float) -> None:
+        self.where, self.dt = where, dt
+        self.rows: list[list[int]] = []
+        self.kids: list[int] = []
+        self.eops: list[int] = []
+        self.eargs: list[int] = []
+        self.consts: list[float] = []
+        self.texts: list[str] = []  # each node's formula text, for error messages
+        self.memo: dict[Formula, int] = {}
+        self.depth = 1
+
+    def expr(self, e: Expr, depth: int) -> int:
+        """Emit ``e`` in postfix; returns the stack depth it needs."""
+        if isinstance(e, Var):
+            self.eops.append(E_VAR)
+            self.eargs.append(self.where[e.name])
+            return depth + 1
+        if isinstance(e, Const):
+            self.eops.append(E_CONST)
+            self.eargs.append(len(self.consts))
+            self.consts.append(float(e.value))
+            return depth + 1
+        if isinstance(e, (Neg, Abs)):
+            need = self.expr(e.operand, depth)
+            self.eops.append(E_NEG if isinstance(e, Neg) else E_ABS)
+            self.eargs.append(0)
+            return need
+        assert isinstance(e, BinOp)
+        need = max(self.expr(e.left, depth), self.expr(e.right, depth + 1))
+        self.eops.append(_ARITH[e.op])
+        self.eargs.append(0)
+        return need
+
+    def node(self, g: Formula, ids: tuple[int, ...]) -> int:
+        """The row of ``g`` whose children have rows ``ids``."""
+        if g in self.memo:
+            return self.memo[g]
+        rows = self.rows
+        row = [0] * NCOL
+        if isinstance(g, Predicate):
+            row[OP] = PRED
+            row[EXPR0] = len(self.eops)
+            first, second = (g.lhs, g.rhs) if g.op in (">", ">=") else (g.rhs, g.lhs)
+            self.depth = max(self.depth, self.expr(first, 0), self.expr(second, 1))
+            self.eops.append(E_SUB)
+            self.eargs.append(0)
+            row[EXPR1] = len(self.eops)
+        elif isinstance(g, (And, Or)):
+            row[OP] = AND if isinstance(g, And) else OR
+            row[KOFF], row[NK] = len(self.kids), len(ids)
+            self.kids.extend(ids)
+            row[D] = max(rows[i][D] for i in ids)
+        elif isinstance(g, (Not, Prev)):
+            row[OP] = NOT if isinstance(g, Not) else PREV if g.weak else SPREV
+            row[C0] = ids[0]
+            row[D] = rows[ids[0]][D]
+        elif type(g) in _UNARY:
+            row[OP], row[C0] = _UNARY[type(g)], ids[0]
+            row[A], row[B] = sample_offsets(g.interval, self.dt)
+            row[D] = rows[ids[0]][D] + (row[B] if row[OP] in (EVENTUALLY, ALWAYS) else 0)
+        else:
+            row[OP], row[C0], row[C1] = _BINARY[type(g)], ids[0], ids[1]
+            row[A], row[B] = sample_offsets(g.interval, self.dt)
+            row[D] = max(rows[ids[0]][D], rows[ids[1]][D]) + (
+                row[B] if row[OP] in (UNTIL, RELEASE) else 0)
+        row[D] = min(row[D], _LIMIT)
+        rows.append(row)
+        self.texts.append(to_text(g))
+        self.memo[g] = len(rows) - 1
+        return len(rows) - 1
+
+
+def _ring_needs(rows: list[list[int]], kids: list[int]) -> tuple[list[int], ...]:
+    """How much of each ring each node needs: its value ring the lag of its parents'
+    reads plus one, its wedges their windows plus two."""
+    n = len(rows)
+    need_v = [1] * n
+    need_w1 = [0] * n
+    need_w2 = [0] * n
+
+    def lag(c: int, back: int, parent: list[int]) -> None:
+        need_v[c] = min(max(need_v[c], parent[D] - rows[c][D] + back + 1), _LIMIT)
+
+    for i, r in enumerate(rows):
+        op, a, b = r[OP], r[A], r[B]
+        if op in (NOT,):
+            lag(r[C0], 0, r)
+        elif op in (AND, OR):
+            for c in kids[r[KOFF]:r[KOFF] + r[NK]]:
+                lag(c, 0, r)
+        elif op in (EVENTUALLY, ALWAYS):  # reads the child's newest value, k + b
+            lag(r[C0], -b, r)
+            need_w1[i] = min(b + 2, _LIMIT)
+        elif op in (ONCE, HISTORICALLY):
+            lag(r[C0], a, r)
+            need_w1[i] = min(b - a + 2, _LIMIT)
+        elif op in (PREV, SPREV):
+            lag(r[C0], 1, r)
+        elif op in (SINCE, TRIGGER):
+            lag(r[C0], a, r)
+            lag(r[C1], a, r)
+            need_w1[i] = min(a + 2, _LIMIT)
+            need_w2[i] = min(b - a + 2, _LIMIT)
+        elif op in (UNTIL, RELEASE):
+            lag(r[C0], 0, r)
+            lag(r[C1], 0, r)
+    return need_v, need_w1, need_w2
+
+
 class Program:
     """``f`` compiled for the kernel; `feed` runs a chunk (channels x samples)."""
 
     def __init__(self, f: Formula, dt: float, keep: int = 1) -> None:
         """``keep``: how many of the latest samples to keep (`recent`)."""
-        from ..evaluator import sample_offsets
-
         self.channels = tuple(sorted(formula_channels(f)))
         self._where = {c: i for i, c in enumerate(self.channels)}
-        rows: list[list[int]] = []
-        kids: list[int] = []
-        eops: list[int] = []
-        eargs: list[int] = []
-        consts: list[float] = []
-        self.texts: list[str] = []  # each node's formula text, for error messages
-        memo: dict[Formula, int] = {}
-        self._depth = 1
-
-        def expr(e: Expr, depth: int) -> int:
-            """Emit ``e``; returns the stack depth it needs."""
-            if isinstance(e, Var):
-                eops.append(E_VAR)
-                eargs.append(self._where[e.name])
-                return depth + 1
-            if isinstance(e, Const):
-                eops.append(E_CONST)
-                eargs.append(len(consts))
-                consts.append(float(e.value))
-                return depth + 1
-            if isinstance(e, (Neg, Abs)):
-                need = expr(e.operand, depth)
-                eops.append(E_NEG if isinstance(e, Neg) else E_ABS)
-                eargs.append(0)
-                return need
-            assert isinstance(e, BinOp)
-            need = max(expr(e.left, depth), expr(e.right, depth + 1))
-            eops.append(_ARITH[e.op])
-            eargs.append(0)
-            return need
-
-        def node(g: Formula) -> int:
-            if g in memo:
-                return memo[g]
-            row = [0] * NCOL
-            if isinstance(g, Predicate):
-                row[OP] = PRED
-                row[EXPR0] = len(eops)
-                first, second = (g.lhs, g.rhs) if g.op in (">", ">=") else (g.rhs, g.lhs)
-                self._depth = max(self._depth, expr(first, 0), expr(second, 1))
-                eops.append(E_SUB)
-                eargs.append(0)
-                row[EXPR1] = len(eops)
-            elif isinstance(g, Not):
-                row[OP], row[C0] = NOT, node(g.child)
-                row[D] = rows[row[C0]][D]
-            elif isinstance(g, (And, Or)):
-                ids = [node(c) for c in g.children]
-                row[OP] = AND if isinstance(g, And) else OR
-                row[KOFF], row[NK] = len(kids), len(ids)
-                kids.extend(ids)
-                row[D] = max(rows[i][D] for i in ids)
-            elif isinstance(g, Prev):
-                row[OP], row[C0] = (PREV if g.weak else SPREV), node(g.child)
-                row[D] = rows[row[C0]][D]
-            elif type(g) in _UNARY:
-                row[OP], row[C0] = _UNARY[type(g)], node(g.child)
-                row[A], row[B] = sample_offsets(g.interval, dt)
-                row[D] = rows[row[C0]][D] + (row[B] if row[OP] in (EVENTUALLY, ALWAYS) else 0)
-            else:
-                row[OP], row[C0], row[C1] = _BINARY[type(g)], node(g.left), node(g.right)
-                row[A], row[B] = sample_offsets(g.interval, dt)
-                row[D] = max(rows[row[C0]][D], rows[row[C1]][D]) + (
-                    row[B] if row[OP] in (UNTIL, RELEASE) else 0)
-            row[D] = min(row[D], _LIMIT)
-            rows.append(row)
-            self.texts.append(to_text(g))
-            memo[g] = len(rows) - 1
-            return len(rows) - 1
-
-        root = node(f)
+        code = _Compiler(self._where, dt)
+        root = fold(f, code.node)
+        rows = code.rows
         if root != len(rows) - 1:  # the root shared with a sub-formula: cannot happen
             raise AssertionError("the root must be the last node")  # pragma: no cover
         n = len(rows)
-        # how much of each ring each node needs: the lag of its parents' reads, + 1
-        need_v = [1] * n
-        need_w1 = [0] * n
-        need_w2 = [0] * n
-
-        def lag(c: int, back: int, parent: list[int]) -> None:
-            need_v[c] = min(max(need_v[c], parent[D] - rows[c][D] + back + 1), _LIMIT)
-
-        for i, r in enumerate(rows):
-            op, a, b = r[OP], r[A], r[B]
-            if op in (NOT,):
-                lag(r[C0], 0, r)
-            elif op in (AND, OR):
-                for c in kids[r[KOFF]:r[KOFF] + r[NK]]:
-                    lag(c, 0, r)
-            elif op in (EVENTUALLY, ALWAYS):  # reads the child's newest value, k + b
-                lag(r[C0], -b, r)
-                need_w1[i] = min(b + 2, _LIMIT)
-            elif op in (ONCE, HISTORICALLY):
-                lag(r[C0], a, r)
-                need_w1[i] = min(b - a + 2, _LIMIT)
-            elif op in (PREV, SPREV):
-                lag(r[C0], 1, r)
-            elif op in (SINCE, TRIGGER):
-                lag(r[C0], a, r)
-                lag(r[C1], a, r)
-                need_w1[i] = min(a + 2, _LIMIT)
-                need_w2[i] = min(b - a + 2, _LIMIT)
-            elif op in (UNTIL, RELEASE):
-                lag(r[C0], 0, r)
-                lag(r[C1], 0, r)
+        self.texts = code.texts
+        self._depth = code.depth
         self.nodes = np.array(rows, dtype=np.int64).reshape(n, NCOL)
-        self.kids = np.array(kids or [0], dtype=np.int64)
-        self.eops = np.array(eops or [0], dtype=np.int64)
-        self.eargs = np.array(eargs or [0], dtype=np.int64)
-        self.econst = np.array(consts or [0.0], dtype=np.float64)
+        self.kids = np.array(code.kids or [0], dtype=np.int64)
+        self.eops = np.array(code.eops or [0], dtype=np.int64)
+        self.eargs = np.array(code.eargs or [0], dtype=np.int64)
+        self.econst = np.array(code.consts or [0.0], dtype=np.float64)
         self._stack1 = np.empty((self._depth + 1, 1))
         self.delay = int(self.nodes[-1, D])
-        self._need = (need_v, need_w1, need_w2)
+        self._need = _ring_needs(rows, code.kids)
         self.nvals = np.zeros(n, dtype=np.int64)
         self.ws = np.zeros((n, 4), dtype=np.int64)  # wedge head / tail counters
         is_trigger = self.nodes[:, OP] == TRIGGER
