@@ -123,6 +123,7 @@ class STLReward(gymnasium.Wrapper):
         self.horizon = horizon_samples(self.formula, self.dt)  # H: the value reads 0 .. H
         self.bounds = self._bounds(bounds)
         self._local = METRICS[metric].window_local
+        self._min_max = METRICS[metric].min_max
         self._index = [(n, s) for n, s in self.sources.items() if isinstance(s, int)]
         self._idx = np.array([s for _, s in self._index], dtype=int)
         self._info = [(n, s[len(INFO):]) for n, s in self.sources.items() if isinstance(s, str)]
@@ -238,7 +239,7 @@ class STLReward(gymnasium.Wrapper):
         from .monitor import HELD_LIMIT, held_formula
 
         formula, horizon = self.formula, self.horizon
-        if METRICS[self.metric].min_max:
+        if self._min_max:
             formula = held_formula(formula, n - 1, self.dt)
             horizon = horizon_samples(formula, self.dt)
         if horizon + 1 > HELD_LIMIT:

@@ -123,7 +123,8 @@ class Monitor:
         self._first = 0  # sample index of _buf's first entry
         if route not in ("auto", "window", "streaming"):
             raise MonitorError(f"route must be 'auto', 'window' or 'streaming', got {route!r}")
-        can_stream = METRICS[metric].min_max and streamable(self.formula)
+        self._min_max = METRICS[metric].min_max  # read once: held() asks per call
+        can_stream = self._min_max and streamable(self.formula)
         if route == "streaming" and not can_stream:
             raise MonitorError("the streaming route serves space robustness (a min / max "
                                "metric) only; use route='auto'")
@@ -291,7 +292,7 @@ class Monitor:
         else:
             window = {c: b[start - self._first:] for c, b in self._buf.items()}
         formula, horizon = self.formula, self.horizon
-        if METRICS[self.metric].min_max:
+        if self._min_max:
             formula = held_formula(formula, self.n - 1 - start, self.dt)
             horizon = horizon_samples(formula, self.dt)
         length = (e - start) + horizon + 1

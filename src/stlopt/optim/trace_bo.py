@@ -25,7 +25,15 @@ with the STL robustness as the outer function). So this optimiser models the tra
   robustness counts samples: under ``G !obstacle`` its best can graze the obstacle),
   and a run is judged by how often it satisfies, so the metric decides only among
   executions that satisfy. Under space robustness the two are one (its improvement
-  over a satisfying best satisfies), so space runs are as without it.
+  over a satisfying best satisfies), so space runs are as without it. A sampled trace
+  counts as satisfying only above the most the coarse grid has overestimated an
+  evaluation's space robustness so far (``calibrate``, on): the grid reads fewer
+  samples per window, and a specification that holds by a hair is satisfied on the
+  grid by executions that are not.
+- before the first success of a specification that holds by a choice (``A | B``
+  reached through ``&``, ``|`` and ``F``; ``branches``, on): the whole and each choice
+  searched as problems of their own, the greatest EI wins, so that a branch an obstacle
+  blocks does not hold the run while the other is never tried.
 
 Told the trace of each evaluation (the run loop does it: ``needs_trace``) and
 composed with the run's `TraceObjective` (``compose_trace``).
@@ -110,11 +118,15 @@ class TraceBO(BayesOpt):
         super().tell(x, y)
         obj = self._objective()
         self.V.append(obj.reduce(trace))
-        self.ok.append(bool(satisfied(obj.formula, trace)))
-        if self._constrained():
+        if self._constrained():  # one evaluation: space robustness's sign is satisfaction
             from ..semantics import robustness
 
-            self.full.append(float(robustness(obj.formula, trace, "space")))
+            rho = float(robustness(obj.formula, trace, "space"))
+            self.full.append(rho)
+            # (at exactly 0 the comparison's strictness decides: the Boolean semantics)
+            self.ok.append(rho > 0 if rho != 0 else bool(satisfied(obj.formula, trace)))
+        else:
+            self.ok.append(bool(satisfied(obj.formula, trace)))
 
     def _objective(self) -> TraceObjective:
         if self.objective is None:
