@@ -28,7 +28,9 @@ _LAZY = {  # imported on first use: `import stlopt` stays the evaluator's cost o
     "Waypoints": ("stlopt.tasks.parameterization", "Waypoints"),
     "Identity": ("stlopt.tasks.parameterization", "Identity"),
     "Monitor": ("stlopt.monitor", "Monitor"),
+    "VectorMonitor": ("stlopt.monitor_vector", "VectorMonitor"),
     "STLReward": ("stlopt.gym_reward", "STLReward"),
+    "STLVectorReward": ("stlopt.gym_vector_reward", "STLVectorReward"),
     "from_stlpy": ("stlopt.interop.stlpy", "from_stlpy"),
     "to_stlpy": ("stlopt.interop.stlpy", "to_stlpy"),
 }
@@ -53,5 +55,5 @@ __all__ = [
     "Formula", "horizon", "nnf", "parse", "to_text",
     "Trace", "resample",
     "Task", "Parameter", "load_task", "optimize", "Waypoints", "Identity", "Monitor",
-    "STLReward", "from_stlpy", "to_stlpy",
+    "VectorMonitor", "STLReward", "STLVectorReward", "from_stlpy", "to_stlpy",
 ]

@@ -60,7 +60,7 @@ from .semantics import METRICS
 from .semantics.evaluator import _check_intervals, evaluate, horizon_samples
 from .stl import Formula, nnf, parse
 from .stl.transforms import channels as formula_channels
-from .trace import Trace, hold_last
+from .trace import Trace
 
 gymnasium = gymnasium_module("stlopt.gym_reward (STLReward)")
 
@@ -100,25 +100,12 @@ class STLReward(gymnasium.Wrapper):
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  **metric_params: Any) -> None:
         super().__init__(env)
-        self.formula = parse(spec) if isinstance(spec, str) else spec
-        if not isinstance(self.formula, Formula):
-            raise STLRewardError(f"spec must be specification text or a stlopt.Formula, got "
-                                 f"{type(spec).__name__}")
-        if mode not in MODES:
-            raise STLRewardError(f"mode must be one of {', '.join(MODES)}, got {mode!r}"
-                                 f"{did_you_mean(mode, MODES)}")
-        if metric not in METRICS:
-            METRICS[metric]  # raises, naming the metrics and the closest
+        self.formula = checked_spec(spec, mode, metric)
         self.metric, self.mode, self.keep_reward = metric, mode, bool(keep_reward)
         self.metric_params = dict(metric_params)
         self._sem = METRICS[metric].build(**metric_params)
         self.sources = self._channel_sources(channels)
-        if dt is None:
-            dt = default_dt(env)
-        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
-                or dt <= 0:
-            raise STLRewardError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        self.dt = float(dt)
+        self.dt = checked_seconds(default_dt(env) if dt is None else dt)
         _check_intervals(self.formula, self.dt)
         self.horizon = horizon_samples(self.formula, self.dt)  # H: the value reads 0 .. H
         self.bounds = self._bounds(bounds)
@@ -141,42 +128,11 @@ class STLReward(gymnasium.Wrapper):
 
     # ------------------------------------------------------------ set-up
     def _channel_sources(self, channels: Mapping[str, int | str]) -> dict[str, int | str]:
-        space = self.env.observation_space
-        box = isinstance(space, gymnasium.spaces.Box)
-        n_obs = int(np.prod(space.shape)) if box else None
-        try:
-            sources = parse_channels(channels, n_obs if box else None)
-        except ValueError as exc:
-            raise UnmappedChannelError(str(exc)) from None
-        if not box and any(isinstance(s, int) for s in sources.values()):
-            raise UnmappedChannelError(f"channels index the observation, but the observation "
-                                       f"space is {space}, not a Box; use \"info:KEY\"")
-        missing = sorted(formula_channels(self.formula) - set(sources))
-        if missing:
-            hint = did_you_mean(missing[0], sources)
-            raise UnmappedChannelError(f"the specification reads channel(s) "
-                                       f"{', '.join(missing)}, which channels does not map"
-                                       f"{hint}; mapped: {', '.join(sources)}")
-        return sources
+        return channel_sources(self.formula, self.env.observation_space, channels)
 
     def _bounds(self, given: Mapping[str, tuple[float, float]] | None
                 ) -> dict[str, tuple[float, float]]:
-        out = {str(k): v for k, v in (given or {}).items()}
-        unknown = sorted(set(out) - set(self.sources))
-        if unknown:
-            raise UnmappedChannelError(f"bounds given for channel(s) {', '.join(unknown)}, "
-                                       f"which channels does not map"
-                                       f"{did_you_mean(unknown[0], self.sources)}")
-        space = self.env.observation_space
-        if isinstance(space, gymnasium.spaces.Box):
-            low = np.asarray(space.low, dtype=float).reshape(-1)
-            high = np.asarray(space.high, dtype=float).reshape(-1)
-            for name, src in self.sources.items():
-                if name not in out and isinstance(src, int):
-                    lo, hi = low[src], high[src]
-                    if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
-                        out[name] = (float(lo), float(hi))
-        return out
+        return space_bounds(self.sources, self.env.observation_space, given)
 
     # ------------------------------------------------------------ recording
     def _record(self, obs: Any, info: Mapping[str, Any], step: int) -> None:
@@ -232,24 +188,8 @@ class STLReward(gymnasium.Wrapper):
 
     def _value(self, n: int) -> float:
         """Robustness at the first sample of the first ``n`` recorded samples, padded to
-        the horizon by holding the last one. Under space robustness the padding stops
-        where the held tail can no longer change the value (`monitor.held_formula`), so
-        the cost is the episode's, not the horizon's; other metrics count every held
-        sample and are refused past `monitor.HELD_LIMIT` samples."""
-        from .monitor import HELD_LIMIT, held_formula
-
-        formula, horizon = self.formula, self.horizon
-        if self._min_max:
-            formula = held_formula(formula, n - 1, self.dt)
-            horizon = horizon_samples(formula, self.dt)
-        if horizon + 1 > HELD_LIMIT:
-            raise STLRewardError(
-                f"the episode's value pads its {n} samples to the horizon, {self.horizon} "
-                f"samples, more than {HELD_LIMIT}: under {self.metric!r} every held sample "
-                "counts; shorten the formula's intervals or use space robustness")
-        chans = hold_last({c: b[:n] for c, b in self._buf.items()}, horizon + 1)
-        tr = Trace(chans, dt=self.dt, bounds=self.bounds)
-        return float(evaluate(formula, tr, self._sem, metric_name=self.metric))
+        the horizon by holding the last one (`padded_value`)."""
+        return float(padded_value(self, {c: b[:n] for c, b in self._buf.items()}))
 
     def _prefix_value(self) -> float:
         """``rho_t`` of the step mode: the monitor's held value of sample 0, then its
@@ -308,3 +248,97 @@ class STLReward(gymnasium.Wrapper):
         shaped, self._rho = rho - self._rho, rho
         info = {**info, "stl_robustness": rho}
         return obs, shaped + own, terminated, truncated, info
+
+
+def channel_sources(formula: Formula, space: Any, channels: Mapping[str, int | str]
+                    ) -> dict[str, int | str]:
+    """Each channel's source (an index into the flattened observation of ``space``, or
+    ``"info:KEY"``), checked: every channel the formula reads is mapped, to an entry
+    that exists. Shared by `STLReward` and the vector environments' wrapper."""
+    box = isinstance(space, gymnasium.spaces.Box)
+    n_obs = int(np.prod(space.shape)) if box else None
+    try:
+        sources = parse_channels(channels, n_obs if box else None)
+    except ValueError as exc:
+        raise UnmappedChannelError(str(exc)) from None
+    if not box and any(isinstance(s, int) for s in sources.values()):
+        raise UnmappedChannelError(f"channels index the observation, but the observation "
+                                   f"space is {space}, not a Box; use \"info:KEY\"")
+    missing = sorted(formula_channels(formula) - set(sources))
+    if missing:
+        hint = did_you_mean(missing[0], sources)
+        raise UnmappedChannelError(f"the specification reads channel(s) "
+                                   f"{', '.join(missing)}, which channels does not map"
+                                   f"{hint}; mapped: {', '.join(sources)}")
+    return sources
+
+
+def space_bounds(sources: Mapping[str, int | str], space: Any,
+                 given: Mapping[str, tuple[float, float]] | None
+                 ) -> dict[str, tuple[float, float]]:
+    """The channel bounds (AGM): those given, else the observation space's finite
+    bounds of each observation channel."""
+    out = {str(k): v for k, v in (given or {}).items()}
+    unknown = sorted(set(out) - set(sources))
+    if unknown:
+        raise UnmappedChannelError(f"bounds given for channel(s) {', '.join(unknown)}, "
+                                   f"which channels does not map"
+                                   f"{did_you_mean(unknown[0], sources)}")
+    if isinstance(space, gymnasium.spaces.Box):
+        low = np.asarray(space.low, dtype=float).reshape(-1)
+        high = np.asarray(space.high, dtype=float).reshape(-1)
+        for name, src in sources.items():
+            if name not in out and isinstance(src, int):
+                lo, hi = low[src], high[src]
+                if math.isfinite(lo) and math.isfinite(hi) and lo < hi:
+                    out[name] = (float(lo), float(hi))
+    return out
+
+
+def padded_value(reward: Any, chans: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Robustness at the first sample of ``chans`` (``... x n``: a batch of prefixes of
+    one length), each padded to the horizon by holding its last sample, under
+    ``reward``'s formula, metric, ``dt`` and bounds. Under space robustness the padding
+    stops where the held tail can no longer change the value (`monitor.held_formula`),
+    so the cost is the prefix's, not the horizon's; other metrics count every held
+    sample and are refused past `monitor.HELD_LIMIT` samples."""
+    from .monitor import HELD_LIMIT, held_formula
+
+    n = next(iter(chans.values())).shape[-1]
+    formula, horizon = reward.formula, reward.horizon
+    if reward._min_max:
+        formula = held_formula(formula, n - 1, reward.dt)
+        horizon = horizon_samples(formula, reward.dt)
+    if horizon + 1 > HELD_LIMIT:
+        raise STLRewardError(
+            f"the episode's value pads its {n} samples to the horizon, {reward.horizon} "
+            f"samples, more than {HELD_LIMIT}: under {reward.metric!r} every held sample "
+            "counts; shorten the formula's intervals or use space robustness")
+    pad = horizon + 1 - n
+    if pad > 0:
+        chans = {c: np.concatenate([v, np.repeat(v[..., -1:], pad, axis=-1)], axis=-1)
+                 for c, v in chans.items()}
+    tr = Trace(dict(chans), dt=reward.dt, bounds=reward.bounds)
+    return np.asarray(evaluate(formula, tr, reward._sem, metric_name=reward.metric))
+
+
+def checked_spec(spec: object, mode: object, metric: object) -> Formula:
+    """The formula of ``spec``, with ``mode`` one of `MODES` and ``metric`` a metric's
+    name: the reward wrappers' first checks."""
+    formula = parse(spec) if isinstance(spec, str) else spec
+    if not isinstance(formula, Formula):
+        raise STLRewardError(f"spec must be specification text or a stlopt.Formula, got "
+                             f"{type(spec).__name__}")
+    if mode not in MODES:
+        raise STLRewardError(f"mode must be one of {', '.join(MODES)}, got {mode!r}"
+                             f"{did_you_mean(str(mode), MODES)}")
+    if metric not in METRICS:
+        METRICS[metric]  # raises, naming the metrics and the closest
+    return formula
+
+
+def checked_seconds(dt: object) -> float:
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+            or dt <= 0:
+        raise STLRewardError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+    return float(dt)

@@ -78,27 +78,12 @@ class Monitor:
     def __init__(self, spec: str | Formula, metric: str = "space", *, dt: float,
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  route: str = "auto", **params: Any) -> None:
-        from .semantics.evaluator import _check_intervals, _formula
-
-        if not isinstance(spec, (str, Formula)):
-            raise MonitorError(f"the specification must be text or a stlopt.Formula, got "
-                               f"{type(spec).__name__} {spec!r}")
-        self.formula = _formula(spec)
-        if not isinstance(metric, str):
-            raise MonitorError(f"metric must be a metric's name, got {metric!r}")
-        if metric not in METRICS:
-            METRICS[metric]  # raises with suggestions
+        self.formula = checked_formula(spec, metric)
         if METRICS[metric].online is not None:
             raise MonitorError(f"metric {metric!r} cannot be monitored online: "
                                f"{METRICS[metric].online}")
         METRICS[metric].resolve_params(params)
-        if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
-                or dt <= 0:
-            raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        try:  # an interval that holds no sample at this dt: refused now, as offline
-            _check_intervals(self.formula, float(dt))
-        except Error as exc:
-            raise MonitorError(str(exc)) from None
+        checked_dt(dt, self.formula)
         if not METRICS[metric].accepts(self.formula):  # refused now, not at the horizon
             from .semantics.evaluator import _semantics
 
@@ -364,3 +349,33 @@ def held_formula(f: Formula, last: int, dt: float) -> Formula:
         return new, L
 
     return walk(f)[0]
+
+
+def checked_formula(spec: object, metric: object) -> Formula:
+    """The formula of ``spec`` (text or a Formula), and ``metric`` a registered name:
+    the checks every monitor makes first."""
+    from .semantics.evaluator import _formula
+
+    if not isinstance(spec, (str, Formula)):
+        raise MonitorError(f"the specification must be text or a stlopt.Formula, got "
+                           f"{type(spec).__name__} {spec!r}")
+    formula = _formula(spec)
+    if not isinstance(metric, str):
+        raise MonitorError(f"metric must be a metric's name, got {metric!r}")
+    if metric not in METRICS:
+        METRICS[metric]  # raises with suggestions
+    return formula
+
+
+def checked_dt(dt: object, formula: Formula) -> None:
+    """``dt`` a finite number of seconds > 0 at which every interval of ``formula``
+    holds a sample (refused now, as offline)."""
+    from .semantics.evaluator import _check_intervals
+
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+            or dt <= 0:
+        raise MonitorError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+    try:
+        _check_intervals(formula, float(dt))
+    except Error as exc:
+        raise MonitorError(str(exc)) from None

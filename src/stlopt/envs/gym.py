@@ -172,11 +172,16 @@ def parse_channels(table: Mapping[str, object], n_obs: int | None, where: str = 
 
 def default_dt(env: gymnasium.Env) -> float:
     """Seconds per step: ``unwrapped.dt``, else ``1 / metadata["render_fps"]``, else 1."""
-    value = getattr(env.unwrapped, "dt", None)
-    if isinstance(value, int | float) and not isinstance(value, bool) \
-            and math.isfinite(value) and value > 0:
-        return float(value)
-    fps = (getattr(env, "metadata", None) or {}).get("render_fps")
+    return step_seconds(getattr(env.unwrapped, "dt", None), getattr(env, "metadata", None))
+
+
+def step_seconds(dt: object, metadata: Mapping[str, object] | None) -> float:
+    """``dt`` if it is a number of seconds > 0, else ``1 / metadata["render_fps"]``,
+    else 1 (an environment's own step, as Gymnasium environments state it)."""
+    if isinstance(dt, int | float) and not isinstance(dt, bool) and math.isfinite(dt) \
+            and dt > 0:
+        return float(dt)
+    fps = (metadata or {}).get("render_fps")
     if isinstance(fps, int | float) and not isinstance(fps, bool) and math.isfinite(fps) \
             and fps > 0:
         return 1.0 / float(fps)
