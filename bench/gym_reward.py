@@ -1,7 +1,7 @@
 """STL rewards in a Gymnasium loop: `STLReward` beside the way stl-gym and auto-shaping
 compute the same reward with RTAMT.
 
-    python bench/gym_reward.py [--episodes 3] [--steps 999]
+    python bench/gym_reward.py [--episodes 3] [--steps 999] [--vector 64]
 
 MountainCarContinuous-v0 (30 Hz; episodes of its own 999-step limit under a seeded
 random policy, the same actions for every row, so no episode ends early) with the suite
@@ -35,6 +35,11 @@ The last column checks end-of-episode values (space robustness, to 1e-12): ours 
 RTAMT's offline monitor on our samples; the peers' against stlopt on their own record
 (stlopt's clipped signal at time 0 where a record is shorter than the horizon, as
 RTAMT clips).
+With ``--vector N``, a second table: N copies in one synchronous vector environment, one
+``step`` for all of them: `STLVectorReward` (one batched evaluation a step) beside N
+copies each wrapped in `STLReward` and N copies of stl-gym's sparse reward; its check
+column compares the copies' end values with the N wrapped `STLReward` copies'.
+
 Run by hand, not by CI; the load average is printed.
 """
 
@@ -53,6 +58,7 @@ import rtamt
 
 import stlopt
 from stlopt.gym_reward import STLReward
+from stlopt.gym_vector_reward import STLVectorReward
 
 SPEC = "F[0, 3] x < -0.9 & G[0, 10] !(x < -1.15) & G[0, 4] x < 0.3 & F[4, 10] x >= 0.45"
 RTAMT = ("(eventually[0:90](x < -0.9)) and (always[0:300](not(x < -1.15))) and "
@@ -197,6 +203,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--steps", type=int, default=999)
+    ap.add_argument("--vector", type=int, default=0, help="copies: the vector table")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (args.steps, 1)).astype(np.float32)
@@ -245,6 +252,60 @@ def main() -> None:
     print("|---|---:|---:|---:|---|")
     for name, wall, mean, p99, same in out:
         print(f"| {name} | {wall:,.1f} | {mean:,.0f} | {p99:,.0f} | {same} |")
+
+
+    if args.vector:
+        vector_table(args.vector, args.steps)
+
+
+def vector_table(n: int, steps: int) -> None:
+    """One synchronous vector environment of ``n`` copies, one episode of ``steps``."""
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
+    ch = {"x": 0}
+
+    def copies(wrap: Any) -> Any:
+        return gymnasium.vector.SyncVectorEnv([lambda: wrap(make_env(steps))] * n)
+
+    def vec() -> Any:
+        return gymnasium.make_vec("MountainCarContinuous-v0", num_envs=n,
+                                  vectorization_mode="sync", max_episode_steps=steps)
+
+    rows = [
+        ("bare vector environment", vec()),
+        ("stlopt STLVectorReward, terminal, space", STLVectorReward(vec(), SPEC, ch)),
+        ("stlopt STLVectorReward, step, space", STLVectorReward(vec(), SPEC, ch, mode="step")),
+        ("stlopt STLVectorReward, step, smooth",
+         STLVectorReward(vec(), SPEC, ch, metric="smooth", mode="step")),
+        (f"{n} copies in STLReward, terminal, space", copies(lambda e: STLReward(e, SPEC, ch))),
+        (f"{n} copies in STLReward, step, space",
+         copies(lambda e: STLReward(e, SPEC, ch, mode="step"))),
+        (f"{n} copies in stl-gym's sparse reward", copies(lambda e: StlGymLike(e, False))),
+    ]
+    ends: dict[str, np.ndarray] = {}
+    out = []
+    for name, env in rows:
+        env.reset(seed=0)
+        env.step(actions[0])  # warm up (numba, first reset)
+        env.reset(seed=list(range(n)))
+        t0 = time.perf_counter()
+        for a in actions:
+            info = env.step(a)[4]
+        wall = time.perf_counter() - t0
+        if "stl_robustness" in info:
+            ends[name] = np.asarray(info["stl_robustness"], dtype=float)
+        out.append((name, wall))
+    ref = ends.get(f"{n} copies in STLReward, terminal, space")
+    load = os.getloadavg()
+    print(f"\n{n} copies of MountainCarContinuous-v0 in one SyncVectorEnv, one episode of "
+          f"{steps} steps; load average {load[0]:.2f} / {load[1]:.2f}\n")
+    print("| reward | step of all copies (us, mean) | per copy-step (us) | end values = "
+          "copies in STLReward |")
+    print("|---|---:|---:|---|")
+    for name, wall in out:
+        same = "-"
+        if name in ends and ref is not None and "space" in name:
+            same = "yes" if np.allclose(ends[name], ref, rtol=0, atol=1e-12) else "NO"
+        print(f"| {name} | {wall / steps * 1e6:,.0f} | {wall / steps / n * 1e6:,.1f} | {same} |")
 
 
 if __name__ == "__main__":

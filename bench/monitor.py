@@ -1,7 +1,7 @@
 """Online monitoring: stlopt's `Monitor` beside mstlo-python and RTAMT's online monitor.
 
     python bench/monitor.py [--samples 3000] [--repeat 3] [--windows 10,100,1000,10000]
-                            [--peers mstlo,rtamt]
+                            [--peers mstlo,rtamt] [--episodes 64,1024]
 
 Rows: mstlo's synthetic shapes (``G[0, w] x > 0.5``, ``F[0, w] x > 0.5`` and
 ``x > 0.5 U[0, w] y > 0.2``, the window w stated in samples on each row) and the paper's
@@ -14,6 +14,11 @@ specification (horizon 1500 samples at 100 Hz), space robustness, time in sample
   sample; DelayedQuantitative semantics, Incremental algorithm), if it is importable;
 - RTAMT's discrete-time online monitor (Python), pastified, one ``update`` per sample,
   if rtamt is installed (slow: run on fewer samples with ``--rtamt-samples``).
+
+With ``--episodes N,..``, a second table: N episodes at once (reinforcement learning's
+vector environments), one sample of every episode per step: stlopt's ``VectorMonitor``
+(one call a step) beside N ``Monitor`` objects and, if importable, N mstlo monitors (N
+calls a step), each episode's values checked against its own offline signal.
 
 Latency is per sample (a call per channel for mstlo counts as one sample; a chunk's
 time divided by its samples), median, mean and 99th percentile in microseconds; throughput in
@@ -166,6 +171,88 @@ def best_of(fn: Callable[[], tuple[list[float], list[float]]], repeat: int
     return best
 
 
+def episode_traces(n: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """``episodes x n`` paths: the bench's trace, each episode with its own noise."""
+    x, y = trace(n)
+    rng = np.random.default_rng(1)
+    return (x + 0.02 * rng.normal(size=(episodes, n)), y + 0.02 * rng.normal(size=(episodes, n)))
+
+
+def run_episodes(who: str, spec: str, X: np.ndarray, Y: np.ndarray, mstlo_text: str
+                 ) -> tuple[float, list[list[float]]]:
+    """Seconds inside the monitors' calls for every step of every episode, and each
+    episode's values."""
+    from stlopt.monitor_vector import VectorMonitor
+
+    N, n = X.shape
+    two = "y" in stlopt.stl.channels(stlopt.parse(spec))
+    values: list[list[float]] = [[] for _ in range(N)]
+    busy = 0.0
+    clock = time.perf_counter
+    if who == "vector":
+        warm = VectorMonitor(spec, N, dt=1.0)  # the kernel's compilation, outside the time
+        warm.update(**({"x": X[:, 0], "y": Y[:, 0]} if two else {"x": X[:, 0]}))
+        vm = VectorMonitor(spec, N, dt=1.0)
+        for i in range(n):
+            kw = {"x": X[:, i], "y": Y[:, i]} if two else {"x": X[:, i]}
+            t0 = clock()
+            out = vm.update(**kw)
+            busy += clock() - t0
+            for e in np.flatnonzero(out.known):
+                values[e].append(float(out.value[e]))
+        return busy, values
+    if who == "monitors":
+        mons = [Monitor(spec, dt=1.0) for _ in range(N)]
+        xs, ys = X.tolist(), Y.tolist()
+        for i in range(n):
+            t0 = clock()
+            outs = [mons[e].update(float(i), x=xs[e][i], y=ys[e][i]) if two else
+                    mons[e].update(float(i), x=xs[e][i]) for e in range(N)]
+            busy += clock() - t0
+            for e, out in enumerate(outs):
+                values[e] += [v.value for v in out]
+        return busy, values
+    import mstlo_python
+
+    formula = mstlo_python.parse_formula(mstlo_text)
+    mons = [mstlo_python.Monitor(formula, semantics="DelayedQuantitative") for _ in range(N)]
+    xs, ys = X.tolist(), Y.tolist()
+    for i in range(n):
+        t0 = clock()
+        outs = []
+        for e in range(N):
+            outs.append((e, mons[e].update("x", xs[e][i], float(i))))
+            if two:
+                outs.append((e, mons[e].update("y", ys[e][i], float(i))))
+        busy += clock() - t0
+        for e, out in outs:
+            values[e] += [float(v) for _, v in out.verdicts()]
+    return busy, values
+
+
+def episodes_table(rows: list[tuple[str, str, str, str]], counts: list[int], n: int,
+                   have_mstlo: bool) -> list[tuple[str, int, str, float, str]]:
+    table = []
+    for name, ours, mstlo_text, _ in rows:
+        for N in counts:
+            X, Y = episode_traces(n, N)
+            want = []
+            for e in range(N):
+                sig = stlopt.robustness(ours, stlopt.Trace.from_arrays(dt=1.0, x=X[e], y=Y[e]),
+                                        at="all")
+                want.append(np.asarray(sig.values)[: sig.n_complete])
+            whos = ["vector", "monitors"] + (["mstlo"] if have_mstlo else [])
+            for who in whos:
+                busy, values = run_episodes(who, ours, X, Y, mstlo_text)
+                same = all(len(v) == w.size and np.allclose(v, w, rtol=0, atol=1e-9)
+                           for v, w in zip(values, want, strict=True))
+                label = {"vector": "stlopt VectorMonitor (1 call a step)",
+                         "monitors": f"{N} stlopt Monitor objects",
+                         "mstlo": f"{N} mstlo-python 0.2.2 monitors"}[who]
+                table.append((name, N, label, N * n / busy, "yes" if same else "NO"))
+    return table
+
+
 def importable(name: str) -> bool:
     try:
         __import__(name)
@@ -183,6 +270,8 @@ def main() -> None:
     ap.add_argument("--peers", default="mstlo,rtamt")
     ap.add_argument("--paper-only", action="store_true")
     ap.add_argument("--chunk", type=int, default=10000, help="update_arrays' chunk")
+    ap.add_argument("--episodes", default="", help="e.g. 64,1024: the vector table")
+    ap.add_argument("--episode-samples", type=int, default=2000)
     args = ap.parse_args()
     windows = [int(w) for w in args.windows.split(",") if w]
     peers = [p for p in args.peers.split(",") if p]
@@ -230,6 +319,16 @@ def main() -> None:
     print("|---|---|---:|---:|---:|---:|---|")
     for name, who, med, mean, p99, rate, same in table:
         print(f"| {name} | {who} | {med:,.2f} | {mean:,.2f} | {p99:,.2f} | {rate:,.0f} | {same} |")
+    counts = [int(c) for c in args.episodes.split(",") if c]
+    if counts:
+        vec = episodes_table(rows, counts, args.episode_samples, have_mstlo)
+        print(f"\n{args.episode_samples} steps of every episode; load average "
+              f"{os.getloadavg()[0]:.2f} at the end\n")
+        print("| formula (window in samples) | episodes | monitor | samples / s (all "
+              "episodes) | values = offline |")
+        print("|---|---:|---|---:|---|")
+        for name, N, who, rate, same in vec:
+            print(f"| {name} | {N} | {who} | {rate:,.0f} | {same} |")
 
 
 if __name__ == "__main__":
