@@ -4,6 +4,8 @@ several metrics, Gymnasium's NextStep and SameStep autoresets."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
 
@@ -145,3 +147,125 @@ def test_disabled_autoreset_restarts_the_masked_copies():
             for e in np.flatnonzero(ended):
                 alone[e].reset()
     assert compared == N * (2 * LIMIT + 3)
+
+
+def _cartpole_alone(mode, actions, seeds, spec, **kw):
+    return [STLReward(gymnasium.make("CartPole-v1"), spec, channels={"x": 0, "th": 2},
+                      mode=mode, dt=0.02, **kw) for _ in seeds]
+
+
+def _replay_disabled(envs, alone, actions):
+    """Step the vector env and the copies alone with the same actions, resetting the
+    ended copies by a mask (autoreset off), every reward compared; how many resets
+    were partial (copies ending apart)."""
+    partial = 0
+    for t, row in enumerate(actions):
+        _, r, term, trunc, _ = envs.step(np.asarray(row))
+        for e, env in enumerate(alone):
+            _, want, *_ = env.step(row[e])
+            assert r[e] == pytest.approx(want, rel=1e-12, abs=1e-12), (t, e)
+        ended = term | trunc
+        if ended.any():
+            partial += not ended.all()
+            envs.reset(options={"reset_mask": ended})
+            for e in np.flatnonzero(ended):
+                alone[e].reset()
+    return partial
+
+
+@pytest.mark.parametrize("mode", ["terminal", "step"])
+def test_disabled_autoreset_with_copies_ending_apart(mode):
+    """CartPole's episodes end at different steps: a masked reset restarts only the
+    masked copies (Gymnasium pops the mask from the options: read before)."""
+    spec = "F[0, 0.2] x > 0 & G[0, 0.1] abs(th) < 0.2"
+    seeds, steps = [1, 2, 3, 4], 90
+    actions = np.random.default_rng(5).integers(0, 2, size=(steps, N))
+    envs = STLVectorReward(
+        gymnasium.make_vec("CartPole-v1", num_envs=N, vectorization_mode="sync",
+                           vector_kwargs={"autoreset_mode":
+                                          gymnasium.vector.AutoresetMode.DISABLED}),
+        spec, channels={"x": 0, "th": 2}, mode=mode, dt=0.02)
+    envs.reset(seed=seeds)
+    alone = _cartpole_alone(mode, actions, seeds, spec)
+    for env, seed in zip(alone, seeds, strict=True):
+        env.reset(seed=seed)
+    assert _replay_disabled(envs, alone, [[int(a) for a in row] for row in actions]) >= 2
+
+
+def test_same_step_step_mode_info_is_the_ended_episodes_value():
+    spec = "F[0, 0.2] x > 0 & G[0, 0.1] abs(th) < 0.2"
+    steps, seeds = 60, [1, 2, 3, 4]
+    actions = np.random.default_rng(6).integers(0, 2, size=(steps, N))
+    envs = STLVectorReward(
+        gymnasium.make_vec("CartPole-v1", num_envs=N, vectorization_mode="sync",
+                           vector_kwargs={"autoreset_mode":
+                                          gymnasium.vector.AutoresetMode.SAME_STEP}),
+        spec, channels={"x": 0, "th": 2}, mode="step", dt=0.02)
+    envs.reset(seed=seeds)
+    alone = _cartpole_alone("step", actions, seeds, spec)
+    for env, seed in zip(alone, seeds, strict=True):
+        env.reset(seed=seed)
+    ends = 0
+    for t in range(steps):
+        _, r, _, _, info = envs.step(actions[t])
+        info["stl_robustness"] *= 100  # the info is the caller's: the state is not touched
+        for e, env in enumerate(alone):
+            _, want, t_e, tr_e, info_e = env.step(int(actions[t, e]))
+            assert r[e] == pytest.approx(want, rel=1e-12, abs=1e-12), (t, e)
+            assert info["stl_robustness"][e] == pytest.approx(
+                100 * info_e["stl_robustness"], rel=1e-12, abs=1e-12), (t, e)
+            if t_e or tr_e:
+                env.reset()
+                ends += 1
+    assert ends >= 2
+
+
+def test_async_copies_need_dt():
+    envs = gymnasium.make_vec("CartPole-v1", num_envs=2, vectorization_mode="async")
+    try:
+        with pytest.raises(STLRewardError, match="give dt="):
+            STLVectorReward(envs, "F[0, 0.1] x > 0", channels={"x": 0})
+        wrapped = STLVectorReward(envs, "F[0, 0.1] x > 0", channels={"x": 0}, dt=0.02)
+        wrapped.reset(seed=0)  # the workers are alive
+        wrapped.step(np.zeros(2, dtype=np.int64))
+    finally:
+        envs.close()
+
+
+class _Walker(gymnasium.Env):
+    """A Dict observation, the position in ``info``, episodes of random length."""
+
+    metadata: ClassVar[dict] = {"render_fps": 10}
+
+    def __init__(self):
+        self.observation_space = gymnasium.spaces.Dict(
+            {"p": gymnasium.spaces.Box(-10.0, 10.0, shape=(1,))})
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(1,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos, self.t = 0.0, 0
+        self.length = int(self.np_random.integers(3, 12))
+        return {"p": np.array([self.pos], np.float32)}, {"pos": self.pos}
+
+    def step(self, action):
+        self.pos += float(action[0])
+        self.t += 1
+        obs = {"p": np.array([self.pos], np.float32)}
+        return obs, 0.0, self.t >= self.length, False, {"pos": self.pos}
+
+
+def test_info_channels_on_a_dict_space_with_masked_resets():
+    spec = "F[0, 0.4] p > 0.5"
+    seeds, steps = [1, 2, 3, 4], 40
+    actions = np.random.default_rng(7).uniform(-1, 1, size=(steps, N, 1))
+    envs = STLVectorReward(
+        gymnasium.vector.SyncVectorEnv([_Walker] * N, autoreset_mode=(
+            gymnasium.vector.AutoresetMode.DISABLED)),
+        spec, channels={"p": "info:pos"}, mode="step", dt=0.1)
+    envs.reset(seed=seeds)
+    alone = [STLReward(_Walker(), spec, channels={"p": "info:pos"}, mode="step", dt=0.1)
+             for _ in seeds]
+    for env, seed in zip(alone, seeds, strict=True):
+        env.reset(seed=seed)
+    assert _replay_disabled(envs, alone, actions) >= 2

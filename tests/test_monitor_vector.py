@@ -109,7 +109,9 @@ def test_update_many_is_a_loop_of_update():
     ({"x": np.zeros(4), "y": np.zeros(3)}, "channel 'x' has shape (4,)"),
     ({"x": np.zeros((3, 1)), "y": np.zeros(3)}, "channel 'x' has shape (3, 1)"),
     ({"x": np.array([0.0, np.nan, 0.0]), "y": np.zeros(3)}, "'x' is nan in episode 1"),
-    ({"x": ["a", "b", "c"], "y": np.zeros(3)}, "channel 'x' must be numbers"),
+    ({"x": ["a", "b", "c"], "y": np.zeros(3)}, "channel 'x' must be real numbers"),
+    ({"x": [1j, 0, 0], "y": np.zeros(3)}, "must be real numbers, got dtype complex"),
+    ({"x": [None, 0, 0], "y": np.zeros(3)}, "must be real numbers, got dtype object"),
     ({"x": np.array([0.0, 1e308, 0.0]), "y": np.zeros(3)}, "not finite on episode 1"),
 ])
 def test_a_refused_update_changes_no_episode(bad, message):
@@ -140,13 +142,34 @@ def test_refusals_at_build_and_reset():
             VectorMonitor("x > 0", episodes, dt=0.1)  # type: ignore[arg-type]
     with pytest.raises(MonitorError, match=r"GiB of state .* its own Monitor"):
         VectorMonitor("F[0, 100000] x > 0", 10_000, dt=0.01)
-    vm = VectorMonitor("F[0, 1] x > 0", 3, dt=0.5)
+    with pytest.raises(MonitorError, match="cannot be monitored online: time robustness"):
+        VectorMonitor("F[0, 1] x > 0", 4, dt=0.1, metric="time")
+    for dt, formula in ((1e-300, "F[0, 1] x > 0"), (1e-10, "F[0, 1e300] x > 0"),
+                        (1.0, "O[0, 1e9] x > 0")):  # the past reach counts too
+        with pytest.raises(MonitorError, match=r"one episode .* GiB of state"):
+            VectorMonitor(formula, 1, dt=dt)
+    vm = VectorMonitor("F[0, 1] x > 0", 3, dt=np.float32(0.5))  # NumPy scalars are numbers
+    assert VectorMonitor("x > 0", np.int64(3), dt=1.0).episodes == 3
     for which, message in (([3], "numbered 0 .. 2"), (np.ones(2, bool), "one entry per"),
-                           ([0.5], "numbered 0 .. 2")):
+                           ([0.5], "must be whole numbers .* booleans"), ([-1], "numbered"),
+                           (True, "neither a mask"), (np.ones(3), "must be whole numbers")):
         with pytest.raises(MonitorError, match=message):
             vm.reset(which)
     vm.update(x=np.ones(3))
+    vm.reset(1)  # one episode by its number
+    assert vm.received.tolist() == [1, 0, 1]
+    emitted = vm.emitted  # a copy, not the live counters
+    vm.update(x=np.ones(3))
+    vm.update(x=np.ones(3))
+    assert emitted.tolist() == [0, 0, 0] and vm.emitted.tolist() == [1, 0, 1]
     vm.reset(np.array([True, False, True]))
-    assert vm.received.tolist() == [0, 1, 0]
+    assert vm.received.tolist() == [0, 2, 0]
     vm.reset()
     assert vm.received.tolist() == [0, 0, 0]
+
+
+def test_a_channel_may_be_called_self():
+    vm = VectorMonitor("self > 0.5 & F[0, 1] other < 0", 2, dt=1.0)
+    vm.update(**{"self": np.array([1.0, 0.0]), "other": np.zeros(2)})
+    out = vm.update(**{"self": np.array([1.0, 0.0]), "other": np.array([-1.0, 1.0])})
+    assert out.value.tolist() == [0.5, -0.5]

@@ -20,8 +20,10 @@ The prefix choice. The value at the first sample reads ``H`` samples beyond it (
 formula's horizon), which a prefix of t + 1 samples does not have. **The prefix is
 padded to the horizon by holding its last sample**: ``rho_t`` is the robustness if
 the system stayed where it is now. Why this one: it is finite for every metric and
-formula at every step (the clipped signal of ``at="all"`` gives the empty window's
-identity instead: -inf for ``F``, +inf for ``G``, which is no reward); it is the
+future-time formula at every step (the clipped signal of ``at="all"`` gives the empty
+window's identity instead: -inf for ``F``, +inf for ``G``, which is no reward; a
+past-time operator at the top, read at the first sample, sees no past and is such an
+identity for the whole episode: its steps pay 0, its terminal value is infinite); it is the
 convention of the Gymnasium environment adapter (`stlopt.envs.gym`), whose terminated
 episodes hold their last observation, so a wrapper and an adapter score the same
 episode alike; and once the horizon is recorded the padding is gone, so ``rho_t`` is
@@ -136,8 +138,11 @@ class STLReward(gymnasium.Wrapper):
 
     # ------------------------------------------------------------ recording
     def _record(self, obs: Any, info: Mapping[str, Any], step: int) -> None:
-        flat = np.asarray(obs, dtype=float).reshape(-1)
-        values = dict(zip((n for n, _ in self._index), flat[self._idx].tolist(), strict=True))
+        values: dict[str, float] = {}
+        if self._index:  # (a Dict or other observation space holds only info channels)
+            flat = np.asarray(obs, dtype=float).reshape(-1)
+            values = dict(zip((n for n, _ in self._index), flat[self._idx].tolist(),
+                              strict=True))
         late: list[str] = []  # info keys absent at the reset: filled from step 1
         for name, key in self._info:
             if key not in info:
@@ -245,7 +250,8 @@ class STLReward(gymnasium.Wrapper):
         if self._rho is None:  # sample 0 waited for this step's info
             self._rho = self._value(1)
         rho = self._prefix_value()
-        shaped, self._rho = rho - self._rho, rho
+        # equal values (an infinite one too: a top-level past operator at sample 0) pay 0
+        shaped, self._rho = (0.0 if rho == self._rho else rho - self._rho), rho
         info = {**info, "stl_robustness": rho}
         return obs, shaped + own, terminated, truncated, info
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .envs.gym import INFO, gymnasium_module, step_seconds
+from .envs.gym import INFO, default_dt, gymnasium_module
 from .gym_reward import (
     ObservationError,
     STLRewardError,
@@ -53,12 +53,16 @@ KEY = "stl_robustness"
 
 
 def _vector_dt(env: Any) -> float:
-    """Seconds per step of the copies: their ``dt``, else ``1 / render_fps``, else 1."""
-    try:
-        value = env.get_attr("dt")[0]
-    except Exception:  # a copy without dt (get_attr raises what the copy raises)
-        value = None
-    return step_seconds(value, getattr(env, "metadata", None))
+    """Seconds per step of the copies, as `STLReward` takes them (`envs.gym.default_dt`
+    of a copy). Only a synchronous vector environment's copies can be asked: asking an
+    asynchronous one's workers for an attribute they lack shuts them down."""
+    base = getattr(env, "unwrapped", env)
+    copies = getattr(base, "envs", None)
+    if copies:
+        return default_dt(copies[0])
+    raise STLRewardError(
+        f"give dt= (seconds per step): the copies of a {type(base).__name__} run in other "
+        "processes and cannot be asked for theirs")
 
 
 class STLVectorReward(gymnasium.vector.VectorWrapper):
@@ -101,27 +105,33 @@ class STLVectorReward(gymnasium.vector.VectorWrapper):
         self._started = False
 
     # ------------------------------------------------------------ recording
-    def _read(self, obs: Any, infos: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
-        """Each channel's value in every copy (N,), checked finite."""
+    def _read(self, obs: Any, infos: Mapping[str, Any], where: str,
+              which: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Each channel's value in every copy (N,), checked finite in the copies
+        ``which`` (a mask; all by default): the others' entries are not read."""
         N = self.num_envs
-        flat = np.asarray(obs, dtype=float).reshape(N, -1)
-        values = {c: flat[:, s] for c, s in self._idx}
+        which = np.ones(N, dtype=bool) if which is None else which
+        values: dict[str, np.ndarray] = {}
+        if self._idx:  # (a Dict or other observation space holds only info channels)
+            flat = np.asarray(obs, dtype=float).reshape(N, -1)
+            values = {c: flat[:, s].copy() for c, s in self._idx}
         for c, key in self._info:
             mask = np.asarray(infos.get(f"_{key}", np.zeros(N, bool)), dtype=bool)
-            if key not in infos or not mask.all():
-                lacking = np.flatnonzero(~mask) if key in infos else np.arange(N)
+            lacking = np.flatnonzero(which & ~mask) if key in infos else np.flatnonzero(which)
+            if lacking.size:
                 raise ObservationError(
                     f"channel {c!r}: info key {key!r} is missing {where} in copy "
                     f"{int(lacking[0])} (STLVectorReward reads info channels at every step "
                     "and reset; map the channel to an observation entry, or wrap each "
                     "copy in STLReward, which waits for step 1)")
             try:
-                values[c] = np.asarray(infos[key], dtype=float).reshape(N)
+                raw = np.asarray(infos[key], dtype=float).reshape(N)
             except (TypeError, ValueError):
                 raise ObservationError(f"channel {c!r}: info[{key!r}] {where} is "
                                        f"{infos[key]!r}, not one number per copy") from None
+            values[c] = np.where(which, raw, 0.0)
         for c, v in values.items():
-            bad = np.flatnonzero(~np.isfinite(v))
+            bad = np.flatnonzero(which & ~np.isfinite(v))
             if bad.size:
                 raise ObservationError(f"channel {c!r} is {v[bad[0]]} {where} in copy "
                                        f"{int(bad[0])}: the robustness of a trace needs "
@@ -160,11 +170,15 @@ class STLVectorReward(gymnasium.vector.VectorWrapper):
     # ------------------------------------------------------------ the Gymnasium API
     def reset(self, *, seed: int | list[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        obs, infos = self.env.reset(seed=seed, options=options)
         mask = np.ones(self.num_envs, dtype=bool)
-        if options and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"], dtype=bool).reshape(self.num_envs)
-        values = self._read(obs, infos, "at the reset")
+        if options and "reset_mask" in options:  # (the vector env pops it from options)
+            try:
+                mask = np.asarray(options["reset_mask"], dtype=bool).reshape(self.num_envs)
+            except ValueError:
+                raise STLRewardError(f"reset_mask must be {self.num_envs} booleans, got "
+                                     f"{options['reset_mask']!r}") from None
+        obs, infos = self.env.reset(seed=seed, options=options)
+        values = self._read(obs, infos, "at the reset", mask)
         self._n[mask] = 0
         self._restart[mask] = False
         self._append(values, mask)
@@ -183,10 +197,12 @@ class STLVectorReward(gymnasium.vector.VectorWrapper):
         ended = np.asarray(terminated, bool) | np.asarray(truncated, bool)
         own = np.asarray(reward, dtype=float) if self.keep_reward else np.zeros(N)
         restart = self._restart.copy()  # NextStep: obs of these copies start anew
-        if self._mode == "SameStep" and ended.any():
-            final = np.array(obs, dtype=float, copy=True).reshape(N, -1)
-            for e in np.flatnonzero(ended):
-                final[e] = np.asarray(infos["final_obs"][e], dtype=float).reshape(-1)
+        if self._mode == "SameStep" and ended.any():  # the ended copies' last samples
+            final = obs
+            if self._idx:
+                final = np.array(obs, dtype=float, copy=True).reshape(N, -1)
+                for e in np.flatnonzero(ended):
+                    final[e] = np.asarray(infos["final_obs"][e], dtype=float).reshape(-1)
             values = self._read(final, self._final_infos(infos, ended), "at the step")
         else:
             values = self._read(obs, infos, "at the step")
@@ -202,9 +218,10 @@ class STLVectorReward(gymnasium.vector.VectorWrapper):
         else:
             rows = np.flatnonzero(~self._final() | restart)
             rho[rows] = self._values(rows)
-            paid = np.where(restart, 0.0, rho - self._rho)
+            with np.errstate(invalid="ignore"):  # inf - inf: no change, no reward
+                paid = np.where(restart | (rho == self._rho), 0.0, rho - self._rho)
             mask = np.ones(N, dtype=bool)
-        self._rho = rho
+        self._rho = rho.copy()  # (the info below holds ``rho``: not the state)
         if self._mode == "SameStep" and ended.any():  # the new episodes' first samples
             fresh = self._read(obs, infos, "at the reset")
             self._n[ended] = 0

@@ -19,6 +19,7 @@ batch of the wrong shape, NaN) leaves every episode as it was.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable, Mapping
 from typing import NamedTuple
 
@@ -58,14 +59,21 @@ class VectorMonitor:
         from .semantics.kernels.vector_streaming import VectorProgram
 
         self.formula = checked_formula(spec, metric)
+        if METRICS[metric].online is not None:
+            raise MonitorError(f"metric {metric!r} cannot be monitored online: "
+                               f"{METRICS[metric].online}")
         if not METRICS[metric].min_max:
             raise MonitorError(
                 f"VectorMonitor streams space robustness (a min / max metric) only, not "
                 f"{metric!r}: its online route re-evaluates a window per episode; use one "
                 "stlopt.Monitor per episode")
-        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        if isinstance(episodes, bool | np.bool_) or not isinstance(episodes, numbers.Integral) \
+                or episodes < 1:
             raise MonitorError(f"episodes must be a whole number >= 1, got {episodes!r}")
+        if isinstance(dt, numbers.Real) and not isinstance(dt, bool | np.bool_):
+            dt = float(dt)  # (a NumPy scalar too)
         checked_dt(dt, self.formula)
+        episodes = int(episodes)
         try:  # a state too large
             self._prog = VectorProgram(self.formula, float(dt), episodes)
         except Error as exc:
@@ -73,7 +81,7 @@ class VectorMonitor:
         self.metric, self.dt, self.episodes = metric, float(dt), episodes
         self.channels = self._prog.channels
         self.horizon = self._prog.delay  # H, in samples
-        self.emitted = np.zeros(episodes, dtype=np.int64)  # values given out, per episode
+        self._emitted = np.zeros(episodes, dtype=np.int64)  # values given out, per episode
 
     def __repr__(self) -> str:
         return (f"VectorMonitor({str(self.formula)!r}, episodes={self.episodes}, "
@@ -85,47 +93,65 @@ class VectorMonitor:
         return self._prog.received.copy()
 
     @property
+    def emitted(self) -> np.ndarray:
+        """Values given out in each episode since its reset (a copy)."""
+        return self._emitted.copy()
+
+    @property
     def memory_bytes(self) -> int:
         """The state's size, fixed at build time (every ring at its full length)."""
         return self._prog.memory_bytes
 
-    def update(self, **channels: object) -> VectorVerdicts:
+    def update(self, /, **channels: object) -> VectorVerdicts:
         """One sample of every episode: each channel an array of ``episodes`` numbers."""
         X = self._checked(channels, single=True)
         values, got = self._prog.feed(X)  # raises before any change
         known = got > 0
-        sample = np.where(known, self.emitted, -1)
-        self.emitted += got
+        sample = np.where(known, self._emitted, -1)
+        self._emitted += got
         return VectorVerdicts(known, np.where(known, values[:, 0], math.nan), sample)
 
-    def update_many(self, **channels: object) -> tuple[np.ndarray, np.ndarray]:
+    def update_many(self, /, **channels: object) -> tuple[np.ndarray, np.ndarray]:
         """``m`` samples of every episode (each channel ``episodes x m``): ``(values,
         counts)``, episode e's new values in ``values[e, :counts[e]]`` (NaN after), at
         its samples ``emitted[e] - counts[e]`` onwards (``emitted`` after the call)."""
         X = self._checked(channels, single=False)
         values, got = self._prog.feed(X)
         values[np.arange(values.shape[1])[None, :] >= got[:, None]] = math.nan
-        self.emitted += got
+        self._emitted += got
         return values, got
 
-    def reset(self, which: Iterable[int] | np.ndarray | None = None) -> None:
-        """Start the episodes ``which`` anew (a boolean mask of ``episodes``, indices,
-        or None for all)."""
+    def reset(self, which: int | Iterable[int] | np.ndarray | None = None) -> None:
+        """Start the episodes ``which`` anew: a boolean mask of ``episodes`` (a vector
+        environment's ``terminated | truncated``), episode numbers (an int or a list of
+        them, ``0 .. episodes - 1``), or None for all."""
         mask = self._mask(which)
         self._prog.reset(mask)
-        self.emitted[mask] = 0
+        self._emitted[mask] = 0
 
-    def _mask(self, which: Iterable[int] | np.ndarray | None) -> np.ndarray:
+    def _mask(self, which: int | Iterable[int] | np.ndarray | None) -> np.ndarray:
         N = self.episodes
         if which is None:
             return np.ones(N, dtype=bool)
-        arr = np.asarray(list(which) if not isinstance(which, np.ndarray) else which)
+        if isinstance(which, bool | np.bool_):
+            raise MonitorError(f"reset: {which!r} is neither a mask of {N} booleans nor "
+                               "episode numbers")
+        if isinstance(which, numbers.Integral):
+            which = [int(which)]
+        try:
+            arr = np.asarray(which if isinstance(which, np.ndarray) else list(which))
+        except TypeError:
+            raise MonitorError(f"reset: expected a mask of {N} booleans or episode numbers, "
+                               f"got {which!r}") from None
         if arr.dtype == bool:
             if arr.shape != (N,):
                 raise MonitorError(f"reset: a mask must have one entry per episode ({N}), "
                                    f"got shape {arr.shape}")
             return arr.copy()
-        if arr.size and (arr.dtype.kind not in "iu" or arr.min() < -N or arr.max() >= N):
+        if arr.size and arr.dtype.kind not in "iu":
+            raise MonitorError(f"reset: episode numbers must be whole numbers (a mask must "
+                               f"be booleans, e.g. dones.astype(bool)), got {arr.tolist()!r}")
+        if arr.size and (arr.min() < 0 or arr.max() >= N):
             raise MonitorError(f"reset: episodes are numbered 0 .. {N - 1}, got "
                                f"{arr.tolist()!r}")
         mask = np.zeros(N, dtype=bool)
@@ -144,9 +170,15 @@ class VectorMonitor:
         for c in self.channels:
             raw = channels[c]
             try:
-                v = np.asarray(raw, dtype=float)
-            except (TypeError, ValueError):
-                raise MonitorError(f"channel {c!r} must be numbers, got {raw!r}") from None
+                a = np.asarray(raw)
+            except (TypeError, ValueError, RuntimeError) as exc:  # (torch: requires_grad)
+                raise MonitorError(f"channel {c!r} must be numbers, got {raw!r} "
+                                   f"({exc})") from None
+            if a.dtype.kind not in "biuf" or np.ma.is_masked(raw):
+                what = "masked values" if np.ma.is_masked(raw) else f"dtype {a.dtype}"
+                raise MonitorError(f"channel {c!r} must be real numbers, got {what}: "
+                                   f"{raw!r}")
+            v = a.astype(float)
             if (v.shape != (N,)) if single else (v.ndim != 2 or v.shape[0] != N):
                 raise MonitorError(f"channel {c!r} has shape {v.shape}; expected {shape} "
                                    f"with {N} episodes")

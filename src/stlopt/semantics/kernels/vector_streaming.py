@@ -64,14 +64,14 @@ __all__ = ["VectorProgram", "MAX_BYTES"]
 MAX_BYTES = 2**31  # 2 GiB of state: beyond it a build is refused, with the numbers
 
 
-def _needs(nodes: np.ndarray, kids: np.ndarray) -> list[int]:
+def _needs(nodes: list[list[int]], kids: list[int]) -> list[int]:
     """Each node's value ring: from its newest value back to the oldest a parent
     still reads. A parent of delay ``d`` reads, at global step g, ``span`` values
     ending at index ``g - d - back``; the child's newest is ``g - d_child``."""
-    need = [1] * nodes.shape[0]
+    need = [1] * len(nodes)
 
     def read(c: int, d: int, back: int, span: int) -> None:
-        need[c] = max(need[c], d - int(nodes[c, D]) + back + span)
+        need[c] = max(need[c], d - int(nodes[c][D]) + back + span)
 
     for r in nodes:
         op, d, a, b = int(r[OP]), int(r[D]), int(r[A]), int(r[B])
@@ -93,10 +93,10 @@ def _needs(nodes: np.ndarray, kids: np.ndarray) -> list[int]:
     return need
 
 
-def _windows(nodes: np.ndarray) -> tuple[list[int], list[int], np.ndarray]:
+def _windows(nodes: list[list[int]]) -> tuple[list[int], list[int], np.ndarray]:
     """Each node's window lengths (0: none) and the identity of each window's extreme
     (rows: window 1 of every node, then window 2)."""
-    n = nodes.shape[0]
+    n = len(nodes)
     w1, w2 = [0] * n, [0] * n
     ident = np.zeros(2 * n)
     for i, r in enumerate(nodes):
@@ -122,25 +122,29 @@ class VectorProgram:
         n = len(code.rows)
         self.texts = code.texts
         self.episodes = N = int(episodes)
-        nodes = np.array(code.rows, dtype=np.int64).reshape(n, NCOL)
+        rows = code.rows  # Python ints until the size is known to fit
+        needs = _needs(rows, code.kids)
+        caps = [_pow2(v) for v in needs]
+        w1, w2, self._ident = _windows(rows)
+        per_episode = 8 * (sum(caps) + sum(w1) + sum(w2) + 3 * n + 8)
+        self.memory_bytes = per_episode * N
+        if self.memory_bytes > MAX_BYTES:
+            many = f"{N} episodes" if N != 1 else "one episode"
+            raise EvaluationError(
+                f"monitoring {many} of this formula at once needs "
+                f"{self.memory_bytes / 2**30:,.1f} GiB of state ({per_episode:,} bytes an "
+                f"episode: a node's values are kept for up to {max(needs):,} samples, "
+                "what its parent's window reads, ahead or back); monitor fewer episodes "
+                "at once, or each with its own Monitor (which grows its state with the "
+                "samples seen)")
+        nodes = np.array(rows, dtype=np.int64).reshape(n, NCOL)
         self.kids = np.array(code.kids or [0], dtype=np.int64)
-        caps = [_pow2(v) for v in _needs(nodes, self.kids)]
-        w1, w2, self._ident = _windows(nodes)
         voff = np.cumsum([0, *caps])
         o1 = np.cumsum([0, *w1])
         o2 = np.cumsum([0, *w2]) + o1[-1]
         nodes[:, BOFF], nodes[:, CAP] = voff[:-1], caps
         nodes[:, W1], nodes[:, W1CAP] = o1[:-1], w1
         nodes[:, W2], nodes[:, W2CAP] = o2[:-1], w2
-        rows = int(voff[-1]) + int(o2[-1]) + 3 * n + 8
-        self.memory_bytes = 8 * rows * N
-        if self.memory_bytes > MAX_BYTES:
-            raise EvaluationError(
-                f"monitoring {N} episodes of this formula at once needs "
-                f"{self.memory_bytes / 2**30:.1f} GiB of state ({8 * rows:,} bytes an "
-                f"episode: its horizon is {int(nodes[-1, D]):,} samples); monitor fewer "
-                "episodes at once, or each with its own Monitor (which grows its state "
-                "with the samples seen)")
         self.nodes = nodes
         self.eops = np.array(code.eops or [0], dtype=np.int64)
         self.eargs = np.array(code.eargs or [0], dtype=np.int64)
