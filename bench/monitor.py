@@ -15,8 +15,9 @@ specification (horizon 1500 samples at 100 Hz), space robustness, time in sample
 - RTAMT's discrete-time online monitor (Python), pastified, one ``update`` per sample,
   if rtamt is installed (slow: run on fewer samples with ``--rtamt-samples``).
 
-With ``--episodes N,..``, a second table: N episodes at once (reinforcement learning's
-vector environments), one sample of every episode per step: stlopt's ``VectorMonitor``
+With ``--episodes N,..``, a second table (the shapes at ``--episode-window`` and the
+paper's specification): N episodes at once (reinforcement learning's vector
+environments), one sample of every episode per step: stlopt's ``VectorMonitor``
 (one call a step) beside N ``Monitor`` objects and, if importable, N mstlo monitors (N
 calls a step), each episode's values checked against its own offline signal.
 
@@ -272,6 +273,8 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=10000, help="update_arrays' chunk")
     ap.add_argument("--episodes", default="", help="e.g. 64,1024: the vector table")
     ap.add_argument("--episode-samples", type=int, default=2000)
+    ap.add_argument("--episode-window", type=int, default=100,
+                    help="the vector table's shapes: this window (and the paper spec)")
     args = ap.parse_args()
     windows = [int(w) for w in args.windows.split(",") if w]
     peers = [p for p in args.peers.split(",") if p]
@@ -321,7 +324,9 @@ def main() -> None:
         print(f"| {name} | {who} | {med:,.2f} | {mean:,.2f} | {p99:,.2f} | {rate:,.0f} | {same} |")
     counts = [int(c) for c in args.episodes.split(",") if c]
     if counts:
-        vec = episodes_table(rows, counts, args.episode_samples, have_mstlo)
+        keep = [r for r in rows if r[0].endswith(f"w = {args.episode_window}")
+                or r[0].startswith("paper")]
+        vec = episodes_table(keep, counts, args.episode_samples, have_mstlo)
         print(f"\n{args.episode_samples} steps of every episode; load average "
               f"{os.getloadavg()[0]:.2f} at the end\n")
         print("| formula (window in samples) | episodes | monitor | samples / s (all "
