@@ -82,6 +82,7 @@ class VectorMonitor:
         self.channels = self._prog.channels
         self.horizon = self._prog.delay  # H, in samples
         self._emitted = np.zeros(episodes, dtype=np.int64)  # values given out, per episode
+        self._one = np.zeros((len(self.channels), 1, episodes))  # `update`'s sample buffer
 
     def __repr__(self) -> str:
         return (f"VectorMonitor({str(self.formula)!r}, episodes={self.episodes}, "
@@ -104,12 +105,28 @@ class VectorMonitor:
 
     def update(self, /, **channels: object) -> VectorVerdicts:
         """One sample of every episode: each channel an array of ``episodes`` numbers."""
-        X = self._checked(channels, single=True)
+        X = self._plain(channels)
+        if X is None:  # anything unusual: the checked path (its message, if it is refused)
+            X = self._checked(channels, single=True)
         values, got = self._prog.feed(X)  # raises before any change
         known = got > 0
+        value = values[:, 0]
+        value[~known] = math.nan
         sample = np.where(known, self._emitted, -1)
         self._emitted += got
-        return VectorVerdicts(known, np.where(known, values[:, 0], math.nan), sample)
+        return VectorVerdicts(known, value, sample)
+
+    def _plain(self, channels: Mapping[str, object]) -> np.ndarray | None:
+        """The fast path of `update`: float64 arrays of the episodes' length, finite,
+        copied into the sample buffer; None where anything else came (then `_checked`)."""
+        X = self._one
+        for i, c in enumerate(self.channels):
+            raw = channels.get(c)
+            if type(raw) is not np.ndarray or raw.dtype != np.float64 \
+                    or raw.shape != (self.episodes,):
+                return None
+            X[i, 0] = raw
+        return X if np.isfinite(X).all() else None
 
     def update_many(self, /, **channels: object) -> tuple[np.ndarray, np.ndarray]:
         """``m`` samples of every episode (each channel ``episodes x m``): ``(values,
@@ -178,14 +195,13 @@ class VectorMonitor:
                 what = "masked values" if np.ma.is_masked(raw) else f"dtype {a.dtype}"
                 raise MonitorError(f"channel {c!r} must be real numbers, got {what}: "
                                    f"{raw!r}")
-            v = a.astype(float)
+            v = a.astype(float, copy=False)
             if (v.shape != (N,)) if single else (v.ndim != 2 or v.shape[0] != N):
                 raise MonitorError(f"channel {c!r} has shape {v.shape}; expected {shape} "
                                    f"with {N} episodes")
             v = v.reshape(N, -1)
-            bad = np.argwhere(~np.isfinite(v))
-            if bad.size:
-                e, j = (int(i) for i in bad[0])
+            if not np.isfinite(v).all():
+                e, j = (int(i) for i in np.argwhere(~np.isfinite(v))[0])
                 at = "" if single else f" (its sample {j} of this update)"
                 raise MonitorError(f"channel {c!r} is {v[e, j]} in episode {e}{at}: values "
                                    "must be finite")

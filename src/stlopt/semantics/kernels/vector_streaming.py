@@ -160,6 +160,8 @@ class VectorProgram:
         self.g = 0  # global steps run
         self.start = np.zeros(N, dtype=np.int64)  # each episode's first global step
         self._row, self._tmp = np.empty(N), np.empty(N)
+        self._scratch1 = (np.empty((n, N)), np.empty((self._depth + 1, N)))
+        self._module: Any = None
 
     @property
     def received(self) -> np.ndarray:
@@ -178,8 +180,11 @@ class VectorProgram:
         A predicate that is not finite raises `EvaluationError` before any change."""
         C, m, N = X.shape
         flat = np.ascontiguousarray(X.reshape(C, m * N))
-        pv = np.empty((self.nodes.shape[0], m * N))
-        stack = np.empty((self._depth + 1, m * N))
+        if m == 1:  # one step: the predicates' scratch is kept (nothing of it is returned)
+            pv, stack = self._scratch1
+        else:
+            pv = np.empty((self.nodes.shape[0], m * N))
+            stack = np.empty((self._depth + 1, m * N))
         out = np.empty((N, m))
         got = np.zeros(N, dtype=np.int64)
         node, col, division = self._kernel().step_lockstep(
@@ -197,6 +202,8 @@ class VectorProgram:
         return out, got
 
     def _kernel(self) -> Any:
-        from . import lockstep_program
+        if self._module is None:  # numba is imported (and the kernel loaded) on first use
+            from . import lockstep_program
 
-        return lockstep_program
+            self._module = lockstep_program
+        return self._module
