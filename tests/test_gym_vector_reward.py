@@ -220,6 +220,14 @@ def test_same_step_step_mode_info_is_the_ended_episodes_value():
     assert ends >= 2
 
 
+def test_a_native_vector_env_gives_its_step():
+    """CartPole's own vector environment (make_vec's default for it): its render_fps, as
+    STLReward takes a CartPole's."""
+    native = gymnasium.make_vec("CartPole-v1", num_envs=2)
+    alone = STLReward(gymnasium.make("CartPole-v1"), "F[0, 0.1] x > 0", channels={"x": 0})
+    assert STLVectorReward(native, "F[0, 0.1] x > 0", channels={"x": 0}).dt == alone.dt == 0.02
+
+
 def test_async_copies_need_dt():
     envs = gymnasium.make_vec("CartPole-v1", num_envs=2, vectorization_mode="async")
     try:

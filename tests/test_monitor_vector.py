@@ -148,11 +148,15 @@ def test_refusals_at_build_and_reset():
                         (1.0, "O[0, 1e9] x > 0")):  # the past reach counts too
         with pytest.raises(MonitorError, match=r"one episode .* GiB of state"):
             VectorMonitor(formula, 1, dt=dt)
-    vm = VectorMonitor("F[0, 1] x > 0", 3, dt=np.float32(0.5))  # NumPy scalars are numbers
+    with pytest.raises(MonitorError, match="dt must be a finite number"):  # as Monitor:
+        VectorMonitor("F[0, 0.3] x > 0", 1, dt=np.float32(0.1))  # 0.10000000149 s, not 0.1
     assert VectorMonitor("x > 0", np.int64(3), dt=1.0).episodes == 3
+    vm = VectorMonitor("F[0, 1] x > 0", 3, dt=0.5)
     for which, message in (([3], "numbered 0 .. 2"), (np.ones(2, bool), "one entry per"),
                            ([0.5], "must be whole numbers .* booleans"), ([-1], "numbered"),
-                           (True, "neither a mask"), (np.ones(3), "must be whole numbers")):
+                           (True, "neither a mask"), (np.ones(3), "must be whole numbers"),
+                           ([1, 0, 1], "repeat .* must be booleans"), ({0: True}, "mapping"),
+                           (np.array([[0, 1]]), "shape")):
         with pytest.raises(MonitorError, match=message):
             vm.reset(which)
     vm.update(x=np.ones(3))

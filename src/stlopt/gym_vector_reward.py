@@ -60,9 +60,11 @@ def _vector_dt(env: Any) -> float:
     copies = getattr(base, "envs", None)
     if copies:
         return default_dt(copies[0])
-    raise STLRewardError(
-        f"give dt= (seconds per step): the copies of a {type(base).__name__} run in other "
-        "processes and cannot be asked for theirs")
+    if isinstance(base, gymnasium.vector.AsyncVectorEnv):
+        raise STLRewardError(
+            f"give dt= (seconds per step): the copies of a {type(base).__name__} run in "
+            "other processes and cannot be asked for theirs")
+    return default_dt(base)  # a vectorised environment of its own (CartPoleVectorEnv)
 
 
 class STLVectorReward(gymnasium.vector.VectorWrapper):

@@ -70,9 +70,7 @@ class VectorMonitor:
         if isinstance(episodes, bool | np.bool_) or not isinstance(episodes, numbers.Integral) \
                 or episodes < 1:
             raise MonitorError(f"episodes must be a whole number >= 1, got {episodes!r}")
-        if isinstance(dt, numbers.Real) and not isinstance(dt, bool | np.bool_):
-            dt = float(dt)  # (a NumPy scalar too)
-        checked_dt(dt, self.formula)
+        checked_dt(dt, self.formula)  # (as Monitor: a float32 dt is not the float it reads as)
         episodes = int(episodes)
         try:  # a state too large
             self._prog = VectorProgram(self.formula, float(dt), episodes)
@@ -155,6 +153,9 @@ class VectorMonitor:
                                "episode numbers")
         if isinstance(which, numbers.Integral):
             which = [int(which)]
+        if isinstance(which, Mapping):
+            raise MonitorError(f"reset: expected a mask of {N} booleans or episode numbers, "
+                               f"got a mapping {which!r}")
         try:
             arr = np.asarray(which if isinstance(which, np.ndarray) else list(which))
         except TypeError:
@@ -165,12 +166,18 @@ class VectorMonitor:
                 raise MonitorError(f"reset: a mask must have one entry per episode ({N}), "
                                    f"got shape {arr.shape}")
             return arr.copy()
+        if arr.ndim > 1:
+            raise MonitorError(f"reset: expected a mask of {N} booleans or episode numbers, "
+                               f"got shape {arr.shape}")
         if arr.size and arr.dtype.kind not in "iu":
             raise MonitorError(f"reset: episode numbers must be whole numbers (a mask must "
                                f"be booleans, e.g. dones.astype(bool)), got {arr.tolist()!r}")
         if arr.size and (arr.min() < 0 or arr.max() >= N):
             raise MonitorError(f"reset: episodes are numbered 0 .. {N - 1}, got "
                                f"{arr.tolist()!r}")
+        if np.unique(arr).size < arr.size:  # (0 / 1 integers meant as a mask, say)
+            raise MonitorError(f"reset: episode numbers repeat in {arr.tolist()!r}; a mask "
+                               "must be booleans (e.g. dones.astype(bool))")
         mask = np.zeros(N, dtype=bool)
         mask[arr.astype(int)] = True
         return mask

@@ -27,6 +27,7 @@ from ...errors import EvaluationError
 from ...stl.ast import Formula, fold
 from ...stl.transforms import channels as formula_channels
 from .streaming import (
+    _LIMIT,
     ALWAYS,
     AND,
     BOFF,
@@ -111,6 +112,12 @@ def _windows(nodes: list[list[int]]) -> tuple[list[int], list[int], np.ndarray]:
     return w1, w2, ident
 
 
+def _count(samples: int) -> str:
+    if samples >= _LIMIT:  # (offsets are capped there: the true need is larger still)
+        return "more than 2**62 samples"
+    return f"{samples:,} sample{'s' if samples != 1 else ''}"
+
+
 class VectorProgram:
     """``f`` compiled once, with the state of ``episodes`` episodes; `feed` runs
     one step (or ``m`` steps) of every episode in one kernel call."""
@@ -133,7 +140,7 @@ class VectorProgram:
             raise EvaluationError(
                 f"monitoring {many} of this formula at once needs "
                 f"{self.memory_bytes / 2**30:,.1f} GiB of state ({per_episode:,} bytes an "
-                f"episode: a node's values are kept for up to {max(needs):,} samples, "
+                f"episode: a node's values are kept for up to {_count(max(needs))}, "
                 "what its parent's window reads, ahead or back); monitor fewer episodes "
                 "at once, or each with its own Monitor (which grows its state with the "
                 "samples seen)")
