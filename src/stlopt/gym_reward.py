@@ -102,24 +102,10 @@ class STLReward(gymnasium.Wrapper):
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  **metric_params: Any) -> None:
         super().__init__(env)
-        self.formula = checked_spec(spec, mode, metric)
-        self.metric, self.mode, self.keep_reward = metric, mode, bool(keep_reward)
-        self.metric_params = dict(metric_params)
-        self._sem = METRICS[metric].build(**metric_params)
-        self.sources = self._channel_sources(channels)
-        self.dt = checked_seconds(default_dt(env) if dt is None else dt)
-        _check_intervals(self.formula, self.dt)
-        self.horizon = horizon_samples(self.formula, self.dt)  # H: the value reads 0 .. H
-        self.bounds = self._bounds(bounds)
-        self._local = METRICS[metric].window_local
-        self._min_max = METRICS[metric].min_max
+        set_up(self, env.observation_space, spec, channels, metric, mode,
+               default_dt(env) if dt is None else dt, keep_reward, bounds, metric_params)
         self._index = [(n, s) for n, s in self.sources.items() if isinstance(s, int)]
         self._idx = np.array([s for _, s in self._index], dtype=int)
-        self._info = [(n, s[len(INFO):]) for n, s in self.sources.items() if isinstance(s, str)]
-        # what the metric needs of the formula (AGM: bounds), before any episode
-        probe = Trace({c: np.zeros(1) for c in self.sources}, dt=self.dt, bounds=self.bounds)
-        self._sem.check(self.formula, probe)
-        self._sem.prepare(nnf(self.formula) if self._sem.needs_nnf else self.formula, probe)
         self._buf: dict[str, np.ndarray] = {}
         self._n = 0  # samples recorded in this episode (0: no reset yet)
         self._rho: float | None = None  # the last prefix value (step mode)
@@ -127,14 +113,6 @@ class STLReward(gymnasium.Wrapper):
         self._first: float | None = None  # sample 0's value, once the monitor knows it
         self._fed = 0  # samples given to the monitor
         self._late: list[str] = []  # channels of sample 0 waiting for step 1's info
-
-    # ------------------------------------------------------------ set-up
-    def _channel_sources(self, channels: Mapping[str, int | str]) -> dict[str, int | str]:
-        return channel_sources(self.formula, self.env.observation_space, channels)
-
-    def _bounds(self, given: Mapping[str, tuple[float, float]] | None
-                ) -> dict[str, tuple[float, float]]:
-        return space_bounds(self.sources, self.env.observation_space, given)
 
     # ------------------------------------------------------------ recording
     def _record(self, obs: Any, info: Mapping[str, Any], step: int) -> None:
@@ -254,6 +232,32 @@ class STLReward(gymnasium.Wrapper):
         shaped, self._rho = (0.0 if rho == self._rho else rho - self._rho), rho
         info = {**info, "stl_robustness": rho}
         return obs, shaped + own, terminated, truncated, info
+
+
+def set_up(reward: Any, space: Any, spec: object, channels: Mapping[str, int | str],
+           metric: str, mode: str, dt: object, keep_reward: bool,
+           bounds: Mapping[str, tuple[float, float]] | None,
+           metric_params: Mapping[str, Any]) -> None:
+    """What `STLReward` and the vector environments' wrapper check and derive alike, set
+    on ``reward`` (``space``: one copy's observation space): the formula, metric and
+    mode, each channel's source, dt and the horizon, the bounds, and what the metric
+    needs of the formula (AGM: bounds) before any episode (`padded_value` reads these)."""
+    reward.formula = checked_spec(spec, mode, metric)
+    reward.metric, reward.mode, reward.keep_reward = metric, mode, bool(keep_reward)
+    reward.metric_params = dict(metric_params)
+    reward._sem = METRICS[metric].build(**metric_params)
+    reward.sources = channel_sources(reward.formula, space, channels)
+    reward.dt = checked_seconds(dt)
+    _check_intervals(reward.formula, reward.dt)
+    reward.horizon = horizon_samples(reward.formula, reward.dt)  # H: the value reads 0 .. H
+    reward.bounds = space_bounds(reward.sources, space, bounds)
+    reward._local = METRICS[metric].window_local
+    reward._min_max = METRICS[metric].min_max
+    reward._info = [(n, s[len(INFO):]) for n, s in reward.sources.items()
+                    if isinstance(s, str)]
+    probe = Trace({c: np.zeros(1) for c in reward.sources}, dt=reward.dt, bounds=reward.bounds)
+    reward._sem.check(reward.formula, probe)
+    reward._sem.prepare(nnf(reward.formula) if reward._sem.needs_nnf else reward.formula, probe)
 
 
 def channel_sources(formula: Formula, space: Any, channels: Mapping[str, int | str]

@@ -30,20 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from .envs.gym import INFO, default_dt, gymnasium_module
+from .envs.gym import default_dt, gymnasium_module
 from .gym_reward import (
     ObservationError,
     STLRewardError,
-    channel_sources,
-    checked_seconds,
-    checked_spec,
     padded_value,
-    space_bounds,
+    set_up,
 )
-from .semantics import METRICS
-from .semantics.evaluator import _check_intervals, horizon_samples
-from .stl import Formula, nnf
-from .trace import Trace
+from .stl import Formula
 
 gymnasium = gymnasium_module("stlopt.gym_vector_reward (STLVectorReward)")
 
@@ -81,25 +75,12 @@ class STLVectorReward(gymnasium.vector.VectorWrapper):
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  **metric_params: Any) -> None:
         super().__init__(env)
-        self.formula = checked_spec(spec, mode, metric)
-        self.metric, self.mode, self.keep_reward = metric, mode, bool(keep_reward)
-        self._sem = METRICS[metric].build(**metric_params)
-        space = env.single_observation_space
-        self.sources = channel_sources(self.formula, space, channels)
-        self.dt = checked_seconds(_vector_dt(env) if dt is None else dt)
-        _check_intervals(self.formula, self.dt)
-        self.horizon = horizon_samples(self.formula, self.dt)
-        self.bounds = space_bounds(self.sources, space, bounds)
-        self._min_max = METRICS[metric].min_max
-        self._local = METRICS[metric].window_local
-        probe = Trace({c: np.zeros(1) for c in self.sources}, dt=self.dt, bounds=self.bounds)
-        self._sem.check(self.formula, probe)
-        self._sem.prepare(nnf(self.formula) if self._sem.needs_nnf else self.formula, probe)
+        set_up(self, env.single_observation_space, spec, channels, metric, mode,
+               _vector_dt(env) if dt is None else dt, keep_reward, bounds, metric_params)
         self._mode = str(getattr(env.metadata.get("autoreset_mode"), "value",
                                  env.metadata.get("autoreset_mode", "NextStep")))
         N = self.num_envs
         self._idx = [(c, s) for c, s in self.sources.items() if isinstance(s, int)]
-        self._info = [(c, s[len(INFO):]) for c, s in self.sources.items() if isinstance(s, str)]
         self._buf = {c: np.empty((N, 64)) for c in self.sources}
         self._n = np.zeros(N, dtype=np.int64)  # samples of each copy's episode
         self._rho = np.zeros(N)  # step mode: each copy's last prefix value
