@@ -19,7 +19,11 @@ import stlopt
 from stlopt.errors import EvaluationError, HorizonError, TraceError, UnknownChannelError
 from stlopt.logs.chunked import evaluate_log
 from stlopt.logs.sources import NpySource
-from stlopt.properties.generate import random_formula, random_trace_arrays
+from stlopt.properties.generate import (
+    random_formula,
+    random_mixed_formula,
+    random_trace_arrays,
+)
 from stlopt.semantics.evaluator import horizon_samples
 
 
@@ -67,6 +71,35 @@ def test_space_signal_equals_in_memory_bit_for_bit(tmp_path, seed):
             assert r.min == ref[:n_complete].min() and r.max == ref[:n_complete].max()
             assert r.t_min == pytest.approx(100.0 + dt * int(np.argmin(ref[:n_complete])))
             assert r.t_max == pytest.approx(100.0 + dt * int(np.argmax(ref[:n_complete])))
+
+
+@pytest.mark.parametrize("metric", ["space", "lse"])
+def test_past_time_reads_the_chunk_before(metric):
+    """Past-time operators read rows before each chunk: a chunk must carry them (a
+    chunk that started at its own first row clipped O / H / S there, silently)."""
+    rng, nrng = random.Random(11), np.random.default_rng(11)
+    done = 0
+    while done < 10:
+        f = random_mixed_formula(rng, 3, 0.1)
+        T = int(nrng.integers(60, 300))
+        if horizon_samples(f, 0.1) > T - 1 or not stlopt.METRICS[metric].accepts(f):
+            continue
+        cols = random_trace_arrays(nrng, T)
+        trace = stlopt.Trace.from_arrays(dt=0.1, **cols)
+        ref = np.asarray(stlopt.robustness(f, trace, metric, at="all").values)
+        n = T - horizon_samples(f, 0.1)
+        for chunk in (3, 16, 10_000):
+            r = evaluate_log(f, cols, metric, dt=0.1, chunk=chunk, progress=False)
+            text = f"{stlopt.to_text(f)} chunk={chunk}"
+            if metric == "space":
+                assert (r.min, r.max) == (ref[:n].min(), ref[:n].max()), text
+            else:
+                np.testing.assert_allclose([r.min, r.max], [ref[:n].min(), ref[:n].max()],
+                                           rtol=1e-12, atol=1e-12, err_msg=text)
+        done += 1
+    fixed = {"x": np.r_[np.zeros(50), 2.0, np.zeros(49)]}
+    r = evaluate_log("O[0, 3] x > 1", fixed, dt=0.1, chunk=10, progress=False)
+    assert r.max == 1.0 and r.t_max == pytest.approx(5.0)  # a chunk's start sees row 50
 
 
 @pytest.mark.parametrize("metric,params", [("lse", {}), ("smooth", {}), ("new", {}),

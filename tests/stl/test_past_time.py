@@ -17,11 +17,7 @@ import pytest
 import stlopt
 from rtamt_driver import rtamt_signal
 from stlopt.errors import EvaluationError, SpecError
-from stlopt.properties.generate import (
-    random_interval,
-    random_predicate,
-    random_trace_arrays,
-)
+from stlopt.properties.generate import random_mixed_formula, random_trace_arrays
 from stlopt.stl import channels, nnf
 from stlopt.stl.ast import (
     Always,
@@ -33,7 +29,6 @@ from stlopt.stl.ast import (
     Once,
     Or,
     Predicate,
-    Prev,
     Release,
     Since,
     Trigger,
@@ -182,29 +177,6 @@ def test_time_robustness_composes_past_windows_by_min_max():
 
 # ------------------------------------------------------------------ RTAMT differential test
 rtamt = pytest.importorskip("rtamt")
-
-
-def random_mixed_formula(rng: random.Random, depth: int, dt: float) -> Formula:
-    """Random formulas over past and future operators, past ones twice as likely."""
-    if depth <= 0 or rng.random() < 0.2:
-        return random_predicate(rng)
-    kind = rng.choice(["not", "and", "or", "O", "H", "S", "prev", "sprev", "O", "H", "S",
-                       "F", "G", "U"])
-
-    def sub() -> Formula:
-        return random_mixed_formula(rng, depth - 1, dt)
-
-    if kind == "not":
-        return Not(sub())
-    if kind in ("and", "or"):
-        kids = tuple(sub() for _ in range(rng.randint(2, 3)))
-        return And(kids) if kind == "and" else Or(kids)
-    if kind in ("prev", "sprev"):
-        return Prev(sub(), weak=kind == "prev")
-    iv = random_interval(rng, dt)
-    if kind in ("O", "H", "F", "G"):
-        return {"O": Once, "H": Historically, "F": Eventually, "G": Always}[kind](iv, sub())
-    return (Since if kind == "S" else Until)(iv, sub(), sub())
 
 
 def _nodes(f: Formula):

@@ -1,14 +1,16 @@
 """Offline evaluation of a log too long for memory: in chunks, with the horizon's overlap.
 
-The value at sample ``k`` reads samples ``k .. k + H`` and nothing else (``H`` the
-horizon in samples, `horizon_samples`): every operator's window at ``k`` lies there, and
-so do the windows of its operands at the samples it reads. So a chunk of rows
-``[s, s + n)`` evaluated on its own gives the in-memory value at each of its first
-``n - H`` rows, and the last chunk (which ends where the log ends, clipping its windows as
-the in-memory evaluation does) at all of its rows. The evaluator keeps the last ``H`` rows
-of each chunk, reads the next block after them and evaluates again: memory is one chunk
-plus the horizon, whatever the log's length, and the values are the in-memory ones
-(bit for bit for space robustness, whose operators are min and max; the tests check).
+The value at sample ``k`` reads samples ``k - P .. k + H`` and nothing else (``H`` the
+horizon in samples, `horizon_samples`; ``P`` how far past-time operators look back,
+`past_samples`): every operator's window at ``k`` lies there, and so do the windows of
+its operands at the samples it reads. So a chunk of rows ``[s, s + n)`` evaluated on its
+own gives the in-memory value at each of its rows ``s + P .. s + n - H`` (from ``s`` on
+for the first chunk, to its end for the last, whose windows clip at the log's ends as the
+in-memory evaluation's do). The evaluator keeps the rows of each chunk it could not emit
+and the ``P`` before them, reads the next block after them and evaluates again: memory is
+one chunk plus the reach, whatever the log's length, and the values are the in-memory
+ones (bit for bit for space robustness, whose operators are min and max; the tests
+check).
 
 The time metric is refused: a predicate's value is the length of its current run of
 truth, which reaches arbitrarily far ahead, so no overlap suffices.
@@ -33,7 +35,7 @@ from ..errors import (
     UnknownChannelError,
     did_you_mean,
 )
-from ..semantics.evaluator import horizon_samples, robustness, satisfied
+from ..semantics.evaluator import horizon_samples, past_samples, robustness, satisfied
 from ..stl import ast
 from ..stl.transforms import channels as formula_channels
 from ..stl.transforms import horizon
@@ -207,7 +209,7 @@ def evaluate_log(formula: str | ast.Formula,
         raise HorizonError(f"{where}: the log ends at {t0 + (total - 1) * dt:g} s, but "
                            f"evaluating at t = {t0:g} s needs samples up to {t0 + hrz:g} s "
                            f"(the specification's horizon is {hrz:g} s)")
-    scan = _Scan(f, metric, params, names, dt, t0, H, total - H, bounds)
+    scan = _Scan(f, metric, params, names, dt, t0, H, past_samples(f, dt), total - H, bounds)
     writer = _NpyWriter(Path(out), total) if out is not None else None
     from tqdm import tqdm
 
@@ -279,14 +281,17 @@ def _time_base(source: LogSource, dt: float | None, t0: float, total: int
 class _Scan:
     """The block loop of `evaluate_log` and what it gathers: the value and satisfaction
     at t0, the extremes over the complete samples (value, row), and the rows read. Each
-    block is evaluated after the last ``H`` rows of the one before (its overlap), so
-    that the rows it emits have their in-memory values."""
+    block is evaluated after the rows of the one before that it did not emit (the
+    last ``H``: their horizon was not read yet) and the ``P`` before those (the past
+    that past-time operators read), so that the rows it emits have their in-memory
+    values."""
 
     def __init__(self, f: ast.Formula, metric: str, params: Mapping[str, object],
-                 names: list[str], dt: float, t0: float, H: int, n_complete: int,
+                 names: list[str], dt: float, t0: float, H: int, P: int, n_complete: int,
                  bounds: Mapping[str, tuple[float, float]] | None) -> None:
         self.f, self.metric, self.params, self.names = f, metric, params, names
         self.dt, self.t0, self.H, self.n_complete, self.bounds = dt, t0, H, n_complete, bounds
+        self.P = P
         self.first_value: float | None = None
         self.first_sat: bool | None = None
         self.lo: tuple[float, int] = (math.inf, -1)
@@ -295,9 +300,10 @@ class _Scan:
 
     def run(self, source: LogSource, chunk: int, stamps: _Stamps | None,
             writer: _NpyWriter | None, bar: tqdm) -> None:
-        names, H = self.names, self.H
+        names, H, P = self.names, self.H, self.P
         carry: dict[str, np.ndarray] | None = None
-        start = 0  # the row of carry's first sample (or of the next block's)
+        base = 0  # the row of buf's first sample
+        done = 0  # rows emitted: buf's first done - base rows are the past's, read again
         for block, last in _peek(source.blocks(names, chunk)):
             size = len(block[names[0]])
             if stamps is not None:
@@ -307,19 +313,22 @@ class _Scan:
             buf = block if carry is None else {n: np.concatenate([carry[n], block[n]])
                                                for n in names}
             n = len(buf[names[0]])
-            emit = n if last else n - H
-            if emit <= 0:
+            skip = done - base
+            emit = n if last else n - H  # buf rows [skip, emit) have their in-memory values
+            if emit <= skip:
                 carry = buf
                 continue
-            values = self._values(source.where, buf, start, n)[:emit]
+            values = self._values(source.where, buf, base, n)[skip:emit]
             if self.first_value is None:
                 self.first_value = float(values[0])
-            self._extremes(values[: max(0, min(emit, self.n_complete - start))], start)
+            self._extremes(values[: max(0, min(len(values), self.n_complete - done))], done)
             if writer is not None:
                 writer.write(values)
-            start += emit
-            bar.update(emit)
-            carry = None if last else {k: v[emit:].copy() for k, v in buf.items()}
+            done += len(values)
+            bar.update(len(values))
+            keep = max(emit - P, 0)  # the next rows' past: the last P rows emitted
+            carry = None if last else {k: v[keep:].copy() for k, v in buf.items()}
+            base += keep
 
     def _values(self, where: str, buf: Mapping[str, np.ndarray], start: int, n: int
                 ) -> np.ndarray:

@@ -21,12 +21,16 @@ from stlopt.stl.ast import (
     Eventually,
     Expr,
     Formula,
+    Historically,
     Interval,
     Neg,
     Not,
+    Once,
     Or,
     Predicate,
+    Prev,
     Release,
+    Since,
     Until,
     Var,
 )
@@ -87,6 +91,29 @@ def random_formula(rng: random.Random, depth: int = 3, *, dt: float = 1.0,
     if kind in ("G", "F"):
         return (Always if kind == "G" else Eventually)(random_interval(rng, dt), sub())
     return (Until if kind == "U" else Release)(random_interval(rng, dt), sub(), sub())
+
+
+def random_mixed_formula(rng: random.Random, depth: int, dt: float) -> Formula:
+    """Random formulas over past and future operators, past ones twice as likely."""
+    if depth <= 0 or rng.random() < 0.2:
+        return random_predicate(rng)
+    kind = rng.choice(["not", "and", "or", "O", "H", "S", "prev", "sprev", "O", "H", "S",
+                       "F", "G", "U"])
+
+    def sub() -> Formula:
+        return random_mixed_formula(rng, depth - 1, dt)
+
+    if kind == "not":
+        return Not(sub())
+    if kind in ("and", "or"):
+        kids = tuple(sub() for _ in range(rng.randint(2, 3)))
+        return And(kids) if kind == "and" else Or(kids)
+    if kind in ("prev", "sprev"):
+        return Prev(sub(), weak=kind == "prev")
+    iv = random_interval(rng, dt)
+    if kind in ("O", "H", "F", "G"):
+        return {"O": Once, "H": Historically, "F": Eventually, "G": Always}[kind](iv, sub())
+    return (Since if kind == "S" else Until)(iv, sub(), sub())
 
 
 def random_trace_arrays(rng: np.random.Generator, T: int, channels: tuple[str, ...] = CHANNELS

@@ -403,10 +403,14 @@ def evaluate(
     at: float | str | None = None,
     metric_name: str = "?",
     parts: bool = False,
+    fused: bool = True,
 ) -> Array | RobustnessSignal | tuple[str | None, list[Array]]:
     """Walk ``formula`` with the metric ``sem`` (the shared engine of the public calls).
     ``parts``: instead of the value at ``at``, ``(op, values)`` of the top-level
-    conjuncts or disjuncts of the formula the metric sees (`robustness_parts`)."""
+    conjuncts or disjuncts of the formula the metric sees (`robustness_parts`).
+    ``fused``: a min / max metric's signal (``at="all"``) on NumPy float64 channels
+    takes the fused offline program (`kernels.offline`), whose values are the walk's;
+    False walks (the tests' reference)."""
     if not isinstance(trace, Trace):
         raise TraceError(
             f"the trace must be a stlopt.Trace (Trace.from_arrays, Trace.from_csv, ...), got "
@@ -423,8 +427,11 @@ def evaluate(
     if isinstance(at, str):
         if at != "all":
             raise EvaluationError(f"at= takes a time in seconds, None or 'all', got {at!r}")
-        values = walker.run(formula, 0, trace.T)
-        _check_nan(walker.xp, values, formula)
+        if fused and _fusable(formula, trace, metric_name):
+            values = _fused_signal(formula, trace)
+        else:
+            values = walker.run(formula, 0, trace.T)
+            _check_nan(walker.xp, values, formula)
         return RobustnessSignal(trace.t, values, max(trace.T - H, 0), metric_name, hrz)
     k = 0 if at is None else _time_index(trace, at)
     if k + H > trace.T - 1:
@@ -443,6 +450,30 @@ def evaluate(
     value = walker.run(formula, k, k + 1)[..., 0]
     _check_nan(walker.xp, value, formula)
     return value
+
+
+def _fusable(formula: Formula, trace: Trace, metric_name: str) -> bool:
+    """Whether the signal can take the fused offline program: space robustness's
+    min / max (a registered metric that says so), NumPy float64 channels, a formula
+    that reads at least one of them."""
+    if not (metric_name in METRICS and METRICS[metric_name].min_max and channels(formula)):
+        return False
+    return all(type(a) is np.ndarray and a.dtype == np.float64
+               for a in trace.channels.values())
+
+
+def _fused_signal(formula: Formula, trace: Trace) -> np.ndarray:
+    """The signal by `kernels.offline.OfflineProgram`, row by row of the batch."""
+    from .kernels.offline import OfflineProgram
+
+    prog = OfflineProgram(formula, trace.dt)
+    shape = (*trace.batch_shape, trace.T)
+    cols = [np.broadcast_to(trace.channels[c], shape).reshape(-1, trace.T)
+            for c in prog.channels]
+    out = np.empty((cols[0].shape[0], trace.T))
+    for r in range(out.shape[0]):
+        out[r] = prog.signal([c[r] for c in cols], trace.T)
+    return out.reshape(shape)
 
 
 def parts_operator(formula: Formula) -> str | None:

@@ -71,73 +71,103 @@ def _front(widx, wval, off, mask, ws, n, slot, lo, empty):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def predicate(nodes, eops, eargs, econst, n, X, j0, m, out, stack):  # pragma: no cover
+    """Predicate node ``n`` on samples ``j0 .. j0 + m`` of the channels ``X`` (``X[c]``
+    a 1-D array: rows of a matrix or a tuple of columns) into ``out[:m]``; ``stack``
+    (depth x m or more) holds the expression's operands, one operation at a time over
+    the samples, in the evaluator's order of operations. Returns (-1, 0) or, for a value
+    or division that is not finite, (its sample - j0, 1 for a division). The one
+    implementation of a predicate's arithmetic for the monitor and the offline program."""
+    e0 = nodes[n, EXPR0]
+    if nodes[n, EXPR1] - e0 == 3 and eops[e0 + 2] == E_SUB and (
+            (eops[e0] == E_VAR and eops[e0 + 1] == E_CONST)
+            or (eops[e0] == E_CONST and eops[e0 + 1] == E_VAR)):
+        # the common x - c or c - x: one pass, the same operation
+        var_first = eops[e0] == E_VAR
+        col = X[eargs[e0] if var_first else eargs[e0 + 1]]
+        c = econst[eargs[e0 + 1]] if var_first else econst[eargs[e0]]
+        bad = False  # v - v is NaN where v is not finite: no branch, so the loop vectorises
+        if var_first:
+            for j in range(m):
+                v = col[j0 + j] - c
+                bad |= (v - v) != 0.0
+                out[j] = v
+        else:
+            for j in range(m):
+                v = c - col[j0 + j]
+                bad |= (v - v) != 0.0
+                out[j] = v
+        return _first_bad(out, m, bad), 0
+    top = 0
+    for q in range(e0, nodes[n, EXPR1]):
+        op = eops[q]
+        if op == E_VAR:
+            col = X[eargs[q]]
+            for j in range(m):
+                stack[top, j] = col[j0 + j]
+            top += 1
+        elif op == E_CONST:
+            c = econst[eargs[q]]
+            for j in range(m):
+                stack[top, j] = c
+            top += 1
+        elif op == E_NEG:
+            for j in range(m):
+                stack[top - 1, j] = -stack[top - 1, j]
+        elif op == E_ABS:
+            for j in range(m):
+                stack[top - 1, j] = abs(stack[top - 1, j])
+        else:
+            top -= 1
+            if op == E_ADD:
+                for j in range(m):
+                    stack[top - 1, j] = stack[top - 1, j] + stack[top, j]
+            elif op == E_SUB:
+                for j in range(m):
+                    stack[top - 1, j] = stack[top - 1, j] - stack[top, j]
+            elif op == E_MUL:
+                for j in range(m):
+                    stack[top - 1, j] = stack[top - 1, j] * stack[top, j]
+            else:
+                for j in range(m):
+                    r = stack[top, j]
+                    if r == 0.0:
+                        return j, 1
+                    o = stack[top - 1, j] / r
+                    if not np.isfinite(o):
+                        return j, 1
+                    stack[top - 1, j] = o
+    bad = False
+    for j in range(m):
+        v = stack[0, j]
+        bad |= (v - v) != 0.0
+        out[j] = v
+    return _first_bad(out, m, bad), 0
+
+
+@njit(cache=True, nogil=True)
+def _first_bad(out, m, bad):  # pragma: no cover
+    """The first of ``out[:m]`` that is not finite (-1: none), looked for only when the
+    branch-free pass saw one (``bad``)."""
+    if bad:
+        for j in range(m):
+            if not np.isfinite(out[j]):
+                return j
+    return -1
+
+
+@njit(cache=True, nogil=True)
 def predicates(nodes, eops, eargs, econst, X, pv, stack):  # pragma: no cover
     """Every predicate node's value on every sample of the chunk ``X`` (channels x m)
-    into ``pv`` (nodes x m); ``stack`` (depth x m) holds the expression's operands, one
-    operation at a time over the whole chunk. Returns (-1, -1, 0) or, for a value or
-    division that is not finite, (node, sample in the chunk, 1 for a division)."""
+    into ``pv`` (nodes x m). Returns (-1, -1, 0) or, for a value or division that is
+    not finite, (node, sample in the chunk, 1 for a division)."""
     m = X.shape[1]
     for n in range(nodes.shape[0]):
         if nodes[n, OP] != PRED:
             continue
-        e0 = nodes[n, EXPR0]
-        if nodes[n, EXPR1] - e0 == 3 and eops[e0 + 2] == E_SUB and (
-                (eops[e0] == E_VAR and eops[e0 + 1] == E_CONST)
-                or (eops[e0] == E_CONST and eops[e0 + 1] == E_VAR)):
-            # the common x - c or c - x: one pass, the same operation
-            var_first = eops[e0] == E_VAR
-            ch = eargs[e0] if var_first else eargs[e0 + 1]
-            c = econst[eargs[e0 + 1]] if var_first else econst[eargs[e0]]
-            for j in range(m):
-                v = X[ch, j] - c if var_first else c - X[ch, j]
-                if not np.isfinite(v):
-                    return n, j, 0
-                pv[n, j] = v
-            continue
-        top = 0
-        for q in range(e0, nodes[n, EXPR1]):
-            op = eops[q]
-            if op == E_VAR:
-                ch = eargs[q]
-                for j in range(m):
-                    stack[top, j] = X[ch, j]
-                top += 1
-            elif op == E_CONST:
-                c = econst[eargs[q]]
-                for j in range(m):
-                    stack[top, j] = c
-                top += 1
-            elif op == E_NEG:
-                for j in range(m):
-                    stack[top - 1, j] = -stack[top - 1, j]
-            elif op == E_ABS:
-                for j in range(m):
-                    stack[top - 1, j] = abs(stack[top - 1, j])
-            else:
-                top -= 1
-                if op == E_ADD:
-                    for j in range(m):
-                        stack[top - 1, j] = stack[top - 1, j] + stack[top, j]
-                elif op == E_SUB:
-                    for j in range(m):
-                        stack[top - 1, j] = stack[top - 1, j] - stack[top, j]
-                elif op == E_MUL:
-                    for j in range(m):
-                        stack[top - 1, j] = stack[top - 1, j] * stack[top, j]
-                else:
-                    for j in range(m):
-                        r = stack[top, j]
-                        if r == 0.0:
-                            return n, j, 1
-                        o = stack[top - 1, j] / r
-                        if not np.isfinite(o):
-                            return n, j, 1
-                        stack[top - 1, j] = o
-        for j in range(m):
-            v = stack[0, j]
-            if not np.isfinite(v):
-                return n, j, 0
-            pv[n, j] = v
+        j, division = predicate(nodes, eops, eargs, econst, n, X, 0, m, pv[n], stack)
+        if j >= 0:
+            return n, j, division
     return -1, -1, 0
 
 

@@ -1,0 +1,157 @@
+"""Space robustness signals by the fused offline program: the evaluator's fast route for
+``at="all"`` on NumPy float64 traces, and the chunked log evaluator's kernel.
+
+The program is the streaming monitor's node table (`streaming._Compiler`, the one
+compiler of formulas into rows) run by `offline_program.run` block by block, each
+block's intermediate values in cache (that module's docstring says how). Its buffers
+are sized here once per formula and block: a node's buffer holds the block plus what
+the windows above it add (``hi_off - lo_off``), capped at the trace length.
+
+The block is at least twice the formula's reach (horizon plus past), so that the
+samples recomputed at each block's edges stay a fraction of those it emits.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ...errors import EvaluationError
+from ...stl.ast import Formula, fold
+from ...stl.transforms import channels as formula_channels
+from .streaming import (
+    ALWAYS,
+    AND,
+    BOFF,
+    C0,
+    C1,
+    EVENTUALLY,
+    HISTORICALLY,
+    KOFF,
+    NK,
+    NOT,
+    ONCE,
+    OP,
+    OR,
+    PREV,
+    RELEASE,
+    SINCE,
+    SPREV,
+    TRIGGER,
+    UNTIL,
+    A,
+    B,
+    _Compiler,
+)
+
+__all__ = ["OfflineProgram", "BLOCK"]
+
+BLOCK = 1 << 13  # outputs per block: a node's buffer is 64 KiB, a formula's a few hundred
+
+
+def _offsets(rows: list[list[int]], kids: list[int]) -> tuple[list[int], list[int]]:
+    """Each node's sample range relative to a block of outputs ``[bs, be)``, before
+    clipping at the trace's ends: ``[bs + lo_off, be + hi_off)``, the hull over the
+    parents that read it (`offline_program._ranges` with unclipped indices)."""
+    n = len(rows)
+    lo: list[int | None] = [None] * n
+    hi: list[int | None] = [None] * n
+    lo[-1] = hi[-1] = 0
+
+    def ask(c: int, lo_c: int, hi_c: int) -> None:
+        lo[c] = lo_c if lo[c] is None else min(lo[c], lo_c)
+        hi[c] = hi_c if hi[c] is None else max(hi[c], hi_c)
+
+    for i in range(n - 1, -1, -1):
+        r, k0, h = rows[i], lo[i], hi[i]
+        if k0 is None or h is None:  # pragma: no cover - every row is reached from the root
+            continue
+        op, a, b = r[OP], r[A], r[B]
+        if op in (NOT,):
+            ask(r[C0], k0, h)
+        elif op in (AND, OR):
+            for c in kids[r[KOFF]:r[KOFF] + r[NK]]:
+                ask(c, k0, h)
+        elif op in (EVENTUALLY, ALWAYS):
+            ask(r[C0], k0 + a, h + b)
+        elif op in (ONCE, HISTORICALLY):
+            ask(r[C0], k0 - b, h - a)
+        elif op in (PREV, SPREV):
+            ask(r[C0], k0 - 1, h - 1)
+        elif op in (UNTIL, RELEASE):
+            ask(r[C0], k0, h + b)
+            ask(r[C1], k0 + a, h + b)
+        elif op in (SINCE, TRIGGER):
+            ask(r[C0], k0 - b + 1, h)
+            ask(r[C1], k0 - b, h - a)
+    return [int(v or 0) for v in lo], [int(v or 0) for v in hi]
+
+
+class OfflineProgram:
+    """``f`` at step ``dt`` compiled for the offline kernel; `signal` runs it."""
+
+    def __init__(self, f: Formula, dt: float) -> None:
+        self.channels = tuple(sorted(formula_channels(f)))
+        code = _Compiler({c: i for i, c in enumerate(self.channels)}, dt)
+        fold(f, code.node)
+        self.texts = code.texts
+        self.nodes = np.array(code.rows, dtype=np.int64).reshape(len(code.rows), -1)
+        self.kids = np.array(code.kids or [0], dtype=np.int64)
+        self.eops = np.array(code.eops or [0], dtype=np.int64)
+        self.eargs = np.array(code.eargs or [0], dtype=np.int64)
+        self.econst = np.array(code.consts or [0.0], dtype=np.float64)
+        self._depth = code.depth
+        self.lo_off, self.hi_off = _offsets(code.rows, code.kids)
+        self.reach = max(h - lo for lo, h in zip(self.lo_off, self.hi_off, strict=True))
+        self.future = max(self.hi_off)  # samples read after an output (the horizon)
+        self.past = max(-min(self.lo_off), 0)  # and before it
+
+    def block_for(self, T: int) -> int:
+        return int(min(max(BLOCK, 2 * self.reach), max(T, 1)))
+
+    def signal(self, columns: Sequence[np.ndarray], T: int, *, base: int = 0, start: int = 0,
+               stop: int | None = None, block: int | None = None) -> np.ndarray:
+        """The space robustness at samples ``[start, stop)`` of a trace of ``T``
+        samples whose channel ``c`` (in `channels` order) is ``columns[c]``, holding
+        samples ``base ..`` (at least ``start - past .. stop + future``, clipped to the
+        trace). A predicate that is not finite raises `EvaluationError`."""
+        from . import offline_program
+
+        stop = T if stop is None else stop
+        block = self.block_for(T) if block is None else block
+        nodes = self.nodes.copy()
+        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+        nodes[:, BOFF] = np.cumsum([0, *caps[:-1]])
+        width = max(caps)
+        buf = np.empty(int(sum(caps)))
+        stack = np.empty((self._depth + 1, width))
+        g, hh = np.empty(width), np.empty(width)
+        lo, hi = np.empty(len(caps), dtype=np.int64), np.empty(len(caps), dtype=np.int64)
+        out = np.empty(max(stop - start, 0))
+        X = tuple(_readonly(c) for c in columns) or (_readonly(np.zeros(0)),)
+        node, j, division = offline_program.run(
+            nodes, self.kids, self.eops, self.eargs, self.econst, X, base, T, start, stop,
+            block, buf, stack, g, hh, lo, hi, out)
+        if node >= 0:
+            sample = {c: float(X[i][j - base]) for i, c in enumerate(self.channels)}
+            why = "division by zero?" if division else "it overflows float64"
+            raise EvaluationError(f"predicate {self.texts[node]!r} is not finite on the trace "
+                                  f"({why}; sample {j}: {sample})")
+        return out
+
+
+def _readonly(c: np.ndarray) -> np.ndarray:
+    """A contiguous float64 view that numba types alike whatever the column was (a
+    broadcast or memory-mapped column is read-only: one tuple type for all)."""
+    v = np.ascontiguousarray(c, dtype=np.float64).view(np.ndarray)
+    v.flags.writeable = False
+    return v
+
+
+def signal(f: Formula, channels: Mapping[str, np.ndarray], dt: float) -> np.ndarray:
+    """Space robustness of ``f`` at every sample of 1-D float64 ``channels``."""
+    prog = OfflineProgram(f, dt)
+    cols = [channels[c] for c in prog.channels]
+    T = len(next(iter(channels.values())))
+    return prog.signal(cols, T)
