@@ -7,8 +7,10 @@
 Part 1: a 2-D trace at 100 Hz (a smooth random path through the workspace) of T
 samples, the full robustness signal (a value at every sample) under every metric,
 best of ``--repeat`` runs, and the peak memory of one evaluation at the largest T.
-Space robustness is compared with RTAMT's discrete-time offline monitor in the same
-run (once per size, up to ``--rtamt-max``), values checked equal.
+Space robustness (the fused offline program, `semantics.kernels.offline`) is compared
+with the evaluator's NumPy walk (``space, walk``: the route before it) and with RTAMT's
+discrete-time offline monitor in the same run (once per size, up to ``--rtamt-max``),
+values checked equal.
 
 Part 2: value plus gradient on torch for a batch of 256 traces of 1600 samples, per
 differentiable metric, and the same with stljax (its logsumexp and softmax
@@ -94,6 +96,7 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
     sizes = [int(float(s)) for s in args.sizes.split(",")]
     table: dict[str, dict[int, float]] = {m: {} for m in metrics}
     rtamt_row: dict[int, tuple[float, str]] = {}
+    walk_row: dict[int, tuple[float, str]] = {}
     for size in sizes:
         x, y = trace_arrays(size)
         trace = stlopt.Trace.from_arrays(dt=0.01, x=x, y=y, bounds=BOUNDS)
@@ -102,6 +105,11 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
                 lambda m=m, trace=trace: stlopt.robustness(formula, trace, m, at="all"),
                 args.repeat)
             table[m][size] = secs
+            if m == "space":  # the evaluator's NumPy walk, the route before the fused one
+                walk_secs, walk = best_of(lambda trace=trace: walked(formula, trace),
+                                          args.repeat)
+                walk_row[size] = (walk_secs, "yes" if np.array_equal(walk, sig.values)
+                                  else "NO")
             if m == "space" and size <= args.rtamt_max:
                 theirs, ref = time_rtamt(x, y)
                 same = np.allclose(sig.values, ref, rtol=0, atol=1e-12)
@@ -116,6 +124,9 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
     for m in metrics:
         print(f"{m:<12}" + "".join(f"{table[m][s]:>12.4f}" for s in sizes)
               + f"{peak[m]:>12.1f}")
+    if walk_row:
+        print(f"{'space, walk':<12}" + "".join(f"{walk_row[s][0]:>12.4f}" for s in sizes))
+        print(f"{'equal':<12}" + "".join(f"{walk_row[s][1]:>12}" for s in sizes))
     if rtamt_row:
         print(f"{'RTAMT':<12}" + "".join(
             f"{rtamt_row[s][0]:>12.3f}" if s in rtamt_row else f"{'skipped':>12}" for s in sizes))
@@ -124,6 +135,16 @@ def part1(args: argparse.Namespace, formula: stlopt.Formula) -> None:
             table else f"{'-':>12}" for s in sizes))
         print(f"{'equal':<12}" + "".join(f"{rtamt_row[s][1] if s in rtamt_row else '-':>12}"
                                            for s in sizes))
+
+
+def walked(formula: stlopt.Formula, trace: stlopt.Trace) -> np.ndarray:
+    """Space robustness by the evaluator's NumPy walk (``fused=False``): one array per
+    node over the whole trace."""
+    from stlopt.semantics.evaluator import evaluate
+    from stlopt.semantics.space import Space
+
+    return np.asarray(evaluate(formula, trace, Space(), at="all", metric_name="space",
+                               fused=False).values)
 
 
 def peak_mib(formula: stlopt.Formula, trace: stlopt.Trace, metric: str) -> float:

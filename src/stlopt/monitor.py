@@ -39,6 +39,7 @@ import numpy as np
 from .errors import Error
 from .semantics import METRICS
 from .semantics.evaluator import horizon_samples, past_samples, robustness
+from .semantics.kernels.offline import OfflineProgram
 from .semantics.kernels.streaming import build, streamable
 from .stl import Formula
 from .stl.transforms import channels as formula_channels
@@ -118,6 +119,7 @@ class Monitor:
             self.route = "streaming"
             # the program keeps the samples `held` reads, too
             self._prog = build(self.formula, self.dt, self.horizon + self.past + 1)
+        self._held_prog: OfflineProgram | None = None  # `held`'s, built on first use
         self._fast = self.route == "streaming" and bool(self.channels)
         self._tol = _TIME_RTOL * self.dt  # the fast path's grid check (small times)
         self._late = self.horizon * self.dt
@@ -277,6 +279,20 @@ class Monitor:
         else:
             window = {c: b[start - self._first:] for c, b in self._buf.items()}
         formula, horizon = self.formula, self.horizon
+        if self._min_max and self.channels and self.past + horizon < _HELD_FUSED:
+            # the fused offline program (built once) on the tail padded to the whole
+            # horizon: one compiled call, where a held formula would walk a new formula
+            if self._held_prog is None:
+                self._held_prog = OfflineProgram(self.formula, self.dt)
+            # one length for every call (e - start <= past), so the program's buffers
+            # are laid out once; samples past e's horizon change nothing at e
+            length = self.past + horizon + 1
+            cols = hold_last(window, length)
+            prog = self._held_prog
+            value = prog.signal([cols[c] for c in prog.channels], length, start=e - start,
+                                stop=e - start + 1)[0]
+            t = self.t0 + e * self.dt
+            return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
         if self._min_max:
             formula = held_formula(formula, self.n - 1 - start, self.dt)
             horizon = horizon_samples(formula, self.dt)
@@ -315,6 +331,9 @@ class Monitor:
 
 
 HELD_LIMIT = 10**7  # samples: the longest padded window `held` builds (80 MB a channel)
+# below this many padded samples, a min / max metric's `held` pads to the whole horizon and
+# runs the fused offline program; beyond, it cuts the formula to the tail (`held_formula`)
+_HELD_FUSED = 1 << 16
 
 
 def held_formula(f: Formula, last: int, dt: float) -> Formula:

@@ -103,6 +103,11 @@ def test_a_predicate_that_is_not_finite_is_named():
     big = stlopt.Trace.from_arrays(dt=1.0, x=np.array([1e308, 1.0]))
     with pytest.raises(EvaluationError, match="overflows float64"):
         stlopt.robustness("x * 10 > 1", big, at="all")
+    # x - c read by and / or is computed inside them: named all the same, first or not
+    big = stlopt.Trace.from_arrays(dt=1.0, x=np.array([1.0, 1e308, 2.0]), y=np.ones(3))
+    for text in ("y > 0 & x > -1e308", "x > -1e308 & y > 0", "F[0, 1] (y > 0 | x > -1e308)"):
+        with pytest.raises(EvaluationError, match=r"'x > -1e\+308' .* sample 1"):
+            stlopt.robustness(text, big, at="all")
 
 
 def test_the_evaluator_routes_only_what_applies(monkeypatch):

@@ -26,7 +26,12 @@ from .streaming import (
     BOFF,
     C0,
     C1,
+    E_CONST,
+    E_SUB,
+    E_VAR,
     EVENTUALLY,
+    EXPR0,
+    EXPR1,
     HISTORICALLY,
     KOFF,
     NK,
@@ -34,6 +39,7 @@ from .streaming import (
     ONCE,
     OP,
     OR,
+    PRED,
     PREV,
     RELEASE,
     SINCE,
@@ -88,6 +94,24 @@ def _offsets(rows: list[list[int]], kids: list[int]) -> tuple[list[int], list[in
     return [int(v or 0) for v in lo], [int(v or 0) for v in hi]
 
 
+def _inline(rows: list[list[int]], kids: list[int], eops: list[int]) -> np.ndarray:
+    """Predicates ``x - c`` (1) and ``c - x`` (2) that only and / or nodes read: their
+    parents compute them from the channel as they meet them (one pass, no buffer)."""
+    out = np.zeros(len(rows), dtype=np.int64)
+    for i, r in enumerate(rows):
+        e0 = r[EXPR0]
+        if r[OP] == PRED and r[EXPR1] - e0 == 3 and eops[e0 + 2] == E_SUB:
+            pair = (eops[e0], eops[e0 + 1])
+            out[i] = 1 if pair == (E_VAR, E_CONST) else 2 if pair == (E_CONST, E_VAR) else 0
+    out[-1] = 0  # the root has no parent to compute it
+    for r in rows:
+        if r[OP] in (UNTIL, RELEASE, SINCE, TRIGGER):
+            out[r[C0]] = out[r[C1]] = 0
+        elif r[OP] not in (PRED, AND, OR):
+            out[r[C0]] = 0
+    return out
+
+
 class OfflineProgram:
     """``f`` at step ``dt`` compiled for the offline kernel; `signal` runs it."""
 
@@ -102,10 +126,29 @@ class OfflineProgram:
         self.eargs = np.array(code.eargs or [0], dtype=np.int64)
         self.econst = np.array(code.consts or [0.0], dtype=np.float64)
         self._depth = code.depth
+        self.inline = _inline(code.rows, code.kids, code.eops)
         self.lo_off, self.hi_off = _offsets(code.rows, code.kids)
         self.reach = max(h - lo for lo, h in zip(self.lo_off, self.hi_off, strict=True))
         self.future = max(self.hi_off)  # samples read after an output (the horizon)
         self.past = max(-min(self.lo_off), 0)  # and before it
+        self._last: tuple[tuple[int, int], tuple[np.ndarray, ...]] | None = None
+
+    def _layout(self, T: int, block: int) -> tuple[np.ndarray, ...]:
+        """The node table with each node's buffer offset, and the buffers, for traces of
+        ``T`` samples in blocks of ``block``: the last one kept (a monitor's `held` asks
+        for the same layout at every step)."""
+        if self._last is not None and self._last[0] == (T, block):
+            return self._last[1]
+        nodes = self.nodes.copy()
+        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+        nodes[:, BOFF] = np.cumsum([0, *caps[:-1]])
+        width = max(caps)
+        n = len(caps)
+        layout = (nodes, np.empty(int(sum(caps))), np.empty((self._depth + 1, width)),
+                  np.empty(width), np.empty(width), np.empty(n, dtype=np.int64),
+                  np.empty(n, dtype=np.int64))
+        self._last = ((T, block), layout)
+        return layout
 
     def block_for(self, T: int) -> int:
         return int(min(max(BLOCK, 2 * self.reach), max(T, 1)))
@@ -120,19 +163,12 @@ class OfflineProgram:
 
         stop = T if stop is None else stop
         block = self.block_for(T) if block is None else block
-        nodes = self.nodes.copy()
-        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
-        nodes[:, BOFF] = np.cumsum([0, *caps[:-1]])
-        width = max(caps)
-        buf = np.empty(int(sum(caps)))
-        stack = np.empty((self._depth + 1, width))
-        g, hh = np.empty(width), np.empty(width)
-        lo, hi = np.empty(len(caps), dtype=np.int64), np.empty(len(caps), dtype=np.int64)
+        nodes, buf, stack, g, u, lo, hi = self._layout(T, block)
         out = np.empty(max(stop - start, 0))
         X = tuple(_readonly(c) for c in columns) or (_readonly(np.zeros(0)),)
         node, j, division = offline_program.run(
-            nodes, self.kids, self.eops, self.eargs, self.econst, X, base, T, start, stop,
-            block, buf, stack, g, hh, lo, hi, out)
+            nodes, self.kids, self.inline, self.eops, self.eargs, self.econst, X, base, T,
+            start, stop, block, buf, stack, g, u, lo, hi, out)
         if node >= 0:
             sample = {c: float(X[i][j - base]) for i, c in enumerate(self.channels)}
             why = "division by zero?" if division else "it overflows float64"

@@ -34,6 +34,7 @@ from .monitor_program import (
     C0,
     C1,
     EVENTUALLY,
+    EXPR0,
     HISTORICALLY,
     KOFF,
     NK,
@@ -107,65 +108,88 @@ def _ranges(nodes, kids, T, bs, be, lo, hi):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _better(x, v, is_max):  # pragma: no cover
-    if is_max:
-        return x if x > v else v
+def _max(x, v):  # pragma: no cover
+    return x if x > v else v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _min(x, v):  # pragma: no cover
     return x if x < v else v
 
 
-@njit(cache=True, nogil=True)
-def _ahead(x, w, i0, out, is_max, g):  # pragma: no cover
-    """Future windows: ``out[i - i0]`` = max (min) of ``x[i .. i + w - 1]`` clipped at
-    the end of ``x``, for ``i0 <= i < i0 + len(out) <= len(x)``. Van Herk / Gil-Werman
-    with the backward pass fused with the output: per block of ``w``, the next block's
-    running values forward into ``g``, then this block backward, each output as it
-    passes. (Views in, not offsets into one buffer: LLVM then vectorises the loops.)"""
-    cn = x.shape[0]
-    i1 = i0 + out.shape[0]
-    q = i0 // w
-    while q * w < i1:
-        s = q * w
-        e = min(s + w, cn)  # this block's end
-        ne = min(e + w, cn)  # the next one's
-        if ne > e:
-            acc = x[e]
-            g[0] = acc
-            for t in range(e + 1, ne):
-                acc = _better(x[t], acc, is_max)
-                g[t - e] = acc
-        acc = x[e - 1]
-        for i in range(e - 1, max(s, i0) - 1, -1):
-            acc = _better(x[i], acc, is_max)
-            if i < i1:
-                j = min(i + w - 1, cn - 1)
-                out[i - i0] = _better(g[j - e], acc, is_max) if j >= e else acc
-        q += 1
+def _make_ahead(better):  # one source, a kernel each for max and min (no flag per sample)
+    @njit(cache=True, nogil=True)
+    def ahead(x, w, i0, out, g):  # pragma: no cover
+        """Future windows: ``out[i - i0]`` = max (min) of ``x[i .. i + w - 1]`` clipped
+        at the end of ``x``, for ``i0 <= i < i0 + len(out) <= len(x)``. Van Herk /
+        Gil-Werman with the backward pass fused with the output: per block of ``w``, the
+        next block's running values forward into ``g``, then this block backward, each
+        output as it passes. (Views in, not offsets into one buffer, and the operator
+        fixed per kernel: LLVM then keeps the loops tight.)"""
+        cn = x.shape[0]
+        i1 = i0 + out.shape[0]
+        q = i0 // w
+        while q * w < i1:
+            s = q * w
+            e = min(s + w, cn)  # this block's end
+            gl = min(e + w, cn) - e  # the next block's length
+            if gl > 0:
+                acc = x[e]
+                g[0] = acc
+                for t in range(1, gl):
+                    acc = better(x[e + t], acc)
+                    g[t] = acc
+            acc = x[e - 1]
+            top = min(e, i1)
+            for i in range(e - 1, top - 1, -1):  # past the last output: no output
+                acc = better(x[i], acc)
+            low = max(s, i0)
+            if gl == 0:  # the last block: windows end at the data's end
+                for i in range(top - 1, low - 1, -1):
+                    acc = better(x[i], acc)
+                    out[i - i0] = acc
+            else:  # output i reads g up to i + w - 1 - e (clipped), none at a block start
+                for i in range(top - 1, max(low, s + 1) - 1, -1):
+                    acc = better(x[i], acc)
+                    out[i - i0] = better(g[min(i + w - 1 - e, gl - 1)], acc)
+                if low == s:  # a full block (a next one follows): its window is itself
+                    out[s - i0] = better(x[s], acc)
+            q += 1
+
+    return ahead
 
 
-@njit(cache=True, nogil=True)
-def _behind(x, w, e0, out, is_max, hh):  # pragma: no cover
-    """Past windows: ``out[e - e0]`` = max (min) of ``x[e - w + 1 .. e]`` clipped at 0,
-    for ``e0 <= e < e0 + len(out) <= len(x)``: `_ahead` mirrored (the previous block
-    backward into ``hh``, then this block forward)."""
-    e1 = e0 + out.shape[0]
-    q = e0 // w
-    while q * w < e1:
-        s = q * w
-        e = min(s + w, x.shape[0])
-        ps = s - w  # the previous block's start (>= 0 from the second block on)
-        if ps >= 0:
-            acc = x[s - 1]
-            hh[w - 1] = acc
-            for t in range(s - 2, ps - 1, -1):
-                acc = _better(x[t], acc, is_max)
-                hh[t - ps] = acc
-        acc = x[s]
-        for i in range(s, min(e, e1)):
-            acc = _better(x[i], acc, is_max)
-            if i >= e0:
-                st = i - w + 1  # the window's start: in the previous block, or clipped
-                out[i - e0] = _better(hh[st - ps], acc, is_max) if 0 <= st < s else acc
-        q += 1
+def _make_behind(better):
+    @njit(cache=True, nogil=True)
+    def behind(x, w, e0, out, hh):  # pragma: no cover
+        """Past windows: ``out[e - e0]`` = max (min) of ``x[e - w + 1 .. e]`` clipped at
+        0, for ``e0 <= e < e0 + len(out) <= len(x)``: `ahead` mirrored (the previous
+        block backward into ``hh``, then this block forward)."""
+        e1 = e0 + out.shape[0]
+        q = e0 // w
+        while q * w < e1:
+            s = q * w
+            e = min(s + w, x.shape[0])
+            ps = s - w  # the previous block's start (>= 0 from the second block on)
+            if ps >= 0:
+                acc = x[s - 1]
+                hh[w - 1] = acc
+                for t in range(s - 2, ps - 1, -1):
+                    acc = better(x[t], acc)
+                    hh[t - ps] = acc
+            acc = x[s]
+            for i in range(s, min(e, e1)):
+                acc = better(x[i], acc)
+                if i >= e0:
+                    st = i - w + 1  # the window's start: in the previous block, or clipped
+                    out[i - e0] = better(hh[st - ps], acc) if 0 <= st < s else acc
+            q += 1
+
+    return behind
+
+
+_ahead_max, _ahead_min = _make_ahead(_max), _make_ahead(_min)
+_behind_max, _behind_min = _make_behind(_max), _make_behind(_min)
 
 
 @njit(cache=True, nogil=True)
@@ -200,62 +224,99 @@ def _window(nodes, buf, lo, hi, T, n, g):  # pragma: no cover
     if future:  # output k reads x from i = k + a - cs on; past the data: empty
         i0 = k0 + a - cs
         stop = max(k0, min(h, cn + cs - a))  # the first output with no data
-        if stop > k0:
-            _ahead(x, w, i0, buf[o:o + stop - k0], is_max, g)
+        if w <= _SHORT:  # a few shifted passes, each vectorised, beat two chains
+            _short_ahead(x, w, i0, buf[o:o + stop - k0], is_max)
+        elif stop > k0 and is_max:
+            _ahead_max(x, w, i0, buf[o:o + stop - k0], g)
+        elif stop > k0:
+            _ahead_min(x, w, i0, buf[o:o + stop - k0], g)
         _fill(buf[o + stop - k0:o + h - k0], empty)
     else:  # output k reads x up to e = k - a - cs; before the data: empty
         first = min(h, max(k0, a + cs))  # the first output with data
         _fill(buf[o:o + first - k0], empty)
-        if h > first:
-            _behind(x, w, first - a - cs, buf[o + first - k0:o + h - k0], is_max, g)
+        e0 = first - a - cs
+        if w == 1:
+            _copy(buf[o + first - k0:o + h - k0], x[e0:e0 + h - first])
+        elif h > first and is_max:
+            _behind_max(x, w, e0, buf[o + first - k0:o + h - k0], g)
+        elif h > first:
+            _behind_min(x, w, e0, buf[o + first - k0:o + h - k0], g)
 
 
 @njit(cache=True, nogil=True)
-def _scan(nodes, buf, lo, hi, T, n):  # pragma: no cover
-    """Until / release (forward) and since / trigger (backward): at each output the
-    outer max (min) over offsets ``a .. b`` of ``min(psi, min of phi before it)``
-    (the duals for release and trigger), stopping once the inner value is at or past
-    the best: every later term is bounded by it."""
+def _bounded(nodes, buf, lo, hi, T, n, g, u):  # pragma: no cover
+    """Until / release (forward) and since / trigger (backward) in O(n) whatever the
+    window, by min and max distributing over each other (`MinMaxSemantics.until`):
+    ``phi U[a,b] psi (k) = min(G[0,a) phi (k), F[a,b] psi (k), U(k + a))`` with the
+    unbounded strict until ``U(m) = max(psi(m), min(phi(m), U(m + 1)))`` over the samples
+    this block holds (any that hold the window give the same minimum); since mirrored,
+    ``min(H(0,a] phi (k), O[a,b] psi (k), S(k - a))``; release and trigger dual."""
     op, c0, c1, a, b = nodes[n, 0], nodes[n, C0], nodes[n, C1], nodes[n, A], nodes[n, B]
     k0, h = lo[n], hi[n]
     out = buf[nodes[n, BOFF]:nodes[n, BOFF] + h - k0]
-    until = op == UNTIL or op == SINCE  # inner AND, outer OR
-    step = 1 if op == UNTIL or op == RELEASE else -1
-    if (k0 + a >= T) if step == 1 else (h - 1 - a < 0):  # no offset inside the trace
-        _fill(out, -INF if until else INF)
-        return
-    # phi and psi as seen from sample 0: phi[k] is buf[p0 + k] (views cannot start
-    # before their buffer, so the offsets stay)
-    p0, q0 = nodes[c0, BOFF] - lo[c0], nodes[c1, BOFF] - lo[c1]
-    for k in range(k0, h):
-        best = -INF if until else INF
-        inner = INF if until else -INF
-        j = 0
-        while j <= b:
-            idx = k + step * j
-            if idx >= T or idx < 0:
-                break
-            if j >= a:
-                y = buf[q0 + idx]
-                if until:
-                    t = y if y < inner else inner
-                    best = t if t > best else best
-                else:
-                    t = y if y > inner else inner
-                    best = t if t < best else best
-            if j == b:
-                break
-            x = buf[p0 + idx]
+    until = op == UNTIL or op == SINCE  # inner AND (min), outer OR (max)
+    empty = -INF if until else INF
+    if op == UNTIL or op == RELEASE:
+        if k0 + a >= T:  # no offset inside the trace
+            _fill(out, empty)
+            return
+        ps, pe = k0 + a, min(h + b, T)  # psi's samples: output k's offsets start at k + a
+        first, m = k0, min(h - k0, pe - ps)  # outputs [k0, k0 + m) have some offset
+    else:
+        if h - 1 - a < 0:
+            _fill(out, empty)
+            return
+        ps, pe = max(k0 - b, 0), h - a  # output k's offsets end at k - a
+        first = min(h, max(k0, a))  # outputs before `first` have none
+        m = h - first
+    _fill(out[:first - k0], empty)
+    _fill(out[first - k0 + m:], empty)
+    dst = out[first - k0:first - k0 + m]
+    psi = _view(nodes, buf, lo, c1, ps, pe)
+    w = min(b - a + 1, pe - ps)
+    if op == UNTIL or op == RELEASE:  # F[a, b] psi (k): psi from k + a
+        if until:
+            _ahead_max(psi, w, 0, dst, g)
+        else:
+            _ahead_min(psi, w, 0, dst, g)
+        phi = _view(nodes, buf, lo, c0, ps, pe)
+        acc = psi[pe - ps - 1]
+        for i in range(pe - ps - 1, -1, -1):  # U backward from the last sample held
+            if i < pe - ps - 1:
+                acc = _max(psi[i], _min(phi[i], acc)) if until else _min(psi[i], _max(phi[i], acc))
+            if i < m:
+                dst[i] = _min(acc, dst[i]) if until else _max(acc, dst[i])
+        if a > 0:  # G[0, a) phi (k): phi from k, clipped at the trace's end
+            phi = _view(nodes, buf, lo, c0, k0, min(h + b, T))
             if until:
-                inner = x if x < inner else inner
-                if inner <= best:
-                    break
+                _ahead_min(phi, a, first - k0, u[:m], g)
+                _meet_min(dst, u[:m])
             else:
-                inner = x if x > inner else inner
-                if inner >= best:
-                    break
-            j += 1
-        out[k - k0] = best
+                _ahead_max(phi, a, first - k0, u[:m], g)
+                _meet_max(dst, u[:m])
+        return
+    if until:  # O[a, b] psi (k): psi up to k - a
+        _behind_max(psi, w, first - a - ps, dst, g)
+    else:
+        _behind_min(psi, w, first - a - ps, dst, g)
+    phi = _view(nodes, buf, lo, c0, ps + 1, pe)  # (phi at ps is not read: nor held)
+    acc = psi[0]
+    for j in range(pe - ps):  # S forward from the first sample held
+        if j > 0:
+            x = phi[j - 1]
+            acc = _max(psi[j], _min(x, acc)) if until else _min(psi[j], _max(x, acc))
+        i = ps + j + a - first  # the output whose offsets end here
+        if 0 <= i < m:
+            dst[i] = _min(acc, dst[i]) if until else _max(acc, dst[i])
+    if a > 0:  # H(0, a] phi (k): phi at k - a + 1 .. k
+        q = max(k0 - b + 1, 0)
+        phi = _view(nodes, buf, lo, c0, q, h)
+        if until:
+            _behind_min(phi, a, first - q, u[:m], g)
+            _meet_min(dst, u[:m])
+        else:
+            _behind_max(phi, a, first - q, u[:m], g)
+            _meet_max(dst, u[:m])
 
 
 @njit(cache=True, nogil=True)
@@ -270,17 +331,36 @@ def _copy(dst, src):  # pragma: no cover
         dst[k] = src[k]
 
 
+_SHORT = 5  # windows up to this many samples: shifted passes (`_short_ahead`)
+
+
 @njit(cache=True, nogil=True)
-def _meet(dst, src, lower):  # pragma: no cover
-    """``dst = min(dst, src)`` (``lower``) or max, element by element."""
-    if lower:
+def _short_ahead(x, w, i0, out, is_max):  # pragma: no cover
+    """`ahead` for short windows: ``out`` from ``x[i0 ..]``, met with each shift of it
+    up to ``w - 1`` (clipped at the end of ``x``)."""
+    m = out.shape[0]
+    _copy(out, x[i0:i0 + m])
+    for d in range(1, w):
+        top = min(m, x.shape[0] - i0 - d)  # outputs whose shift d is inside x
+        if top <= 0:
+            break
+        if is_max:
+            _meet_max(out[:top], x[i0 + d:i0 + d + top])
+        else:
+            _meet_min(out[:top], x[i0 + d:i0 + d + top])
+
+
+def _make_meet(better):
+    @njit(cache=True, nogil=True)
+    def meet(dst, src):  # pragma: no cover
+        """``dst = min(dst, src)`` (max), element by element."""
         for k in range(dst.shape[0]):
-            x, v = src[k], dst[k]
-            dst[k] = x if x < v else v
-    else:
-        for k in range(dst.shape[0]):
-            x, v = src[k], dst[k]
-            dst[k] = x if x > v else v
+            dst[k] = better(src[k], dst[k])
+
+    return meet
+
+
+_meet_min, _meet_max = _make_meet(_min), _make_meet(_max)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -290,23 +370,75 @@ def _view(nodes, buf, lo, c, k0, h):  # pragma: no cover
     return buf[o + k0:o + h]
 
 
+def _make_meet_predicate(better):
+    @njit(cache=True, nogil=True)
+    def meet(dst, col, c, var_first):  # pragma: no cover
+        """``dst = min(dst, col - c)`` (or ``c - col``; max for or): an inlined
+        predicate, one pass, no buffer. Returns whether a value was not finite."""
+        bad = False
+        if var_first:
+            for k in range(dst.shape[0]):
+                v = col[k] - c
+                bad |= (v - v) != 0.0
+                dst[k] = better(v, dst[k])
+        else:
+            for k in range(dst.shape[0]):
+                v = c - col[k]
+                bad |= (v - v) != 0.0
+                dst[k] = better(v, dst[k])
+        return bad
+
+    return meet
+
+
+_meet_predicate_min, _meet_predicate_max = _make_meet_predicate(_min), _make_meet_predicate(_max)
+
+
 @njit(cache=True, nogil=True)
-def _local(nodes, kids, buf, lo, hi, n):  # pragma: no cover
-    """Negation and n-ary and / or of node ``n`` on its range."""
+def _local(nodes, kids, inline, eops, eargs, econst, X, base, buf, lo, hi, n, stack, g
+           ):  # pragma: no cover
+    """Negation and n-ary and / or of node ``n`` on its range; a kid marked ``inline``
+    (``x - c`` or ``c - x`` read only by and / or) is computed here, from its channel.
+    Returns (-1, 0, 0) or (kid, sample, division) for a kid that is not finite."""
     op, k0, h = nodes[n, 0], lo[n], hi[n]
     dst = _view(nodes, buf, lo, n, k0, h)
     if op == NOT:
         _neg(dst, _view(nodes, buf, lo, nodes[n, C0], k0, h))
-        return
+        return -1, 0, 0
     ko, nk = nodes[n, KOFF], nodes[n, NK]
-    _copy(dst, _view(nodes, buf, lo, kids[ko], k0, h))
-    for q in range(ko + 1, ko + nk):
-        _meet(dst, _view(nodes, buf, lo, kids[q], k0, h), op == AND)
+    for q in range(ko, ko + nk):
+        c = kids[q]
+        if not inline[c]:
+            if q == ko:
+                _copy(dst, _view(nodes, buf, lo, c, k0, h))
+            elif op == AND:
+                _meet_min(dst, _view(nodes, buf, lo, c, k0, h))
+            else:
+                _meet_max(dst, _view(nodes, buf, lo, c, k0, h))
+            continue
+        bad = False
+        if q == ko:
+            bad = predicate(nodes, eops, eargs, econst, c, X, k0 - base, h - k0, dst,
+                            stack)[0] >= 0
+        else:
+            e0 = nodes[c, EXPR0]
+            var_first = inline[c] == 1
+            col = X[eargs[e0] if var_first else eargs[e0 + 1]][k0 - base:h - base]
+            const = econst[eargs[e0 + 1]] if var_first else econst[eargs[e0]]
+            if op == AND:
+                bad = _meet_predicate_min(dst, col, const, var_first)
+            else:
+                bad = _meet_predicate_max(dst, col, const, var_first)
+        if bad:  # where: the predicate again, into scratch
+            j, division = predicate(nodes, eops, eargs, econst, c, X, k0 - base, h - k0, g,
+                                    stack)
+            return c, k0 + j, division
+    return -1, 0, 0
 
 
 @njit(cache=True, nogil=True)
-def run(nodes, kids, eops, eargs, econst, X, base, T, s, e, block, buf, stack, g, hh,
-        lo, hi, out):  # pragma: no cover
+def run(nodes, kids, inline, eops, eargs, econst, X, base, T, s, e, block, buf, stack, g,
+        u, lo, hi, out):  # pragma: no cover
     """The root's values at samples ``[s, e)`` of a trace of ``T`` samples into
     ``out[: e - s]``, in blocks of ``block`` outputs. ``X[c]`` holds channel ``c`` from
     sample ``base`` on, at least the samples the outputs read. Returns (-1, 0, 0) or,
@@ -320,6 +452,8 @@ def run(nodes, kids, eops, eargs, econst, X, base, T, s, e, block, buf, stack, g
                 continue
             op = nodes[n, 0]
             if op == PRED:
+                if inline[n]:  # its parents compute it
+                    continue
                 o = nodes[n, BOFF]
                 j, division = predicate(nodes, eops, eargs, econst, n, X, lo[n] - base,
                                         hi[n] - lo[n], buf[o:], stack)
@@ -329,8 +463,11 @@ def run(nodes, kids, eops, eargs, econst, X, base, T, s, e, block, buf, stack, g
                   or op == PREV or op == SPREV):
                 _window(nodes, buf, lo, hi, T, n, g)
             elif op == UNTIL or op == RELEASE or op == SINCE or op == TRIGGER:
-                _scan(nodes, buf, lo, hi, T, n)
+                _bounded(nodes, buf, lo, hi, T, n, g, u)
             else:
-                _local(nodes, kids, buf, lo, hi, n)
+                c, j, division = _local(nodes, kids, inline, eops, eargs, econst, X, base,
+                                        buf, lo, hi, n, stack, g)
+                if c >= 0:
+                    return c, j, division
         _copy(out[bs - s:be - s], _view(nodes, buf, lo, N - 1, bs, be))
     return -1, 0, 0
