@@ -317,3 +317,15 @@ def test_csv_streamed_equals_in_memory(tmp_path):
     with pytest.raises(TraceError, match=r"cut2\.csv:701: the last row's time stamp is not "
                                          r"a number \('17000000:'\)"):
         evaluate_log(f, tmp_path / "cut2.csv", progress=False)
+
+
+def test_a_past_longer_than_a_chunk_reads_the_log_whole():
+    """``O[0, 1e9]`` (once, ever) looks back further than any chunk: each chunk would
+    re-read every row before it (quadratic time, the whole log in memory); the log is
+    read in one piece instead, with a warning that says so."""
+    x = np.random.default_rng(3).normal(size=500)
+    trace = stlopt.Trace.from_arrays(dt=0.1, x=x)
+    ref = np.asarray(stlopt.robustness("O[0, 1e9] x > 2", trace, at="all").values)
+    with pytest.warns(UserWarning, match="looks back 500 rows"):
+        r = evaluate_log("O[0, 1e9] x > 2", {"x": x}, dt=0.1, chunk=40, progress=False)
+    assert (r.min, r.max) == (ref.min(), ref.max())

@@ -195,6 +195,9 @@ def test_refusals_name_the_problem():
     assert dense_robustness(stlopt.parse("x * y > 0"), ch) == 0.0  # hold: exact anyway
     with pytest.raises(EvaluationError, match="until"):
         dense_robustness(stlopt.parse("x > 0 U[0,1] y > 0"), ch)
+    for text in ("O[0, 1] x > 0", "prev x > 0", "x > 0 S[0, 1] y > 0"):  # named for what it is
+        with pytest.raises(EvaluationError, match="past-time operators"):
+            dense_robustness(stlopt.parse(text), ch)
     with pytest.raises(UnknownChannelError, match="'z'"):
         dense_robustness(stlopt.parse("z > 0"), ch)
     with pytest.raises(HorizonError, match=r"ends at 2 s.*up to 3 s"):

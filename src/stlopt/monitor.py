@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .errors import Error
+from .errors import Error, EvaluationError
 from .semantics import METRICS
 from .semantics.evaluator import horizon_samples, past_samples, robustness
 from .semantics.kernels.offline import OfflineProgram
@@ -289,10 +289,13 @@ class Monitor:
             length = self.past + horizon + 1
             cols = hold_last(window, length)
             prog = self._held_prog
-            value = prog.signal([cols[c] for c in prog.channels], length, start=e - start,
-                                stop=e - start + 1)[0]
-            t = self.t0 + e * self.dt
-            return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
+            try:
+                value = prog.signal([cols[c] for c in prog.channels], length,
+                                    start=e - start, stop=e - start + 1)[0]
+                t = self.t0 + e * self.dt
+                return Verdict(t, float(value), self.t0 + (self.n - 1) * self.dt)
+            except EvaluationError:  # a sample no operator reads? the walk below decides
+                pass
         if self._min_max:
             formula = held_formula(formula, self.n - 1 - start, self.dt)
             horizon = horizon_samples(formula, self.dt)

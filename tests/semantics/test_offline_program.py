@@ -103,10 +103,15 @@ def test_a_predicate_that_is_not_finite_is_named():
     big = stlopt.Trace.from_arrays(dt=1.0, x=np.array([1e308, 1.0]))
     with pytest.raises(EvaluationError, match="overflows float64"):
         stlopt.robustness("x * 10 > 1", big, at="all")
-    # x - c read by and / or is computed inside them: named all the same, first or not
-    big = stlopt.Trace.from_arrays(dt=1.0, x=np.array([1.0, 1e308, 2.0]), y=np.ones(3))
+    # x - c read by and / or is computed inside them: named all the same, first or not,
+    # with its sample (the evaluator then walks, and the walk words its own refusal)
+    x, y = np.array([1.0, 1e308, 2.0]), np.ones(3)
+    big = stlopt.Trace.from_arrays(dt=1.0, x=x, y=y)
     for text in ("y > 0 & x > -1e308", "x > -1e308 & y > 0", "F[0, 1] (y > 0 | x > -1e308)"):
+        prog = OfflineProgram(stlopt.parse(text), 1.0)
         with pytest.raises(EvaluationError, match=r"'x > -1e\+308' .* sample 1"):
+            prog.signal([x, y], 3)
+        with pytest.raises(EvaluationError, match=r"'x > -1e\+308' is not finite"):
             stlopt.robustness(text, big, at="all")
 
 
@@ -131,3 +136,47 @@ def test_the_evaluator_routes_only_what_applies(monkeypatch):
     stlopt.robustness("F[0, 1] x > 0", tensor, at="all")  # torch (autograd): the walk
     assert len(calls) == 1
     assert offline.BLOCK >= 1024
+
+
+def test_a_sample_no_operator_reads_raises_nothing():
+    """A shared sub-formula is computed on the hull of its parents' ranges, which may hold
+    samples neither reads; a predicate that is not finite there is the walk's to judge."""
+    tr = stlopt.Trace.from_arrays(dt=1.0, x=np.array([1.0, 1, 1, 1, 0, 1, 1, 1]),
+                                  y=np.ones(8))
+    f = stlopt.parse("F[6,7] (y/x > 0) | O[6,7] (y/x > 0)")
+    np.testing.assert_array_equal(np.asarray(stlopt.robustness(f, tr, at="all").values),
+                                  _walk(f, tr))
+
+
+def test_the_walk_where_the_program_would_not_pay(monkeypatch):
+    """Many long windows (a buffer of the trace's length per node: far more memory than
+    the walk's signals) and batches of short traces (a kernel call per row) walk."""
+    from stlopt.semantics import evaluator
+
+    calls = []
+    real = OfflineProgram.signal
+    monkeypatch.setattr(OfflineProgram, "signal",
+                        lambda self, *a, **k: calls.append(1) or real(self, *a, **k))
+    x = np.random.default_rng(0).normal(size=3000)
+    many = " & ".join(f"F[0, 1e9] x > {i / 10}" for i in range(30))
+    monkeypatch.setattr(evaluator, "_FUSED_BYTES", 0)  # the bound is then 16 signals
+    trace = stlopt.Trace.from_arrays(dt=1.0, x=x)
+    np.testing.assert_array_equal(np.asarray(stlopt.robustness(many, trace, at="all").values),
+                                  _walk(stlopt.parse(many), trace))
+    assert not calls
+    stlopt.robustness("F[0, 2] x > 0", trace, at="all")
+    assert len(calls) == 1
+    short = stlopt.Trace.from_arrays(dt=1.0, x=x.reshape(30, 100))
+    stlopt.robustness("F[0, 2] x > 0", short, at="all")
+    assert len(calls) == 1
+
+
+def test_any_number_of_channels_gives_the_walk():
+    """Few samples: one 2-D array of channels; many: a tuple of columns."""
+    rng = np.random.default_rng(4)
+    for T in (50, 400_000):
+        data = {f"c{i}": rng.normal(size=T) for i in range(5)}
+        trace = stlopt.Trace.from_arrays(dt=0.1, **data)
+        f = stlopt.parse(" | ".join(f"G[0, 0.3] c{i} > 0.5" for i in range(5)))
+        np.testing.assert_array_equal(np.asarray(stlopt.robustness(f, trace, at="all").values),
+                                      _walk(f, trace))

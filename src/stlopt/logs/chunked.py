@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -209,7 +210,13 @@ def evaluate_log(formula: str | ast.Formula,
         raise HorizonError(f"{where}: the log ends at {t0 + (total - 1) * dt:g} s, but "
                            f"evaluating at t = {t0:g} s needs samples up to {t0 + hrz:g} s "
                            f"(the specification's horizon is {hrz:g} s)")
-    scan = _Scan(f, metric, params, names, dt, t0, H, past_samples(f, dt), total - H, bounds)
+    P = min(past_samples(f, dt), total)
+    if chunk < P:  # every chunk would re-read all the rows before it: read the log whole
+        warnings.warn(f"{where}: the specification looks back {P} rows (its past-time "
+                      f"operators), more than a chunk of {chunk}: the log is evaluated in "
+                      "one piece, in memory", stacklevel=2)
+        chunk = total
+    scan = _Scan(f, metric, params, names, dt, t0, H, P, total - H, bounds)
     writer = _NpyWriter(Path(out), total) if out is not None else None
     from tqdm import tqdm
 

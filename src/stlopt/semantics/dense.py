@@ -22,10 +22,10 @@ A mapping ``{channel: reading}`` reads each channel its own way (a gear held, a 
 linear); the signals then jump where a held channel does and are linear between
 (`Jumpy`, below), which covers both readings at once.
 
-Both readings cover the space metric's fragment without until / release (those are
-refused with the reason); docs/logs.md states the semantics and docs/semantics.md
-section 5 is unchanged. Times here are relative to the log's origin; the value at one
-time needs ``t + horizon`` inside the log, as the discrete evaluator does.
+Both readings cover the space metric's fragment without until / release and past-time
+operators (those are refused with the reason); docs/logs.md states the semantics and
+docs/semantics.md section 5 is unchanged. Times here are relative to the log's origin;
+the value at one time needs ``t + horizon`` inside the log, as the discrete evaluator does.
 """
 
 from __future__ import annotations
@@ -314,8 +314,10 @@ class _Walk(Generic[S]):
         if isinstance(f, ast.Always):
             inner = self.negate(self.run(f.child))
             return self.negate(self.window_max(inner, f.interval.a, f.interval.b))
+        what = ("until / release" if isinstance(f, ast.Until | ast.Release)
+                else "past-time operators (once, historically, since, trigger, prev)")
         raise EvaluationError(
-            f"dense-time robustness does not evaluate until / release yet ({to_text(f)!r}); "
+            f"dense-time robustness does not evaluate {what} yet ({to_text(f)!r}); "
             "resample onto a uniform grid (resample=DT) for the discrete semantics")
 
 

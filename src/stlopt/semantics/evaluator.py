@@ -427,9 +427,9 @@ def evaluate(
     if isinstance(at, str):
         if at != "all":
             raise EvaluationError(f"at= takes a time in seconds, None or 'all', got {at!r}")
-        if fused and _fusable(formula, trace, metric_name):
-            values = _fused_signal(formula, trace)
-        else:
+        values = _fused_signal(formula, trace) if fused and _fusable(
+            formula, trace, metric_name) else None
+        if values is None:
             values = walker.run(formula, 0, trace.T)
             _check_nan(walker.xp, values, formula)
         return RobustnessSignal(trace.t, values, max(trace.T - H, 0), metric_name, hrz)
@@ -455,24 +455,42 @@ def evaluate(
 def _fusable(formula: Formula, trace: Trace, metric_name: str) -> bool:
     """Whether the signal can take the fused offline program: space robustness's
     min / max (a registered metric that says so), NumPy float64 channels, a formula
-    that reads at least one of them."""
+    that reads at least one of them, and not many short traces (the walk takes a batch
+    in one pass; the program a row at a time)."""
     if not (metric_name in METRICS and METRICS[metric_name].min_max and channels(formula)):
+        return False
+    if math.prod(trace.batch_shape) > 1 and trace.T < _FUSED_MIN_T:
         return False
     return all(type(a) is np.ndarray and a.dtype == np.float64
                for a in trace.channels.values())
 
 
-def _fused_signal(formula: Formula, trace: Trace) -> np.ndarray:
-    """The signal by `kernels.offline.OfflineProgram`, row by row of the batch."""
+# a batch of traces shorter than this takes the walk (one NumPy pass for the batch); the
+# fused program's buffers may take this many bytes beyond the walk's few signals
+_FUSED_MIN_T = 2048
+_FUSED_BYTES = 64 << 20
+
+
+def _fused_signal(formula: Formula, trace: Trace) -> np.ndarray | None:
+    """The signal by `kernels.offline.OfflineProgram`, row by row of the batch; None
+    (the walk) where its buffers would take far more memory than the walk's signals
+    (many long windows: a buffer of the trace's length per node), or where a predicate
+    is not finite on a sample, which the walk may not read (a shared sub-formula is
+    computed on the hull of its parents' ranges): the walk then says so, or not."""
     from .kernels.offline import OfflineProgram
 
     prog = OfflineProgram(formula, trace.dt)
+    if prog.buffer_bytes(trace.T) > max(_FUSED_BYTES, 16 * 8 * trace.T):
+        return None
     shape = (*trace.batch_shape, trace.T)
     cols = [np.broadcast_to(trace.channels[c], shape).reshape(-1, trace.T)
             for c in prog.channels]
     out = np.empty((cols[0].shape[0], trace.T))
-    for r in range(out.shape[0]):
-        out[r] = prog.signal([c[r] for c in cols], trace.T)
+    try:
+        for r in range(out.shape[0]):
+            out[r] = prog.signal([c[r] for c in cols], trace.T)
+    except EvaluationError:
+        return None
     return out.reshape(shape)
 
 

@@ -150,6 +150,12 @@ class OfflineProgram:
         self._last = ((T, block), layout)
         return layout
 
+    def buffer_bytes(self, T: int, block: int | None = None) -> int:
+        """The bytes `signal` allocates for its buffers on a trace of ``T`` samples."""
+        block = self.block_for(T) if block is None else block
+        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+        return 8 * (sum(caps) + (self._depth + 3) * max(caps))
+
     def block_for(self, T: int) -> int:
         return int(min(max(BLOCK, 2 * self.reach), max(T, 1)))
 
@@ -165,7 +171,7 @@ class OfflineProgram:
         block = self.block_for(T) if block is None else block
         nodes, buf, stack, g, u, lo, hi = self._layout(T, block)
         out = np.empty(max(stop - start, 0))
-        X = tuple(_readonly(c) for c in columns) or (_readonly(np.zeros(0)),)
+        X = _columns(columns)
         node, j, division = offline_program.run(
             nodes, self.kids, self.inline, self.eops, self.eargs, self.econst, X, base, T,
             start, stop, block, buf, stack, g, u, lo, hi, out)
@@ -175,6 +181,22 @@ class OfflineProgram:
             raise EvaluationError(f"predicate {self.texts[node]!r} is not finite on the trace "
                                   f"({why}; sample {j}: {sample})")
         return out
+
+
+def _columns(columns: Sequence[np.ndarray]) -> np.ndarray | tuple[np.ndarray, ...]:
+    """The channels as the kernel reads them (``X[c]`` a 1-D array): one 2-D array where
+    copying them costs little (one compiled kernel whatever the number of channels), a
+    tuple of views for one channel or where copying would cost (numba compiles a kernel
+    per tuple length, once, and caches it on disk)."""
+    if not columns:
+        return np.zeros((1, 0))
+    if len(columns) > 1 and sum(c.shape[0] for c in columns) <= _STACK_MAX:
+        return np.ascontiguousarray(np.stack([np.asarray(c, dtype=np.float64)
+                                              for c in columns]))
+    return tuple(_readonly(c) for c in columns)
+
+
+_STACK_MAX = 1 << 20  # samples: an 8 MB copy at most
 
 
 def _readonly(c: np.ndarray) -> np.ndarray:
