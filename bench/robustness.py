@@ -19,9 +19,9 @@ approximations, on JAX CPU) where stljax can be imported.
 Part 3: cost against the window width (``--widths``) at a fixed T (``--width-t``):
 ``F[0, b] x > 0 & G[0, b] x > 0`` for every metric; flat but for NEW.
 
-Part 4: until and release under space robustness (``--until-sizes``): the O(T)
-route, stlopt's own offset loop (O(T b)) and RTAMT (up to ``--until-rtamt-max``),
-values checked equal.
+Part 4: until and release under space robustness (``--until-sizes``): the fused
+program, the walk's O(T) route, the walk's offset loop (O(T b)) and RTAMT (up to
+``--until-rtamt-max``), values checked equal.
 Prints tables; run by hand, not by CI.
 """
 
@@ -237,25 +237,27 @@ def part4(args: argparse.Namespace) -> None:
             f = stlopt.parse(spec)
             fast, sig = best_of(lambda f=f, tr=trace: stlopt.robustness(f, tr, "space",
                                                                         at="all"), args.repeat)
+            walk, _ = best_of(lambda f=f, tr=trace: walked(f, tr), args.repeat)
             linear = MinMaxSemantics.until
             MinMaxSemantics.until = AggregatorSemantics.until  # the offset loop, to compare
-            try:
-                loop, ref = best_of(lambda f=f, tr=trace: stlopt.robustness(f, tr, "space",
-                                                                            at="all"), 1)
+            try:  # (the walk: the fused program does not call the semantics' hooks)
+                loop, ref = best_of(lambda f=f, tr=trace: walked(f, tr), 1)
             finally:
                 MinMaxSemantics.until = linear
-            same = np.array_equal(sig.values, ref.values)
+            same = np.array_equal(sig.values, ref)
             cell = "skipped"
             if size <= args.until_rtamt_max:
                 secs, values = time_rtamt(x, y, theirs)
                 agree = np.allclose(values, sig.values, rtol=0, atol=1e-12)
                 cell = f"{secs:.3f}{'' if agree else ' (DIFFERS)'}"
-            rows.append(f"{spec:<22}{f'{size:.0e}':>8}{fast:>12.4f}{loop:>12.4f}{cell:>14}"
-                        f"{'yes' if same else 'NO':>8}")
+            rows.append(f"{spec:<22}{f'{size:.0e}':>8}{fast:>12.4f}{walk:>12.4f}{loop:>12.4f}"
+                        f"{cell:>14}{'yes' if same else 'NO':>8}")
             print(f"  done {spec} T={size}", file=sys.stderr, flush=True)
-    print(f"\nUntil / release, space robustness, full signal, seconds (stlopt best of "
-          f"{args.repeat}; its offset loop and RTAMT once)")
-    print(f"{'formula':<22}{'T':>8}{'stlopt':>12}{'loop':>12}{'RTAMT':>14}{'equal':>8}")
+    print(f"\nUntil / release, space robustness, full signal, seconds (stlopt: the fused "
+          f"program, and the walk's O(T) route, best of {args.repeat}; the walk's offset loop "
+          "and RTAMT once)")
+    print(f"{'formula':<22}{'T':>8}{'stlopt':>12}{'walk':>12}{'loop':>12}{'RTAMT':>14}"
+          f"{'equal':>8}")
     print("\n".join(rows))
 
 
