@@ -16,21 +16,9 @@ import pytest
 import stlopt
 from stlopt.errors import EvaluationError
 from stlopt.monitor import Monitor, MonitorError
-from stlopt.properties.generate import random_interval, random_predicate, random_trace_arrays
+from stlopt.properties.generate import random_mixed_formula, random_trace_arrays
 from stlopt.stl.ast import (
-    Always,
-    And,
-    Eventually,
     Formula,
-    Historically,
-    Not,
-    Once,
-    Or,
-    Prev,
-    Release,
-    Since,
-    Trigger,
-    Until,
 )
 
 DT = 0.5
@@ -39,27 +27,7 @@ BOUNDS = {"x": (-3.0, 3.0), "y": (-3.0, 3.0), "z": (-3.0, 3.0)}
 
 def mixed_formula(rng: random.Random, depth: int) -> Formula:
     """Random formulas over every operator, past and future."""
-    if depth <= 0 or rng.random() < 0.2:
-        return random_predicate(rng)
-    kind = rng.choice(["not", "and", "or", "O", "H", "S", "T", "prev", "sprev", "F", "G",
-                       "U", "R"])
-
-    def sub() -> Formula:
-        return mixed_formula(rng, depth - 1)
-
-    if kind == "not":
-        return Not(sub())
-    if kind in ("and", "or"):
-        kids = tuple(sub() for _ in range(rng.randint(2, 3)))
-        return And(kids) if kind == "and" else Or(kids)
-    if kind in ("prev", "sprev"):
-        return Prev(sub(), weak=kind == "prev")
-    iv = random_interval(rng, DT)
-    unary = {"O": Once, "H": Historically, "F": Eventually, "G": Always}
-    if kind in unary:
-        return unary[kind](iv, sub())
-    binary = {"S": Since, "T": Trigger, "U": Until, "R": Release}
-    return binary[kind](iv, sub(), sub())
+    return random_mixed_formula(rng, depth, DT, duals=True)
 
 
 def feed(mon: Monitor, data: dict, chunk: int) -> list:

@@ -31,6 +31,7 @@ from stlopt.stl.ast import (
     Prev,
     Release,
     Since,
+    Trigger,
     Until,
     Var,
 )
@@ -93,15 +94,20 @@ def random_formula(rng: random.Random, depth: int = 3, *, dt: float = 1.0,
     return (Until if kind == "U" else Release)(random_interval(rng, dt), sub(), sub())
 
 
-def random_mixed_formula(rng: random.Random, depth: int, dt: float) -> Formula:
-    """Random formulas over past and future operators, past ones twice as likely."""
+_MIXED = ("not", "and", "or", "O", "H", "S", "prev", "sprev", "O", "H", "S", "F", "G", "U")
+_EVERY = ("not", "and", "or", "O", "H", "S", "T", "prev", "sprev", "F", "G", "U", "R")
+
+
+def random_mixed_formula(rng: random.Random, depth: int, dt: float, *,
+                         duals: bool = False) -> Formula:
+    """Random formulas over past and future operators, past ones twice as likely; with
+    ``duals``, every operator alike, trigger and release included (RTAMT has neither)."""
     if depth <= 0 or rng.random() < 0.2:
         return random_predicate(rng)
-    kind = rng.choice(["not", "and", "or", "O", "H", "S", "prev", "sprev", "O", "H", "S",
-                       "F", "G", "U"])
+    kind = rng.choice(_EVERY if duals else _MIXED)
 
     def sub() -> Formula:
-        return random_mixed_formula(rng, depth - 1, dt)
+        return random_mixed_formula(rng, depth - 1, dt, duals=duals)
 
     if kind == "not":
         return Not(sub())
@@ -111,9 +117,11 @@ def random_mixed_formula(rng: random.Random, depth: int, dt: float) -> Formula:
     if kind in ("prev", "sprev"):
         return Prev(sub(), weak=kind == "prev")
     iv = random_interval(rng, dt)
-    if kind in ("O", "H", "F", "G"):
-        return {"O": Once, "H": Historically, "F": Eventually, "G": Always}[kind](iv, sub())
-    return (Since if kind == "S" else Until)(iv, sub(), sub())
+    unary = {"O": Once, "H": Historically, "F": Eventually, "G": Always}
+    if kind in unary:
+        return unary[kind](iv, sub())
+    binary = {"S": Since, "T": Trigger, "U": Until, "R": Release}
+    return binary[kind](iv, sub(), sub())
 
 
 def random_trace_arrays(rng: np.random.Generator, T: int, channels: tuple[str, ...] = CHANNELS
