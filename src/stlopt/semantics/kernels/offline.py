@@ -13,7 +13,7 @@ samples recomputed at each block's edges stay a fraction of those it emits.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -140,7 +140,7 @@ class OfflineProgram:
         if self._last is not None and self._last[0] == (T, block):
             return self._last[1]
         nodes = self.nodes.copy()
-        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+        caps = self._caps(T, block)
         nodes[:, BOFF] = np.cumsum([0, *caps[:-1]])
         width = max(caps)
         n = len(caps)
@@ -150,10 +150,14 @@ class OfflineProgram:
         self._last = ((T, block), layout)
         return layout
 
+    def _caps(self, T: int, block: int) -> list[int]:
+        """Each node's buffer: the block and what the windows above it add, at most T."""
+        return [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+
     def buffer_bytes(self, T: int, block: int | None = None) -> int:
-        """The bytes `signal` allocates for its buffers on a trace of ``T`` samples."""
-        block = self.block_for(T) if block is None else block
-        caps = [min(block + h - lo, T) for lo, h in zip(self.lo_off, self.hi_off, strict=True)]
+        """The bytes `signal` allocates for its buffers on a trace of ``T`` samples (the
+        nodes' buffers, the expression stack and two scratch rows: `_layout`'s)."""
+        caps = self._caps(T, self.block_for(T) if block is None else block)
         return 8 * (sum(caps) + (self._depth + 3) * max(caps))
 
     def block_for(self, T: int) -> int:
@@ -206,10 +210,3 @@ def _readonly(c: np.ndarray) -> np.ndarray:
     v.flags.writeable = False
     return v
 
-
-def signal(f: Formula, channels: Mapping[str, np.ndarray], dt: float) -> np.ndarray:
-    """Space robustness of ``f`` at every sample of 1-D float64 ``channels``."""
-    prog = OfflineProgram(f, dt)
-    cols = [channels[c] for c in prog.channels]
-    T = len(next(iter(channels.values())))
-    return prog.signal(cols, T)

@@ -222,25 +222,13 @@ def _window(nodes, buf, lo, hi, T, n, g):  # pragma: no cover
     x0 = nodes[c, BOFF] + cs - lo[c]
     x = buf[x0:x0 + cn]
     if future:  # output k reads x from i = k + a - cs on; past the data: empty
-        i0 = k0 + a - cs
         stop = max(k0, min(h, cn + cs - a))  # the first output with no data
-        if w <= _SHORT:  # a few shifted passes, each vectorised, beat two chains
-            _short_ahead(x, w, i0, buf[o:o + stop - k0], is_max)
-        elif stop > k0 and is_max:
-            _ahead_max(x, w, i0, buf[o:o + stop - k0], g)
-        elif stop > k0:
-            _ahead_min(x, w, i0, buf[o:o + stop - k0], g)
+        _slide(x, w, k0 + a - cs, buf[o:o + stop - k0], is_max, True, g)
         _fill(buf[o + stop - k0:o + h - k0], empty)
     else:  # output k reads x up to e = k - a - cs; before the data: empty
         first = min(h, max(k0, a + cs))  # the first output with data
         _fill(buf[o:o + first - k0], empty)
-        e0 = first - a - cs
-        if w == 1:
-            _copy(buf[o + first - k0:o + h - k0], x[e0:e0 + h - first])
-        elif h > first and is_max:
-            _behind_max(x, w, e0, buf[o + first - k0:o + h - k0], g)
-        elif h > first:
-            _behind_min(x, w, e0, buf[o + first - k0:o + h - k0], g)
+        _slide(x, w, first - a - cs, buf[o + first - k0:o + h - k0], is_max, False, g)
 
 
 @njit(cache=True, nogil=True)
@@ -275,10 +263,7 @@ def _bounded(nodes, buf, lo, hi, T, n, g, u):  # pragma: no cover
     psi = _view(nodes, buf, lo, c1, ps, pe)
     w = min(b - a + 1, pe - ps)
     if op == UNTIL or op == RELEASE:  # F[a, b] psi (k): psi from k + a
-        if until:
-            _ahead_max(psi, w, 0, dst, g)
-        else:
-            _ahead_min(psi, w, 0, dst, g)
+        _slide(psi, w, 0, dst, until, True, g)
         phi = _view(nodes, buf, lo, c0, ps, pe)
         acc = psi[pe - ps - 1]
         for i in range(pe - ps - 1, -1, -1):  # U backward from the last sample held
@@ -288,17 +273,10 @@ def _bounded(nodes, buf, lo, hi, T, n, g, u):  # pragma: no cover
                 dst[i] = _min(acc, dst[i]) if until else _max(acc, dst[i])
         if a > 0:  # G[0, a) phi (k): phi from k, clipped at the trace's end
             phi = _view(nodes, buf, lo, c0, k0, min(h + b, T))
-            if until:
-                _ahead_min(phi, a, first - k0, u[:m], g)
-                _meet_min(dst, u[:m])
-            else:
-                _ahead_max(phi, a, first - k0, u[:m], g)
-                _meet_max(dst, u[:m])
+            _slide(phi, a, first - k0, u[:m], not until, True, g)
+            _meet(dst, u[:m], until)
         return
-    if until:  # O[a, b] psi (k): psi up to k - a
-        _behind_max(psi, w, first - a - ps, dst, g)
-    else:
-        _behind_min(psi, w, first - a - ps, dst, g)
+    _slide(psi, w, first - a - ps, dst, until, False, g)  # O[a, b] psi (k): up to k - a
     phi = _view(nodes, buf, lo, c0, ps + 1, pe)  # (phi at ps is not read: nor held)
     acc = psi[0]
     for j in range(pe - ps):  # S forward from the first sample held
@@ -311,12 +289,8 @@ def _bounded(nodes, buf, lo, hi, T, n, g, u):  # pragma: no cover
     if a > 0:  # H(0, a] phi (k): phi at k - a + 1 .. k
         q = max(k0 - b + 1, 0)
         phi = _view(nodes, buf, lo, c0, q, h)
-        if until:
-            _behind_min(phi, a, first - q, u[:m], g)
-            _meet_min(dst, u[:m])
-        else:
-            _behind_max(phi, a, first - q, u[:m], g)
-            _meet_max(dst, u[:m])
+        _slide(phi, a, first - q, u[:m], not until, False, g)
+        _meet(dst, u[:m], until)
 
 
 @njit(cache=True, nogil=True)
@@ -348,6 +322,35 @@ def _short_ahead(x, w, i0, out, is_max):  # pragma: no cover
             _meet_max(out[:top], x[i0 + d:i0 + d + top])
         else:
             _meet_min(out[:top], x[i0 + d:i0 + d + top])
+
+
+@njit(cache=True, nogil=True)
+def _slide(x, w, start, out, is_max, ahead, g):  # pragma: no cover
+    """The one dispatch of the window kernels: ``out`` = the max (min) over windows of
+    ``w`` samples of ``x``, ahead from ``x[start]`` (`ahead`, short windows as shifted
+    passes) or behind, ending at ``x[start]`` (`behind`)."""
+    if out.shape[0] == 0:
+        return
+    if ahead and w <= _SHORT:
+        _short_ahead(x, w, start, out, is_max)
+    elif ahead and is_max:
+        _ahead_max(x, w, start, out, g)
+    elif ahead:
+        _ahead_min(x, w, start, out, g)
+    elif w == 1:
+        _copy(out, x[start:start + out.shape[0]])
+    elif is_max:
+        _behind_max(x, w, start, out, g)
+    else:
+        _behind_min(x, w, start, out, g)
+
+
+@njit(cache=True, nogil=True)
+def _meet(dst, src, lower):  # pragma: no cover
+    if lower:
+        _meet_min(dst, src)
+    else:
+        _meet_max(dst, src)
 
 
 def _make_meet(better):
@@ -411,10 +414,8 @@ def _local(nodes, kids, inline, eops, eargs, econst, X, base, buf, lo, hi, n, st
         if not inline[c]:
             if q == ko:
                 _copy(dst, _view(nodes, buf, lo, c, k0, h))
-            elif op == AND:
-                _meet_min(dst, _view(nodes, buf, lo, c, k0, h))
             else:
-                _meet_max(dst, _view(nodes, buf, lo, c, k0, h))
+                _meet(dst, _view(nodes, buf, lo, c, k0, h), op == AND)
             continue
         bad = False
         if q == ko:
